@@ -1,0 +1,105 @@
+"""Strict, typed reading of TOML tables: every error names the file and the field."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+from .errors import DesignError, InputError
+
+
+def read_toml(path: Path, cls: type[InputError] = DesignError) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise cls(path, "", "file not found") from None
+    except IsADirectoryError:
+        raise cls(path, "", "is a directory, not a TOML file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise cls(path, "", f"TOML syntax error: {e}") from None
+    except UnicodeDecodeError as e:
+        raise cls(path, "", f"not UTF-8 text: {e}") from None
+
+
+class Reader:
+    """Typed, strict access to one TOML table; every error names file and field."""
+
+    _REQUIRED = object()
+
+    def __init__(self, file, table: dict, prefix: str = "", cls: type[InputError] = DesignError):
+        self.file, self.t, self.prefix, self.cls = file, table, prefix, cls
+
+    def err(self, key, reason):
+        return self.cls(self.file, f"{self.prefix}{key}", reason)
+
+    def allow(self, keys: set[str]):
+        for k in self.t:
+            if k not in keys:
+                raise self.err(k, f"unknown field; expected one of {', '.join(sorted(keys))}")
+
+    def _absent(self, key, default) -> bool:
+        """True when ``key`` is absent and has a default (returned as is, unchecked)."""
+        if key in self.t:
+            return False
+        if default is self._REQUIRED:
+            raise self.err(key, "missing")
+        return True
+
+    def float(self, key, default=_REQUIRED) -> float:
+        if self._absent(key, default):
+            return default
+        v = self.t[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.err(key, f"must be a number, got {v!r}")
+        if not math.isfinite(v):
+            raise self.err(key, f"must be finite, got {v}")
+        return float(v)
+
+    def int(self, key, default=_REQUIRED) -> int:
+        if self._absent(key, default):
+            return default
+        v = self.t[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.err(key, f"must be an integer, got {v!r}")
+        return v
+
+    def str(self, key, default=_REQUIRED) -> str:
+        if self._absent(key, default):
+            return default
+        v = self.t[key]
+        if not isinstance(v, str):
+            raise self.err(key, f"must be a string, got {v!r}")
+        return v
+
+    def bool(self, key, default=_REQUIRED) -> bool:
+        if self._absent(key, default):
+            return default
+        v = self.t[key]
+        if not isinstance(v, bool):
+            raise self.err(key, f"must be true or false, got {v!r}")
+        return v
+
+    def vector(self, key, n: int | None, default=_REQUIRED) -> tuple[float, ...]:
+        if self._absent(key, default):
+            return tuple(default)
+        v = self.t[key]
+        if not isinstance(v, list) or (n is not None and len(v) != n):
+            raise self.err(key, f"must be a list of {n} numbers, got {v!r}")
+        out = []
+        for i, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise self.err(f"{key}[{i}]", f"must be a number, got {x!r}")
+            if not math.isfinite(x):
+                raise self.err(f"{key}[{i}]", f"must be finite, got {x}")
+            out.append(float(x))
+        return tuple(out)
+
+    def table(self, key, default=_REQUIRED) -> dict:
+        if self._absent(key, default):
+            return default
+        v = self.t[key]
+        if not isinstance(v, dict):
+            raise self.err(key, "must be a table")
+        return v

@@ -1,0 +1,263 @@
+"""The ``headdesign`` command.
+
+Exit codes: 0 ok, 1 a requirement or spec not met, 2 bad input (one line: file: field: reason).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import InputError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _say(msg: str, quiet: bool = False) -> None:
+    if not quiet:
+        print(msg, flush=True)
+
+
+def _one_line(e: Exception) -> str:
+    return " ".join(str(e).split())
+
+
+def find_design_files(directory: str | Path) -> list[Path]:
+    """Design files in a folder: TOML files with an ``[assembly]`` table (not catalogues)."""
+    import tomllib
+
+    out = []
+    for p in sorted(Path(directory).glob("*.toml")):
+        try:
+            with open(p, "rb") as f:
+                if "assembly" in tomllib.load(f):
+                    out.append(p)
+        except (OSError, tomllib.TOMLDecodeError):
+            out.append(p)  # let load_design report it properly
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+def cmd_urdf(args) -> int:
+    from .design import load_design
+    from .urdf import build_urdf, check_urdf_dir, check_urdf_round_trip, write_urdf
+
+    designs = [load_design(p) for p in args.designs]  # all validated before anything is written
+    if args.check:
+        problems = check_urdf_dir(designs, args.output)
+        for p in problems:
+            print(p)
+        if problems:
+            return EXIT_FAILED
+        _say(f"{len(designs)} URDF(s) in {args.output} are up to date", args.quiet)
+        return EXIT_OK
+    for d in designs:
+        check_urdf_round_trip(d, build_urdf(d))
+    for d in designs:
+        path = write_urdf(d, args.output)
+        _say(f"wrote {path}", args.quiet)
+    return EXIT_OK
+
+
+def _adhoc_study(args):
+    """A TorqueStudy from command-line flags (no study file)."""
+    from .errors import StudyError
+    from .study import ProfileSpec, TorqueStudy, UrdfSource
+
+    given = [x for x in (args.urdf, args.design, args.example_robot_data) if x]
+    if len(given) != 1:
+        raise StudyError(None, "--urdf/--design/--example-robot-data", "give a study file, or exactly one model source")
+    joints = tuple(j.strip() for j in args.joints.split(",")) if args.joints else None
+    lock = {}
+    for item in (args.lock.split(",") if args.lock else []):
+        name, _, val = item.partition("=")
+        try:
+            lock[name.strip()] = math.radians(float(val))
+        except ValueError:
+            raise StudyError(None, "--lock", f"expected JOINT=DEG, got {item!r}") from None
+    src = UrdfSource(design=Path(args.design) if args.design else None, urdf=Path(args.urdf) if args.urdf else None,
+                     example_robot_data=args.example_robot_data, joints=joints, lock_rad=lock)
+    head, _ = src.load()
+    drive = args.drive or head.joint_names[0]
+    if drive not in head.joint_names:
+        raise StudyError(None, "--drive", f"{drive!r} is not a studied joint ({', '.join(head.joint_names)})")
+    rad = math.radians
+    kind = args.profile
+    params = dict(start_rad=rad(args.start_deg), end_rad=rad(args.end_deg), speed_rad_s=rad(args.speed_deg_s))
+    if kind == "ramp_cruise":
+        params.update(accel_time_s=args.accel_time_s, overrun_s=0.0)
+    elif kind in ("trapezoid", "s_curve"):
+        params.update(accel_rad_s2=rad(args.accel_deg_s2))
+        if kind == "s_curve":
+            params.update(jerk_rad_s3=rad(args.jerk_deg_s3))
+    elif kind == "csv":
+        if not args.csv:
+            raise StudyError(None, "--csv", "the csv profile needs --csv FILE")
+        params = dict(path=Path(args.csv))
+    profile = ProfileSpec(kind, drive, params, {})
+    readout = tuple(float(a) for a in args.readout_deg.split(",")) if args.readout_deg else ()
+    name = Path(args.urdf or args.design or args.example_robot_data).stem
+    return TorqueStudy(Path(f"{name}.toml"), f"{name}: {drive}, {kind}", src, profile, drive, readout, f"{name}_torque.png")
+
+
+def cmd_torque(args) -> int:
+    import matplotlib.pyplot as plt
+
+    from ._io import save_figure, write_json
+    from .study import Fig12Study, load_study, run_study
+
+    study = load_study(args.study) if args.study else _adhoc_study(args)
+    result = run_study(study)
+    figure = Path(args.figure) if args.figure else Path(args.figure_dir) / study.figure
+    if isinstance(study, Fig12Study):
+        fig = result.plot()
+        _print_fig12(result, args.quiet)
+        ok = result.within_tolerance
+    else:
+        fig = result.plot_all()
+        _print_torque(result, args.quiet)
+        ok = True
+    save_figure(fig, figure)
+    plt.close(fig)
+    _say(f"wrote {figure}", args.quiet)
+    if args.json:
+        write_json(args.json, result.to_dict())
+        _say(f"wrote {args.json}", args.quiet)
+    if not ok:
+        print(f"{study.path}: fit: the model misses the paper's numbers by more than {result.tolerance:.0%} "
+              f"(largest {result.fit['max_abs_relative_error']:.2%})", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _print_fig12(res, quiet):
+    if quiet:
+        return
+    d = res.to_dict()
+    print(res.title)
+    print("fitted parameters:")
+    for p in d["fit"]["parameters"]:
+        print(f"  {p['label']:<45} {p['value']:.6g}   ({p['path']}, {p['design']})")
+    print(f"{'design':<10} {'angle':>6} {'paper N·mm':>11} {'model N·mm':>11} {'error':>10}")
+    for name, v in d["designs"].items():
+        for a, tau in v["tilt"]["torque_at_deg"].items():
+            pap = v["paper_torque_at_deg_Nm"].get(a)
+            err = f"{tau / pap - 1:+.2e}" if pap else "-"
+            print(f"{name:<10} {a:>6} {pap * 1e3 if pap else float('nan'):>11.1f} {tau * 1e3:>11.2f} {err:>10}")
+    for a, r in d["reduction"].items():
+        print(f"reduction at {a} deg: model {r:.1%}, paper's numbers {d['paper_reduction'][a]:.1%}")
+
+
+def _print_torque(res, quiet):
+    if quiet:
+        return
+    print(f"{res.title} [{res.source}]")
+    for j in res.joint_names:
+        ro = res.readouts.get(j, {})
+        extra = "  " + ", ".join(f"{v:.4g} N·m at {a} deg" for a, v in ro.items()) if ro else ""
+        print(f"  {j:<16} peak {res.peak_Nm[j]:.4g} N·m  RMS {res.rms_Nm[j]:.4g} N·m  work {res.energy_J[j]:.4g} J{extra}")
+
+
+def cmd_report(args) -> int:
+    from .report import build_report
+    from .study import Fig12Study
+
+    path, results = build_report(args.studies, args.report, progress=None if args.quiet else print)
+    _say(f"wrote {path}", args.quiet)
+    failed = [s.path for s, r in results if isinstance(s, Fig12Study) and not r.within_tolerance]
+    for f in failed:
+        print(f"{f}: fit: does not reproduce the paper within tolerance", file=sys.stderr)
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from .design import load_design
+    from .urdf import write_urdf
+
+    designs = [load_design(p) for p in find_design_files(Path(args.studies) / "designs")]
+    for d in designs:
+        _say(f"wrote {write_urdf(d, args.urdf_dir)}", args.quiet)
+    return cmd_report(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="headdesign",
+        description="Design studies for biomimetic binocular camera heads: parametric URDFs, Pinocchio torque studies.",
+        epilog="Exit codes: 0 ok, 1 a requirement not met, 2 bad input. SI units inside; degrees and N·mm only at the edges.",
+    )
+    p.add_argument("--version", action="version", version=f"headdesign {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def common(sp):
+        sp.add_argument("-q", "--quiet", action="store_true", help="print errors only")
+
+    u = sub.add_parser("urdf", help="generate URDFs from design files", description="Generate one URDF per design file (checked with yourdfpy and Pinocchio before writing).")
+    u.add_argument("designs", nargs="+", metavar="DESIGN.toml")
+    u.add_argument("-o", "--output", default="urdf", help="output folder (default: urdf/)")
+    u.add_argument("--check", action="store_true", help="compare with the files in the output folder instead of writing; exit 1 on any difference")
+    common(u)
+    u.set_defaults(func=cmd_urdf)
+
+    t = sub.add_parser("torque", help="run a torque study (a study file, or any URDF)",
+                       description="Run a torque study: a study file (e.g. studies/fig12.toml), or a design/URDF with a profile given by flags.")
+    t.add_argument("study", nargs="?", metavar="STUDY.toml", help="study file; omit to describe the study with the flags below")
+    t.add_argument("--urdf", help="any URDF file")
+    t.add_argument("--design", help="a design file")
+    t.add_argument("--example-robot-data", metavar="REL", help="a URDF in example-robot-data, path below robots/ (e.g. romeo_description/urdf/romeo.urdf)")
+    t.add_argument("--joints", help="comma-separated joints to study; all others are locked")
+    t.add_argument("--lock", help="comma-separated JOINT=DEG values for locked joints (default: neutral)")
+    t.add_argument("--drive", help="the joint the profile drives (default: first studied joint)")
+    t.add_argument("--profile", choices=["ramp_cruise", "trapezoid", "s_curve", "csv"], default="ramp_cruise",
+                   help="motion profile (default: the paper's ramp_cruise)")
+    t.add_argument("--start-deg", type=float, default=0.0)
+    t.add_argument("--end-deg", type=float, default=90.0)
+    t.add_argument("--speed-deg-s", type=float, default=60.0, help="cruise speed, deg/s (default 60 = pi/3 rad/s)")
+    t.add_argument("--accel-time-s", type=float, default=0.5, help="ramp_cruise: time to reach the speed, s")
+    t.add_argument("--accel-deg-s2", type=float, default=240.0, help="trapezoid/s_curve: acceleration limit, deg/s^2")
+    t.add_argument("--jerk-deg-s3", type=float, default=2400.0, help="s_curve: jerk limit, deg/s^3")
+    t.add_argument("--csv", help="csv profile: file with t_s and <joint>_rad|_deg columns")
+    t.add_argument("--readout-deg", help="comma-separated angles of the driven joint to read the torque at")
+    t.add_argument("--json", metavar="OUT.json", help="write the result as JSON (SI)")
+    t.add_argument("--figure", metavar="OUT.png", help="figure path (default: FIGURE_DIR/<study figure>)")
+    t.add_argument("--figure-dir", default="report/figures", help="folder for the figure (default: report/figures)")
+    common(t)
+    t.set_defaults(func=cmd_torque)
+
+    r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.")
+    r.add_argument("--studies", default="studies")
+    r.add_argument("--report", default="report")
+    common(r)
+    r.set_defaults(func=cmd_report)
+
+    rn = sub.add_parser("run", help="the main job: regenerate urdf/, run every study, rebuild report/",
+                        description="The main job: regenerate the URDFs of studies/designs, run every study in studies/, rebuild report/.")
+    rn.add_argument("--studies", default="studies")
+    rn.add_argument("--report", default="report")
+    rn.add_argument("--urdf-dir", default="urdf")
+    common(rn)
+    rn.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv=None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as e:
+        print(f"headdesign: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except json.JSONDecodeError as e:
+        print(f"headdesign: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

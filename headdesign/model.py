@@ -1,0 +1,139 @@
+"""URDF -> Pinocchio model with named joints and frames; foreign URDFs reduced to chosen joints."""
+
+from __future__ import annotations
+
+import importlib.metadata
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import StudyError
+
+
+@dataclass
+class HeadModel:
+    """A Pinocchio model restricted to the joints a study drives.
+
+    Attributes:
+        model: Pinocchio model; joints not studied are locked (``buildReducedModel``).
+        data: Its data.
+        name: Robot name.
+        joint_names: The studied joints, in configuration order.
+        gravity_m_s2: Gravity vector in the root frame, in m/s^2.
+    """
+
+    model: pin.Model
+    data: pin.Data
+    name: str
+    joint_names: tuple[str, ...]
+
+    @property
+    def gravity_m_s2(self) -> np.ndarray:
+        return np.asarray(self.model.gravity.linear)
+
+    def joint_id(self, name: str) -> int:
+        if not self.model.existJointName(name):
+            raise StudyError(None, "joints", f"no joint {name!r} in model {self.name!r}; it has {', '.join(self.joint_names)}")
+        return self.model.getJointId(name)
+
+    def v_index(self, name: str) -> int:
+        return self.model.joints[self.joint_id(name)].idx_v
+
+    def q_index(self, name: str) -> int:
+        return self.model.joints[self.joint_id(name)].idx_q
+
+    def neutral(self) -> np.ndarray:
+        return pin.neutral(self.model)
+
+    def joint_axis_world(self, name: str, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Point on, and unit direction of, a revolute joint's axis in the root frame at ``q``."""
+        q = self.neutral() if q is None else q
+        jid = self.joint_id(name)
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.computeJointJacobians(self.model, self.data, q)
+        J = pin.getJointJacobian(self.model, self.data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        axis = J[3:, self.v_index(name)]
+        return self.data.oMi[jid].translation.copy(), axis / np.linalg.norm(axis)
+
+    def joint_axis_local(self, name: str) -> np.ndarray:
+        """Unit axis of a revolute joint in its own joint frame."""
+        jid = self.joint_id(name)
+        pin.computeJointJacobians(self.model, self.data, self.neutral())
+        J = pin.getJointJacobian(self.model, self.data, jid, pin.ReferenceFrame.LOCAL)
+        return J[3:, self.v_index(name)].copy()
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Mass of every body, including those merged into the fixed root ("universe")."""
+        return float(sum(self.model.inertias[i].mass for i in range(self.model.njoints)))
+
+
+def _finish(model: pin.Model, name: str, joints: list[str] | None, file=None, q_lock: dict[str, float] | None = None) -> HeadModel:
+    all_joints = [model.names[i] for i in range(1, model.njoints)]
+    if joints is None:
+        joints = all_joints
+    for j in joints:
+        if not model.existJointName(j):
+            raise StudyError(file, "joints", f"no joint {j!r} in {name!r}; it has {', '.join(all_joints)}")
+        jm = model.joints[model.getJointId(j)]
+        if jm.nq != 1 or jm.nv != 1:
+            raise StudyError(file, "joints", f"joint {j!r} is not a one-degree-of-freedom joint ({jm.shortname()})")
+    lock = [model.getJointId(j) for j in all_joints if j not in joints]
+    if lock:
+        q0 = pin.neutral(model)
+        for jn, val in (q_lock or {}).items():
+            if not model.existJointName(jn):
+                raise StudyError(file, "lock", f"no joint {jn!r} in {name!r}")
+            q0[model.joints[model.getJointId(jn)].idx_q] = val
+        model = pin.buildReducedModel(model, lock, q0)
+    order = sorted(joints, key=lambda j: model.joints[model.getJointId(j)].idx_q)
+    return HeadModel(model=model, data=model.createData(), name=name, joint_names=tuple(order))
+
+
+def build_model_from_xml(xml: str, joints: list[str] | None = None) -> HeadModel:
+    """Pinocchio model of a URDF given as an XML string (no file I/O)."""
+    model = pin.buildModelFromXML(xml)
+    return _finish(model, model.name, joints)
+
+
+def build_head_model(design) -> HeadModel:
+    """The Pinocchio model of a design, through its generated URDF."""
+    from .urdf import build_urdf
+
+    return build_model_from_xml(build_urdf(design))
+
+
+def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[str, float] | None = None) -> HeadModel:
+    """Load any URDF file and keep only ``joints`` free; the others are locked at their neutral
+    value (or at ``q_lock[name]``, in rad). Meshes are not loaded: dynamics need none."""
+    path = Path(path)
+    if not path.is_file():
+        raise StudyError(path, "urdf", "file not found")
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except Exception as e:  # Pinocchio raises ValueError/RuntimeError for malformed URDFs
+        raise StudyError(path, "urdf", f"Pinocchio cannot read it: {e}") from None
+    return _finish(model, model.name or path.stem, joints, file=path, q_lock=q_lock)
+
+
+def example_robot_urdf(relative: str) -> Path:
+    """Path of a URDF shipped in the installed ``example-robot-data`` distribution.
+
+    The 6.x wheels install the robots under their data prefix
+    (``cmeel.prefix/share/example-robot-data/robots``) with no Python loader, so the file is
+    located through the distribution's file list.
+
+    Args:
+        relative: Path below ``robots/``, e.g. ``romeo_description/urdf/romeo_small.urdf``.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise StudyError(None, "urdf", "example-robot-data is not installed: pip install example-robot-data") from None
+    wanted = "robots/" + relative.lstrip("/")
+    for f in dist.files or []:
+        if str(f).replace("\\", "/").endswith(wanted):
+            return Path(dist.locate_file(f))
+    raise StudyError(None, "urdf", f"example-robot-data has no {wanted}")

@@ -1,0 +1,236 @@
+"""The design-study report: ``report/README.md`` with its figures under ``report/figures/``.
+
+Every number in the report is computed in the same run from the studies, or its source is
+named. All studies are computed before anything is written, and each file is written
+atomically, so a failing study leaves the previous report in place.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from ._io import save_figure, write_text
+from .assembly import LINKS, build_assembly
+from .design import load_design
+
+
+def _fmt(x: float, digits: int = 4) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def _table(header, rows) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+@dataclass
+class ReportPiece:
+    """Markdown text and the figures it references (name -> matplotlib figure)."""
+
+    markdown: str
+    figures: dict
+
+
+def design_section(design_paths) -> ReportPiece:
+    """Per-design masses and per-link inertias from the parameters (Pinocchio merges links)."""
+    lines = ["## The designs", ""]
+    lines.append(
+        "Both designs use one catalogue (`studies/designs/catalogue.toml`); only the arrangement differs. "
+        "Link inertias below are composed from the components' parameters with `pin.Inertia` algebra, "
+        "about each link's centre of mass, in the link frame (m, kg, kg·m²). "
+        "Frames: x forward, y left, z up; the tilt link's origin is on the tilt axis."
+    )
+    lines.append("")
+    for p in design_paths:
+        d = load_design(p)
+        asm = build_assembly(d)
+        lines.append(f"### `{d.name}` — {d.principle}")
+        lines.append("")
+        lines.append(f"{d.description}. Source: `{Path(p).as_posix()}`; URDF: `urdf/{d.name}.urdf`; "
+                     f"total mass {_fmt(asm.total_mass_kg)} kg.")
+        lines.append("")
+        rows = []
+        for link in LINKS:
+            Y = asm.link_inertia(link)
+            ev = np.linalg.eigvalsh(Y.inertia)
+            parts = ", ".join(pp.name for pp in asm.link_parts(link))
+            rows.append([f"`{link}`", _fmt(Y.mass), " ".join(_fmt(c, 3) for c in Y.lever), " ".join(_fmt(e, 3) for e in ev), parts])
+        lines.append(_table(["link", "mass (kg)", "CoM (m)", "principal moments (kg·m²)", "parts"], rows))
+        lines.append("")
+        rows = [[f"`{j.name}`", f"{_fmt(math.degrees(j.lower_rad))} … {_fmt(math.degrees(j.upper_rad))}", _fmt(j.effort_Nm),
+                 _fmt(j.velocity_rad_s), " ".join(_fmt(a) for a in j.axis), f"{j.drive_direction:+d}"] for j in asm.joints]
+        lines.append(_table(["joint", "range (deg)", "effort (N·m)", "velocity (rad/s)", "axis (joint frame)", "servo drive direction"], rows))
+        lines.append("")
+    return ReportPiece("\n".join(lines), {})
+
+
+def fig12_section(res, figure_name: str) -> ReportPiece:
+    """Fig. 12 reproduction, fit, and the checks of the paper's claims."""
+    d = res.to_dict()
+    j = res.joint
+    L = ["## Fig. 12 reproduced: tilt torque of the BBCPD and the low-CoG device", ""]
+    L.append(f"Study: `studies/fig12.toml`. Run: {res.fit['profile']}; pans held at 0. "
+             "Torques by Pinocchio RNEA on the generated URDFs; the state at 0° and 90° is evaluated at the exact instant "
+             "the tilt angle passes it.")
+    L.append("")
+    L.append(f"![Fig. 12 reproduced](figures/{figure_name})")
+    L.append("")
+    rows = []
+    for name, v in d["designs"].items():
+        for a, tau in v["tilt"]["torque_at_deg"].items():
+            paper = v["paper_torque_at_deg_Nm"].get(a)
+            err = None if paper is None else tau / paper - 1
+            rows.append([name, f"{a}°", _fmt(paper * 1e3 if paper is not None else None), _fmt(tau * 1e3), f"{err:+.2e}" if err is not None else "–"])
+    L.append(_table(["design", "angle", "paper (N·mm)", "model (N·mm)", "relative error"], rows))
+    L.append("")
+    L.append(f"All four within ±{res.tolerance:.0%}: **{'yes' if res.within_tolerance else 'NO'}** "
+             f"(largest |error| {d['fit']['max_abs_relative_error']:.1e}).")
+    L.append("")
+    L.append("### The fit")
+    L.append("")
+    L.append("The paper gives no masses. The catalogue states the assumed component properties (each with its source); "
+             "the four lumped parameters below are fitted to the paper's four numbers by "
+             f"{d['fit']['method']}, starting from the study file's start values. "
+             f"Jacobian condition number {d['fit']['jacobian_condition_number']:.3g}; "
+             f"{d['fit']['evaluations']} model evaluations; active bounds: {', '.join(d['fit']['active_bounds']) or 'none'}.")
+    L.append("")
+    rows = [[p["label"], f"`{p['path']}`", p["design"], _fmt(p["start"]), f"[{_fmt(p['lower'])}, {_fmt(p['upper'])}]", _fmt(p["value"], 5), _fmt(p["shipped"], 5)]
+            for p in d["fit"]["parameters"]]
+    L.append(_table(["parameter", "field", "design", "start", "bounds", "fitted", "in the shipped design files"], rows))
+    L.append("")
+    L.append("### The tilt load (Fig. 4, Eq. 1)")
+    L.append("")
+    rows = []
+    for name, v in d["designs"].items():
+        rows.append([name, v["assembly"], _fmt(v["mass_kg"]), _fmt(v["D_m"] * 1e3), _fmt(v["com_height_m"] * 1e3), _fmt(v["J_tilt_kgm2"]), _fmt(v["Jc_kgm2"]),
+                     _fmt(v["m_up_kg"]), _fmt(v["m_down_kg"]), _fmt(v["r_up_m"] * 1e3), _fmt(v["r_down_m"] * 1e3),
+                     _fmt(v["tilt"]["peak_Nm"] * 1e3), _fmt(v["tilt"]["rms_Nm"] * 1e3), _fmt(v["tilt"]["energy_J"])])
+    L.append(_table(["design", "assembly", "m (kg)", "D (mm)", "CoM height (mm)", "J (kg·m²)", "J_c (kg·m²)", "m_u (kg)", "m_d (kg)",
+                     "r_u (mm)", "r_d (mm)", "peak (N·mm)", "RMS (N·mm)", "work (J)"], rows))
+    L.append("")
+    L.append("J is the CRBA mass-matrix entry of `tilt`; m, D from Pinocchio's subtree inertia; J_c = J − m·D² (Eq. 1); "
+             "m_u, m_d, r_u, r_d by cutting the design's solids with the horizontal plane through the axis. "
+             "Identity checked in the tests: m_u·r_u − m_d·r_d = m·(CoM height).")
+    L.append("")
+    L.append("### Reduction")
+    L.append("")
+    rows = [[f"{a}°", f"{d['paper_reduction'][a]:.1%}", f"{d['reduction'][a]:.1%}"] for a in d["reduction"]]
+    L.append(_table(["angle", "paper's numbers", "model"], rows))
+    L.append("")
+    f = d["findings"]
+    L.append("### What the paper got wrong, and what we decided")
+    L.append("")
+    L.append(f"1. **Units.** {f['units']['why']}")
+    if "implied_by_paper" in f:
+        ip = f["implied_by_paper"]
+        pc = ip["per_design"]
+        st = ip["same_load_translated"]
+        L.append(f"2. **What the four numbers imply, by Eq. 3 alone.** The speed ramp ends at {ip['ramp_ends_at_deg']:.0f}°; before it "
+                 f"only α = {ip['alpha_rad_s2']:.4g} rad/s² acts at 0° (sin 0 = 0), after it only gravity at 90°. So J = τ(0°)/α and "
+                 f"m·D = τ(90°)/g: BBCPD J = {pc['bbcpd']['J_kgm2']:.4g} kg·m², m·D = {pc['bbcpd']['mD_kg_m'] * 1e3:.3g} kg·mm; low-CoG "
+                 f"J = {pc['low_cog']['J_kgm2']:.4g} kg·m², m·D = {pc['low_cog']['mD_kg_m']:.4g} kg·m. Since J ≥ m·D² for any body, the "
+                 f"low-CoG tilt load weighs at least {ip['low_cog_min_load_mass_kg']:.3g} kg with D ≤ {ip['low_cog_max_D_m'] * 1e3:.0f} mm — "
+                 f"heavy for 'lightweight aluminium'. If both assemblies were the same load shifted along its CoM line, "
+                 f"m = {st['m_kg']:.3g} kg and D = {st['D_low_cog_m'] * 1e3:.0f} mm (low-CoG) vs {st['D_bbcpd_m'] * 1e3:.2f} mm (BBCPD). "
+                 "The fitted parametric design lands between these bounds.")
+        r97 = f["reduction_more_than_97pct_at_any_angle"]
+        L.append(f"3. **'Reduced by more than 97 % at any angle'** — {r97['verdict']} Smallest reduction along the modelled run: "
+                 f"{r97['model_min_reduction']:.1%} at {r97['model_min_at_deg']:.0f}°.")
+        mx = f["maximum_at_90_deg"]
+        L.append(f"4. **'Maximum at 90°'** — {mx['verdict']} Model: BBCPD peak {mx['bbcpd_model_peak_Nm'] * 1e3:.1f} N·mm at "
+                 f"{mx['bbcpd_model_peak_at_deg']:.1f}°. The paper's '98.6 % reduction of the maximum torque' compares 90° values; "
+                 f"peak to peak it is {1 - mx['bbcpd_model_peak_Nm'] / d['designs']['low_cog']['tilt']['peak_Nm']:.1%}.")
+        L.append(f"5. **Inertia and braking** — {f['inertia_and_braking']['verdict']}")
+        L.append(f"6. **Energy** — {f['energy']['verdict']}")
+        L.append("7. **Eq. 3's notation.** The text writes T = Jω − M with ω 'the angular acceleration'; we read ω as the angular "
+                 "acceleration α (dimensionally required) and T as the motor torque against gravity, so for a load hanging "
+                 "below the axis T = J·α + (m_d·r_d − m_u·r_u)·g·sin θ = J·α + m·g·D·sin θ. Evaluated from the design's parts "
+                 "(J composed with `pin.Inertia`, the split by cutting the solids) it matches Pinocchio's RNEA along the whole run "
+                 "to a largest relative difference of "
+                 + ", ".join(f"{v['max_relative_difference']:.1e} ({n})" for n, v in f["eq3_check"].items())
+                 + "; the tests hold this to 1e-9.")
+    L.append("8. **Assembly details the text leaves open** (decided, stated in `headdesign/assembly.py`): in the BBCPD the right "
+             "camera hangs upside down under the top bar (its image is rotated 180°) and its servo drives reversed; the "
+             "low-CoG device of Fig. 11 keeps the same pan stacks upright on the bottom bar and hangs from a shaft higher on "
+             "the frame (fitted); the BBCPD's shaft sits 2 mm above the optical centres after the fit, within the rounding "
+             "of the paper's 180 mm.")
+    L.append("")
+    return ReportPiece("\n".join(L), {figure_name: res.plot()})
+
+
+def torque_section(res, figure_name: str) -> ReportPiece:
+    """A generic torque study (a design or any URDF)."""
+    L = [f"## {res.title or res.name}", ""]
+    L.append(f"Model: {res.source} (`{res.name}`); studied joints {', '.join(f'`{j}`' for j in res.joint_names)}; all others locked "
+             f"at neutral. Profile: {res.trajectory.name}, {res.trajectory.duration_s:.3g} s.")
+    L.append("")
+    L.append(f"![{res.title}](figures/{figure_name})")
+    L.append("")
+    rows = []
+    for jn in res.joint_names:
+        ro = res.readouts.get(jn, {})
+        rows.append([f"`{jn}`", _fmt(res.peak_Nm[jn]), _fmt(res.rms_Nm[jn]), _fmt(res.energy_J[jn]),
+                     ", ".join(f"{_fmt(v)} at {a}°" for a, v in ro.items()) or "–"])
+    L.append(_table(["joint", "peak (N·m)", "RMS (N·m)", "work (J)", "torque at"], rows))
+    L.append("")
+    for jn, lp in res.load.items():
+        L.append(f"Load of `{jn}`: m = {_fmt(lp.mass_kg)} kg, D = {_fmt(lp.D_m * 1e3)} mm (CoM {_fmt(lp.com_height_m * 1e3)} mm "
+                 f"above the axis), J = {_fmt(lp.J_kgm2)} kg·m², J_c = {_fmt(lp.Jc_kgm2)} kg·m².")
+        L.append("")
+    return ReportPiece("\n".join(L), {figure_name: res.plot_all()})
+
+
+def build_report(studies_dir: str | Path = "studies", out_dir: str | Path = "report", progress=None):
+    """Run every study in ``studies_dir`` and write ``out_dir/README.md`` and its figures.
+
+    Returns:
+        (path of the report, list of (study, result)).
+    """
+    import matplotlib.pyplot as plt
+
+    from .study import Fig12Study, load_study, run_study
+
+    studies_dir, out_dir = Path(studies_dir), Path(out_dir)
+    files = sorted(studies_dir.glob("*.toml"))
+    studies = [load_study(f) for f in files]  # bad input stops here, before anything is written
+    results = []
+    for s in studies:
+        if progress:
+            progress(f"running {s.path}")
+        results.append((s, run_study(s)))
+    design_files = sorted((studies_dir / "designs").glob("*.toml"))
+    design_files = [p for p in design_files if p.name != "catalogue.toml"]
+    pieces = [design_section(design_files)]
+    for s, r in results:
+        if isinstance(s, Fig12Study):
+            pieces.insert(0, fig12_section(r, s.figure))
+        else:
+            pieces.append(torque_section(r, s.figure))
+    head = [
+        "# headdesign design-study report",
+        "",
+        f"Generated by `headdesign run` (headdesign {__version__}) from `studies/`; do not edit by hand. "
+        "Every number below is computed in that run or names its source. SI units inside; the paper's "
+        "N·mm and degrees are converted at the edges and labelled.",
+        "",
+        "Contents: " + ", ".join(p.markdown.splitlines()[0].lstrip("# ") for p in pieces) + ".",
+        "",
+    ]
+    text = "\n".join(head) + "\n" + "\n".join(p.markdown for p in pieces) + "\n"
+    for p in pieces:
+        for name, fig in p.figures.items():
+            save_figure(fig, out_dir / "figures" / name)
+            plt.close(fig)
+    return write_text(out_dir / "README.md", text), results

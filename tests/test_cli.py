@@ -1,0 +1,130 @@
+"""The command line as a user meets it: exit codes, one-line errors, nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import pytest
+
+from headdesign.cli import main
+
+
+def test_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    for cmd in ("urdf", "torque", "report", "run"):
+        assert cmd in out
+
+
+def test_urdf_check_on_committed_files(root, capsys):
+    d = root / "studies" / "designs"
+    assert main(["urdf", str(d / "bbcpd.toml"), str(d / "low_cog.toml"), "-o", str(root / "urdf"), "--check"]) == 0
+
+
+def test_urdf_writes(root, tmp_path):
+    assert main(["urdf", str(root / "studies/designs/bbcpd.toml"), "-o", str(tmp_path), "-q"]) == 0
+    assert (tmp_path / "bbcpd.urdf").read_text() == (root / "urdf" / "bbcpd.urdf").read_text()
+
+
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        ((r"^mass_kg = 0.10$", "mass_kg = -0.1"), "camera.mass_kg"),
+        ((r"^mass_kg = 0.065$", "mass_kg = nan"), "servo.mass_kg"),
+        ((r"^\[camera\]$", "[camera"), ""),
+    ],
+)
+def test_bad_design_exit_2_one_line_nothing_written(design_dir, tmp_path, capsys, edit, field):
+    cat = design_dir / "catalogue.toml"
+    cat.write_text(re.sub(edit[0], edit[1], cat.read_text(), count=1, flags=re.M))
+    out = tmp_path / "out"
+    rc = main(["urdf", str(design_dir / "bbcpd.toml"), str(design_dir / "low_cog.toml"), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1
+    assert "catalogue.toml" in err and field in err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_one_bad_design_stops_all(design_dir, tmp_path, capsys):
+    bad = design_dir / "low_cog.toml"
+    bad.write_text(bad.read_text().replace('principle = "low_cog"', 'principle = "sideways"'))
+    out = tmp_path / "out"
+    assert main(["urdf", str(design_dir / "bbcpd.toml"), str(bad), "-o", str(out)]) == 2
+    assert not out.exists() or not any(out.iterdir())  # the good one is not written either
+
+
+def test_torque_fig12_json(root, tmp_path, capsys):
+    out = tmp_path / "out.json"
+    fig = tmp_path / "fig12.png"
+    assert main(["torque", str(root / "studies/fig12.toml"), "--json", str(out), "--figure", str(fig)]) == 0
+    d = json.loads(out.read_text())
+    assert d["designs"]["bbcpd"]["tilt"]["torque_at_deg"]["90"] == pytest.approx(0.0495, rel=0.02)
+    assert fig.stat().st_size > 10_000
+    printed = capsys.readouterr().out
+    assert "fitted parameters" in printed and "pose module mass" in printed
+
+
+def test_torque_on_a_foreign_urdf(tmp_path, capsys):
+    out = tmp_path / "romeo.json"
+    rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckYaw,NeckPitch",
+               "--drive", "NeckPitch", "--profile", "trapezoid", "--start-deg", "-10", "--end-deg", "30",
+               "--readout-deg", "0", "--json", str(out), "--figure", str(tmp_path / "r.png")])
+    assert rc == 0
+    d = json.loads(out.read_text())
+    assert set(d["joints"]) == {"NeckYaw", "NeckPitch"}
+    assert "0" in d["joints"]["NeckPitch"]["torque_at_deg"]
+
+
+def test_torque_profile_outside_joint_range_is_bad_input(tmp_path, capsys):
+    rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckPitch",
+               "--end-deg", "90", "--figure", str(tmp_path / "r.png")])
+    assert rc == 2
+    assert "outside its range" in capsys.readouterr().err
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_torque_with_a_csv_profile(root, tmp_path):
+    csv = tmp_path / "nod.csv"
+    csv.write_text("t_s,tilt_deg,left_pan_deg\n" + "\n".join(f"{t / 10},{20 * (t / 10) ** 2},{5 * t / 10}" for t in range(11)) + "\n")
+    out = tmp_path / "o.json"
+    rc = main(["torque", "--design", str(root / "studies/designs/bbcpd.toml"), "--profile", "csv", "--csv", str(csv),
+               "--drive", "tilt", "--json", str(out), "--figure", str(tmp_path / "c.png"), "-q"])
+    assert rc == 0
+    assert json.loads(out.read_text())["joints"]["left_pan"]["peak_Nm"] > 0
+
+
+def test_run_rebuilds_report_in_a_copy(root, tmp_path):
+    studies = tmp_path / "studies"
+    shutil.copytree(root / "studies", studies)
+    rc = main(["run", "--studies", str(studies), "--report", str(tmp_path / "report"), "--urdf-dir", str(tmp_path / "urdf"), "-q"])
+    assert rc == 0
+    text = (tmp_path / "report" / "README.md").read_text()
+    assert "Fig. 12 reproduced" in text and "N·mm" in text
+    for f in ("fig12_tilt_torque.png", "romeo_neck_pitch.png", "tiago_pro_head_tilt.png"):
+        assert (tmp_path / "report" / "figures" / f).is_file()
+    assert (tmp_path / "urdf" / "bbcpd.urdf").read_text() == (root / "urdf" / "bbcpd.urdf").read_text()
+
+
+def test_bad_study_leaves_report_untouched(root, tmp_path, capsys):
+    studies = tmp_path / "studies"
+    shutil.copytree(root / "studies", studies)
+    (studies / "broken.toml").write_text('schema_version = 1\nkind = "torque"\n[profile]\nkind = "wobble"\n')
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "README.md").write_text("old")
+    assert main(["report", "--studies", str(studies), "--report", str(report)]) == 2
+    assert "broken.toml: profile.kind: unknown profile" in capsys.readouterr().err
+    assert (report / "README.md").read_text() == "old"
+    assert not (report / "figures").exists()
+
+
+def test_ci_runs_exactly_the_readme_test_command(root):
+    readme = (root / "README.md").read_text()
+    ci = (root / ".ci" / "run").read_text()
+    cmd = 'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python -m pytest'
+    assert cmd in readme and cmd in ci

@@ -1,0 +1,126 @@
+"""The design description: loading, defaults, parameter paths, and every kind of bad input."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+
+from headdesign.design import load_design
+from headdesign.errors import DesignError, InertiaError
+
+
+def test_shipped_designs_share_one_catalogue(bbcpd, low_cog):
+    assert bbcpd.catalogue == low_cog.catalogue
+    assert bbcpd.principle == "center_symmetric"
+    assert low_cog.principle == "low_cog"
+
+
+def test_layout_from_the_paper(bbcpd):
+    assert bbcpd.layout.pan_offset_m == pytest.approx(0.064, abs=1e-12)
+    # Sec. 3: 180 mm, refitted within its rounding (see test_fig12).
+    assert bbcpd.layout.tilt_axis_height_m == pytest.approx(0.180, abs=0.003)
+    assert bbcpd.layout.optical_center_height_m == pytest.approx(0.180, abs=1e-12)
+
+
+def test_angles_are_converted_to_radians(bbcpd):
+    assert bbcpd.joints["tilt"].upper_rad == pytest.approx(math.radians(100), rel=1e-12)
+    assert bbcpd.catalogue.servo.range_rad[0] == pytest.approx(-math.pi, rel=1e-12)
+
+
+def test_encoder_count_is_the_paper_band(bbcpd):
+    # Sec. 6.2.1's 0.022 deg is one count of a 14-bit encoder.
+    assert math.degrees(bbcpd.catalogue.servo.resolution_rad) == pytest.approx(0.022, abs=5e-5)
+
+
+def test_optical_centre_defaults_to_the_tilt_axis(design_dir):
+    p = design_dir / "bbcpd.toml"
+    text = re.sub(r"^optical_center_height_m.*$", "", p.read_text(), flags=re.M)
+    text = re.sub(r"^tilt_axis_height_m.*$", "tilt_axis_height_m = 0.180", text, flags=re.M)
+    p.write_text(text)
+    d = load_design(p)
+    assert d.layout.optical_center_height_m == d.layout.tilt_axis_height_m
+
+
+def test_get_and_with_values(bbcpd):
+    assert bbcpd.get("catalogue.camera.mass_kg") == pytest.approx(0.10, rel=1e-12)
+    assert bbcpd.get("catalogue.camera.size_m[2]") == pytest.approx(0.040, rel=1e-12)
+    d2 = bbcpd.with_values({"catalogue.camera.mass_kg": 0.12, "catalogue.camera.size_m[0]": 0.05})
+    assert d2.catalogue.camera.mass_kg == pytest.approx(0.12, rel=1e-12)
+    assert d2.catalogue.camera.size_m[0] == pytest.approx(0.05, rel=1e-12)
+    assert bbcpd.catalogue.camera.mass_kg == pytest.approx(0.10, rel=1e-12)  # frozen original
+    with pytest.raises(DesignError, match="mass_kg"):
+        bbcpd.with_values({"catalogue.camera.mass_kg": -1.0})
+    with pytest.raises(DesignError, match="no such field"):
+        bbcpd.with_values({"catalogue.camera.colour": 1.0})
+
+
+def _edit(path, pattern, replacement, count=1):
+    text = path.read_text()
+    new, n = re.subn(pattern, replacement, text, count=count, flags=re.M)
+    assert n == count, f"pattern {pattern!r} not found in {path}"
+    path.write_text(new)
+
+
+# Each case: (file to edit, regex, replacement, file named in the error, field named, reason regex)
+BAD = {
+    "missing field": ("catalogue.toml", r"^stall_torque_Nm = .*$", "", "catalogue.toml", "servo.stall_torque_Nm", "missing"),
+    "unknown field": ("bbcpd.toml", r"^pan_offset_m = .*$", "pan_ofset_m = 0.064", "bbcpd.toml", "layout.pan_ofset_m", "unknown field"),
+    "zero mass": ("catalogue.toml", r"^mass_kg = 0.10$", "mass_kg = 0.0", "catalogue.toml", "camera.mass_kg", "> 0"),
+    "negative mass": ("catalogue.toml", r"^mass_kg = 0.065$", "mass_kg = -0.065", "catalogue.toml", "servo.mass_kg", "> 0"),
+    "NaN": ("catalogue.toml", r"^mass_kg = 0.30$", "mass_kg = nan", "catalogue.toml", "braced_frame.mass_kg", "finite"),
+    "inertia not positive definite": (
+        "catalogue.toml", r"^density_kg_m3 = 2700.0\s+# aluminium housing.*$",
+        "inertia_kgm2 = [1e-4, 1e-4, -1e-5, 0.0, 0.0, 0.0]", "catalogue.toml", "camera.inertia_kgm2", "positive definite"),
+    "triangle inequality": (
+        "catalogue.toml", r"^density_kg_m3 = 2700.0\s+# aluminium housing.*$",
+        "inertia_kgm2 = [1e-4, 1e-4, 3e-4, 0.0, 0.0, 0.0]", "catalogue.toml", "camera.inertia_kgm2", "triangle inequality"),
+    "unknown assembly": ("bbcpd.toml", r'^principle = .*$', 'principle = "upside_down"', "bbcpd.toml", "assembly.principle", "unknown assembly"),
+    "joint limit beyond the servo": ("bbcpd.toml", r"^range_deg = \[-100.0, 100.0\].*$", "range_deg = [-200.0, 100.0]", "bbcpd.toml", "joints.tilt.range_deg", "exceeds the HT-S-4315 range"),
+    "TOML syntax error": ("bbcpd.toml", r"^\[layout\]$", "[layout", "bbcpd.toml", "", "TOML syntax error"),
+    "mass heavier than solid material": ("catalogue.toml", r"^mass_kg = 1.50$", "mass_kg = 15.0", "catalogue.toml", "base.mass_kg", "more than a solid part"),
+    "stack does not reach the axis": ("bbcpd.toml", r"^optical_center_height_m = .*$", "optical_center_height_m = 0.15", "bbcpd.toml", "layout.optical_center_height_m", "travel"),
+    "stacks hit the frame": ("bbcpd.toml", r"^pan_offset_m = .*$", "pan_offset_m = 0.09", "bbcpd.toml", "layout.pan_offset_m", "side bar"),
+    "load hits the base": ("bbcpd.toml", r"^tilt_axis_above_base_m = .*$", "tilt_axis_above_base_m = 0.15", "bbcpd.toml", "layout.tilt_axis_above_base_m", "hits the base"),
+    "wrong type": ("bbcpd.toml", r"^pan_offset_m = .*$", 'pan_offset_m = "64 mm"', "bbcpd.toml", "layout.pan_offset_m", "must be a number"),
+    "missing catalogue file": ("bbcpd.toml", r'^catalogue = .*$', 'catalogue = "nope.toml"', "bbcpd.toml", "catalogue", "not found"),
+    "no source": ("catalogue.toml", r'^source = "assumed: aluminium base plate"$', 'source = " "', "catalogue.toml", "base.source", "say where"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_design_names_file_field_reason(design_dir, case):
+    edit_file, pattern, repl, named_file, field, reason = BAD[case]
+    _edit(design_dir / edit_file, pattern, repl)
+    with pytest.raises(DesignError) as info:
+        load_design(design_dir / "bbcpd.toml")
+    e = info.value
+    assert e.file.endswith(named_file)
+    if field:
+        assert e.field == field or e.field.startswith(field), e.field
+    assert re.search(reason, e.reason), e.reason
+    assert "\n" not in str(e)
+
+
+def test_override_errors_name_the_design_file(design_dir):
+    p = design_dir / "bbcpd.toml"
+    _edit(p, r'^catalogue = .*$', '[catalogue]\nfile = "catalogue.toml"\n[catalogue.camera]\nmass_kg = -2.0\n')
+    # The override table must come after the top-level keys: move [assembly] etc. below is fine in TOML.
+    with pytest.raises(DesignError) as info:
+        load_design(p)
+    assert info.value.file.endswith("bbcpd.toml")
+    assert info.value.field == "catalogue.camera.mass_kg"
+
+
+def test_override_changes_one_field(design_dir):
+    p = design_dir / "bbcpd.toml"
+    text = p.read_text().replace('catalogue = "catalogue.toml"\n', "")
+    p.write_text(text + '\n[catalogue]\nfile = "catalogue.toml"\n[catalogue.camera]\nmass_kg = 0.12\n')
+    d = load_design(p)
+    assert d.catalogue.camera.mass_kg == pytest.approx(0.12, rel=1e-12)
+    assert d.catalogue.servo.mass_kg == pytest.approx(0.065, rel=1e-12)
+
+
+def test_inertia_errors_are_design_errors():
+    assert issubclass(InertiaError, DesignError)

@@ -1,0 +1,144 @@
+"""Torque study physics: Eq. 3, Pinocchio identities, work-energy, load properties."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from headdesign.assembly import build_assembly
+from headdesign.fig12 import compute_eq3_check
+from headdesign.model import build_head_model
+from headdesign.torque import compute_load_properties, compute_torque_study, design_load_solids
+from headdesign.trajectory import build_ramp_cruise, build_s_curve
+
+
+def _paper_run(head):
+    return build_ramp_cruise("tilt", math.pi / 3, 0.5, math.radians(90), joints=head.joint_names)
+
+
+def _study(design):
+    head = build_head_model(design)
+    asm = build_assembly(design)
+    res = compute_torque_study(head, _paper_run(head), "tilt", (0, 90), load_joints=("tilt",),
+                               solids_for=lambda j, q: design_load_solids(head, asm, j, q))
+    return head, asm, res
+
+
+def test_pinocchio_matches_eq3_to_1e9(design):
+    """Eq. 3 is exact on these models (pans at 0, CoM in the axis' vertical plane)."""
+    _, _, res = _study(design)
+    check = compute_eq3_check(design, res)
+    assert check["max_relative_difference"] < 1e-9
+
+
+def test_eq3_closed_form_at_the_readouts(design):
+    head, _, res = _study(design)
+    L = res.load["tilt"]
+    g = np.linalg.norm(head.gravity_m_s2)
+    alpha = (math.pi / 3) / 0.5
+    # At 0 deg only inertia; at 90 deg only gravity (cruise): T = J alpha and T = m g D.
+    assert res.readouts["tilt"]["0"] == pytest.approx(L.J_kgm2 * alpha, rel=1e-9)
+    assert res.readouts["tilt"]["90"] == pytest.approx(-L.mass_kg * L.com_height_m * g, rel=1e-9)
+
+
+def test_generalized_gravity_equals_static_rnea(design):
+    head = build_head_model(design)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q = rng.uniform(-1.0, 1.0, head.model.nq)
+        zero = np.zeros(head.model.nv)
+        g = pin.computeGeneralizedGravity(head.model, head.data, q)
+        np.testing.assert_allclose(g, pin.rnea(head.model, head.data, q, zero, zero), rtol=1e-12, atol=1e-14)
+
+
+def test_rnea_equals_mass_matrix_times_a_plus_nle(design):
+    head = build_head_model(design)
+    rng = np.random.default_rng(11)
+    q, v, a = (rng.uniform(-1, 1, head.model.nv) for _ in range(3))
+    M = pin.crba(head.model, head.data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    nle = pin.nonLinearEffects(head.model, head.data, q, v)
+    np.testing.assert_allclose(pin.rnea(head.model, head.data, q, v, a), M @ a + nle, rtol=1e-10, atol=1e-13)
+
+
+def test_work_equals_energy_change(design):
+    """Integral of tau * qdot over the run == change of kinetic + potential energy."""
+    head, _, res = _study(design)
+    tr = res.trajectory
+    q0, v0 = tr.q(0.0)[0], tr.v(0.0)[0]
+    q1, v1 = tr.q(tr.duration_s)[0], tr.v(tr.duration_s)[0]
+
+    def energy(q, v):
+        return pin.computeKineticEnergy(head.model, head.data, q, v) + pin.computePotentialEnergy(head.model, head.data, q)
+
+    assert sum(res.energy_J.values()) == pytest.approx(energy(q1, v1) - energy(q0, v0), rel=1e-9)
+
+
+def test_load_split_identity(design):
+    """m_u r_u - m_d r_d == m * (CoM height), and m_u + m_d == m (Fig. 4)."""
+    _, _, res = _study(design)
+    L = res.load["tilt"]
+    assert L.split_exact
+    assert L.m_up_kg + L.m_down_kg == pytest.approx(L.mass_kg, rel=1e-12)
+    assert L.m_up_kg * L.r_up_m - L.m_down_kg * L.r_down_m == pytest.approx(L.mass_kg * L.com_height_m, rel=1e-8, abs=1e-12)
+    assert L.J_kgm2 == pytest.approx(L.Jc_kgm2 + L.mass_kg * L.D_m**2, rel=1e-12)  # Eq. 1
+
+
+def test_crba_inertia_equals_parts_inertia(design):
+    _, _, res = _study(design)
+    check = compute_eq3_check(design, res)
+    assert res.load["tilt"].J_kgm2 == pytest.approx(check["J_from_parts_kgm2"], rel=1e-9)
+
+
+def test_center_symmetric_needs_less_torque(bbcpd, low_cog):
+    _, _, a = _study(bbcpd)
+    _, _, b = _study(low_cog)
+    assert a.load["tilt"].D_m < 0.1 * b.load["tilt"].D_m
+    assert a.peak_Nm["tilt"] < 0.05 * b.peak_Nm["tilt"]
+    assert a.load["tilt"].mass_kg == pytest.approx(b.load["tilt"].mass_kg, rel=1e-12)  # same parts
+
+
+def test_finite_difference_of_the_readout(bbcpd):
+    """d tau / d theta at 90 deg during cruise is m g D cos(90) = 0, at 45 deg it is m g D cos 45."""
+    head, _, res = _study(bbcpd)
+    L = res.load["tilt"]
+    g = np.linalg.norm(head.gravity_m_s2)
+    q = head.neutral()
+    v = np.zeros(3)
+    v[0] = math.pi / 3
+    h = 1e-6
+    iq = head.q_index("tilt")
+
+    def tau(th):
+        qq = q.copy()
+        qq[iq] = th
+        return pin.rnea(head.model, head.data, qq, v, np.zeros(3))[0]
+
+    d = (tau(math.pi / 4 + h) - tau(math.pi / 4 - h)) / (2 * h)
+    assert d == pytest.approx(-L.mass_kg * L.com_height_m * g * math.cos(math.pi / 4), rel=1e-6)
+
+
+def test_pans_feel_no_torque_in_the_paper_run(design):
+    _, _, res = _study(design)
+    assert res.peak_Nm["left_pan"] < 1e-12 and res.peak_Nm["right_pan"] < 1e-12
+
+
+def test_pan_torque_under_combined_motion(bbcpd):
+    """Tilting while panning couples the joints: the pans see reaction torques, symmetric
+    in magnitude for a symmetric motion."""
+    head = build_head_model(bbcpd)
+    tr = build_s_curve("left_pan", -0.5, 0.5, 3.0, 30.0, 300.0, joints=head.joint_names, hold_rad={"tilt": 0.7})
+    res = compute_torque_study(head, tr)
+    assert res.peak_Nm["left_pan"] > 0
+    assert res.peak_Nm["right_pan"] < 1e-12  # right pan not moving, its link is symmetric about its axis
+    assert res.peak_Nm["tilt"] > 0  # gravity of the tilted load
+
+
+def test_load_properties_without_solids_fall_back_to_bodies(bbcpd):
+    head = build_head_model(bbcpd)
+    L = compute_load_properties(head, "tilt")
+    assert L.split_exact is False
+    assert L.m_up_kg + L.m_down_kg == pytest.approx(L.mass_kg, rel=1e-12)
