@@ -243,21 +243,27 @@ class TorqueResult:
         return fig
 
 
-    def plot_all(self, ax=None):
-        """Every joint's torque against time, one axis. Returns the figure."""
+    def plot_all(self, axes=None):
+        """The driven joints' angles (top) and every joint's torque (bottom) against time.
+        Returns the figure."""
         import matplotlib.pyplot as plt
 
-        if ax is None:
-            fig, ax = plt.subplots(figsize=(7, 4))
-        else:
-            fig = ax.figure
+        if axes is None:
+            fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, gridspec_kw={"height_ratios": [1, 2]})
+        fig = axes[0].figure
+        moving = [j for j in self.joint_names if np.ptp(self.angle(j)) > 1e-9]
+        for j in moving:
+            axes[0].plot(self.t_s, np.degrees(self.angle(j)), label=j)
+        axes[0].set_ylabel("angle (deg)")
+        axes[0].legend(fontsize=8)
+        axes[0].grid(True, alpha=0.3)
+        axes[0].set_title(self.title or self.name, fontsize=10)
         for j in self.joint_names:
-            ax.plot(self.t_s, self.torque(j), label=j)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("joint torque (N·m)")
-        ax.set_title(self.title or self.name, fontsize=10)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+            axes[1].plot(self.t_s, self.torque(j), label=j)
+        axes[1].set_xlabel("time (s)")
+        axes[1].set_ylabel("joint torque (N·m)")
+        axes[1].grid(True, alpha=0.3)
+        axes[1].legend(fontsize=8)
         fig.tight_layout()
         return fig
 
