@@ -73,14 +73,6 @@ class Reader:
             raise self.err(key, f"must be a string, got {v!r}")
         return v
 
-    def bool(self, key, default=_REQUIRED) -> bool:
-        if self._absent(key, default):
-            return default
-        v = self.t[key]
-        if not isinstance(v, bool):
-            raise self.err(key, f"must be true or false, got {v!r}")
-        return v
-
     def vector(self, key, n: int | None, default=_REQUIRED) -> tuple[float, ...]:
         if self._absent(key, default):
             return tuple(default)

@@ -47,6 +47,17 @@ COLORS = {
 }
 
 
+def stack_reaches(design) -> dict[str, float]:
+    """Distance along each pan link's z from the servo's shaft end to the optical centre, m.
+
+    Left: the servo stands on the bottom bar. Right: likewise in ``low_cog``; in
+    ``center_symmetric`` it hangs from the top bar, its optical centre at the same height."""
+    lay, frame, s_z = design.layout, design.catalogue.transmission_frame, design.catalogue.servo.size_m[2]
+    left = lay.optical_center_height_m - s_z
+    right = frame.inner_height_m - s_z - lay.optical_center_height_m if design.principle == "center_symmetric" else left
+    return {"left": left, "right": right}
+
+
 def _rx(angle: float) -> np.ndarray:
     return pin.utils.rotate("x", angle)
 
@@ -112,9 +123,6 @@ class Assembly:
         """Composite inertia of one link in its own frame (from the parameters)."""
         return compose(s for p in self.link_parts(link) for s in p.solids)
 
-    def link_mass_kg(self, link: str) -> float:
-        return float(sum(p.mass_kg for p in self.link_parts(link)))
-
     def joint(self, name: str) -> JointSpec:
         return next(j for j in self.joints if j.name == name)
 
@@ -147,7 +155,6 @@ def build_assembly(design) -> Assembly:
     cam, servo, module, frame = cat.camera, cat.servo, cat.pose_module, cat.transmission_frame
     brace, ring, base = cat.braced_frame, cat.calibration_object, cat.base
     H = lay.tilt_axis_height_m
-    h_oc = lay.optical_center_height_m
     p = lay.pan_offset_m
     s_z = servo.size_m[2]
     inner_h = frame.inner_height_m
@@ -158,14 +165,13 @@ def build_assembly(design) -> Assembly:
     frame_center = np.array([0.0, 0.0, -H + inner_h / 2])
     parts.append(_place("transmission_frame", frame, "transmission_frame", pin.SE3(I3, frame_center)))
 
-    stacks = {}
-    # Left stack: upright on the bottom bar.
-    stacks["left"] = dict(y=p, shaft_z=-H + s_z, R=I3, up=1.0, reach=h_oc - s_z)
+    reach = stack_reaches(design)
+    stacks = {"left": dict(y=p, shaft_z=-H + s_z, R=I3, up=1.0, reach=reach["left"])}
     if design.principle == "center_symmetric":
-        # Right stack: upside down under the top bar, optical centre at the same height.
-        stacks["right"] = dict(y=-p, shaft_z=-H + inner_h - s_z, R=_rx(math.pi), up=-1.0, reach=inner_h - s_z - h_oc)
+        # Right stack: upside down under the top bar.
+        stacks["right"] = dict(y=-p, shaft_z=-H + inner_h - s_z, R=_rx(math.pi), up=-1.0, reach=reach["right"])
     else:
-        stacks["right"] = dict(y=-p, shaft_z=-H + s_z, R=I3, up=1.0, reach=h_oc - s_z)
+        stacks["right"] = dict(y=-p, shaft_z=-H + s_z, R=I3, up=1.0, reach=reach["right"])
 
     joints = []
     optical = {}
@@ -256,9 +262,7 @@ def check_layout(design) -> None:
         raise DesignError(f, "layout.tilt_axis_height_m", f"{H} m puts the tilt shaft above the transmission frame (inner height {inner_h:.4g} m)")
     # Stack height: servo + module + camera, camera lifted by the module's z stage.
     oc = cam.optical_center_m
-    reaches = {"left": h_oc - servo.size_m[2]}
-    reaches["right"] = inner_h - servo.size_m[2] - h_oc if design.principle == "center_symmetric" else reaches["left"]
-    for side, reach in reaches.items():
+    for side, reach in stack_reaches(design).items():
         cam_bottom = reach - oc[2] - cam.size_m[2] / 2
         lift = cam_bottom - module.size_m[2]
         if abs(lift) > module.travel_m[2] + 1e-12:

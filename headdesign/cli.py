@@ -6,7 +6,6 @@ Exit codes: 0 ok, 1 a requirement or spec not met, 2 bad input (one line: file: 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -44,7 +43,7 @@ def find_design_files(directory: str | Path) -> list[Path]:
 # --------------------------------------------------------------------------------------------
 def cmd_urdf(args) -> int:
     from .design import load_design
-    from .urdf import build_urdf, check_urdf_dir, check_urdf_round_trip, write_urdf
+    from .urdf import check_urdf_dir
 
     designs = [load_design(p) for p in args.designs]  # all validated before anything is written
     if args.check:
@@ -55,12 +54,22 @@ def cmd_urdf(args) -> int:
             return EXIT_FAILED
         _say(f"{len(designs)} URDF(s) in {args.output} are up to date", args.quiet)
         return EXIT_OK
-    for d in designs:
-        check_urdf_round_trip(d, build_urdf(d))
-    for d in designs:
-        path = write_urdf(d, args.output)
-        _say(f"wrote {path}", args.quiet)
+    _write_urdfs(designs, args.output, args.quiet)
     return EXIT_OK
+
+
+def _write_urdfs(designs, out_dir, quiet):
+    """Generate and check every URDF first, then write them all."""
+    from ._io import write_text
+    from .urdf import build_urdf, check_urdf_round_trip, urdf_path
+
+    xmls = []
+    for d in designs:
+        xml = build_urdf(d)
+        check_urdf_round_trip(d, xml)
+        xmls.append((d, xml))
+    for d, xml in xmls:
+        _say(f"wrote {write_text(urdf_path(d, out_dir), xml)}", quiet)
 
 
 def _adhoc_study(args):
@@ -99,7 +108,10 @@ def _adhoc_study(args):
             raise StudyError(None, "--csv", "the csv profile needs --csv FILE")
         params = dict(path=Path(args.csv))
     profile = ProfileSpec(kind, drive, params, {})
-    readout = tuple(float(a) for a in args.readout_deg.split(",")) if args.readout_deg else ()
+    try:
+        readout = tuple(float(a) for a in args.readout_deg.split(",")) if args.readout_deg else ()
+    except ValueError:
+        raise StudyError("command line", "--readout-deg", f"expected comma-separated angles in degrees, got {args.readout_deg!r}") from None
     name = Path(args.urdf or args.design or args.example_robot_data).stem
     return TorqueStudy(Path(f"{name}.toml"), f"{name}: {drive}, {kind}", src, profile, drive, readout, f"{name}_torque.png")
 
@@ -113,6 +125,7 @@ def cmd_torque(args) -> int:
     study = load_study(args.study) if args.study else _adhoc_study(args)
     result = run_study(study)
     figure = Path(args.figure) if args.figure else Path(args.figure_dir) / study.figure
+    payload = result.to_dict()  # everything is computed before anything is written
     if isinstance(study, Fig12Study):
         fig = result.plot()
         _print_fig12(result, args.quiet)
@@ -121,12 +134,12 @@ def cmd_torque(args) -> int:
         fig = result.plot_all()
         _print_torque(result, args.quiet)
         ok = True
+    if args.json:
+        write_json(args.json, payload)
+        _say(f"wrote {args.json}", args.quiet)
     save_figure(fig, figure)
     plt.close(fig)
     _say(f"wrote {figure}", args.quiet)
-    if args.json:
-        write_json(args.json, result.to_dict())
-        _say(f"wrote {args.json}", args.quiet)
     if not ok:
         print(f"{study.path}: fit: the model misses the paper's numbers by more than {result.tolerance:.0%} "
               f"(largest {result.fit['max_abs_relative_error']:.2%})", file=sys.stderr)
@@ -144,7 +157,7 @@ def _print_fig12(res, quiet):
         print(f"  {p['label']:<45} {p['value']:.6g}   ({p['path']}, {p['design']})")
     print(f"{'design':<10} {'angle':>6} {'paper N·mm':>11} {'model N·mm':>11} {'error':>10}")
     for name, v in d["designs"].items():
-        for a, tau in v["tilt"]["torque_at_deg"].items():
+        for a, tau in v[res.joint]["torque_at_deg"].items():
             pap = v["paper_torque_at_deg_Nm"].get(a)
             err = f"{tau / pap - 1:+.2e}" if pap else "-"
             print(f"{name:<10} {a:>6} {pap * 1e3 if pap else float('nan'):>11.1f} {tau * 1e3:>11.2f} {err:>10}")
@@ -162,12 +175,16 @@ def _print_torque(res, quiet):
         print(f"  {j:<16} peak {res.peak_Nm[j]:.4g} N·m  RMS {res.rms_Nm[j]:.4g} N·m  work {res.energy_J[j]:.4g} J{extra}")
 
 
-def cmd_report(args) -> int:
-    from .report import build_report
+def cmd_report(args, designs=None) -> int:
+    """Run every study, then (if ``designs`` are given) write their URDFs, then the report."""
+    from .report import run_studies, write_report
     from .study import Fig12Study
 
-    path, results = build_report(args.studies, args.report, progress=None if args.quiet else print)
-    _say(f"wrote {path}", args.quiet)
+    design_files = find_design_files(Path(args.studies) / "designs")
+    results = run_studies(args.studies, progress=None if args.quiet else print)
+    if designs is not None:
+        _write_urdfs(designs, args.urdf_dir, args.quiet)
+    _say(f"wrote {write_report(results, design_files, args.report)}", args.quiet)
     failed = [s.path for s, r in results if isinstance(s, Fig12Study) and not r.within_tolerance]
     for f in failed:
         print(f"{f}: fit: does not reproduce the paper within tolerance", file=sys.stderr)
@@ -176,12 +193,9 @@ def cmd_report(args) -> int:
 
 def cmd_run(args) -> int:
     from .design import load_design
-    from .urdf import write_urdf
 
     designs = [load_design(p) for p in find_design_files(Path(args.studies) / "designs")]
-    for d in designs:
-        _say(f"wrote {write_urdf(d, args.urdf_dir)}", args.quiet)
-    return cmd_report(args)
+    return cmd_report(args, designs)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -252,10 +266,11 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except InputError as e:
-        print(f"headdesign: {_one_line(e)}", file=sys.stderr)
+        msg = _one_line(e).replace("<memory>: ", "command line: ", 1) if e.file == "<memory>" else _one_line(e)
+        print(f"headdesign: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except json.JSONDecodeError as e:
-        print(f"headdesign: {_one_line(e)}", file=sys.stderr)
+    except OSError as e:  # an output path that cannot be written (a folder, no permission ...)
+        print(f"headdesign: {e.filename or ''}: cannot write: {e.strerror or e}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 

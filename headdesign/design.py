@@ -263,7 +263,7 @@ class Layout:
 
     pan_offset_m: float = 0.064
     tilt_axis_height_m: float = 0.180
-    optical_center_height_m: float | None = None
+    optical_center_height_given_m: float | None = None
     tilt_axis_above_base_m: float = 0.32
     calibration_distance_m: float = 0.25
 
@@ -271,9 +271,13 @@ class Layout:
         for f in fields(self):
             v = getattr(self, f.name)
             if v is not None:
-                _check_positive(f.name, v)
-        if self.optical_center_height_m is None:
-            object.__setattr__(self, "optical_center_height_m", self.tilt_axis_height_m)
+                _check_positive(f.name.replace("_given", ""), v)
+
+    @property
+    def optical_center_height_m(self) -> float:
+        """The given optical-centre height, or the tilt shaft's when none is given (so that a
+        fit or sweep moving the shaft moves the optical centres with it)."""
+        return self.tilt_axis_height_m if self.optical_center_height_given_m is None else self.optical_center_height_given_m
 
 
 @dataclass(frozen=True)
@@ -411,37 +415,28 @@ def load_design(path: str | Path) -> Design:
     name = r.str("name")
     description = r.str("description", default="")
 
-    # The catalogue: a file reference (relative to the design file), optional overrides.
+    # The catalogue: a file name, a table {file = ..., <component> = {overrides}}, or inline tables.
     cat_ref = doc.get("catalogue")
     overrides: dict[str, dict] = {}
+    if isinstance(cat_ref, dict) and "file" in cat_ref:
+        overrides = {k: v for k, v in cat_ref.items() if k != "file"}
+        cat_ref, ref_field = cat_ref["file"], "catalogue.file"
+    else:
+        ref_field = "catalogue"
     if isinstance(cat_ref, str):
         cat_path = (path.parent / cat_ref).resolve()
         if not cat_path.is_file():
-            raise DesignError(path, "catalogue", f"catalogue file {cat_ref!r} not found (looked for {cat_path})")
-        cat_doc = read_toml(cat_path)
+            raise DesignError(path, ref_field, f"catalogue file {cat_ref!r} not found (looked for {cat_path})")
+        cat_doc, cat_file, cat_prefix = read_toml(cat_path), cat_path, ""
         cat_reader = Reader(cat_path, cat_doc)
         cat_reader.allow({"schema_version", *COMPONENTS})
         if cat_reader.int("schema_version") != SCHEMA_VERSION:
             raise DesignError(cat_path, "schema_version", f"unsupported version; this headdesign reads {SCHEMA_VERSION}")
-        cat_file, cat_prefix = cat_path, ""
     elif isinstance(cat_ref, dict):
-        # An inline catalogue, or {file = "...", <component> = {overrides}}.
-        inline = dict(cat_ref)
-        ref = inline.pop("file", None)
-        if ref is not None:
-            if not isinstance(ref, str):
-                raise DesignError(path, "catalogue.file", "must be a file name")
-            cat_path = (path.parent / ref).resolve()
-            if not cat_path.is_file():
-                raise DesignError(path, "catalogue.file", f"catalogue file {ref!r} not found (looked for {cat_path})")
-            cat_doc = read_toml(cat_path)
-            Reader(cat_path, cat_doc).allow({"schema_version", *COMPONENTS})
-            cat_file, cat_prefix = cat_path, ""
-            overrides = inline
-        else:
-            cat_doc, cat_file, cat_prefix = inline, path, "catalogue."
+        cat_doc, cat_file, cat_prefix = cat_ref, path, "catalogue."
+        Reader(path, cat_doc, "catalogue.").allow(set(COMPONENTS))
     else:
-        raise DesignError(path, "catalogue", "missing: name a catalogue file (catalogue = \"catalogue.toml\") or give [catalogue.<component>] tables")
+        raise DesignError(path, ref_field, "missing: name a catalogue file (catalogue = \"catalogue.toml\") or give [catalogue.<component>] tables")
     for comp in overrides:
         if comp not in COMPONENTS:
             raise DesignError(path, f"catalogue.{comp}", f"unknown component; expected one of {', '.join(COMPONENTS)}")
@@ -465,9 +460,11 @@ def load_design(path: str | Path) -> Design:
 
     lt = r.table("layout", default={})
     lr = Reader(path, lt, "layout.")
-    layout_fields = {f.name for f in fields(Layout)}
+    layout_fields = {f.name.replace("_given", "") for f in fields(Layout)}
     lr.allow(layout_fields)
     kwargs = {k: lr.float(k) for k in layout_fields if k in lt}
+    if "optical_center_height_m" in kwargs:
+        kwargs["optical_center_height_given_m"] = kwargs.pop("optical_center_height_m")
     layout = _construct(Layout, kwargs, path, "layout.")
 
     jt = r.table("joints", default={})
@@ -543,7 +540,8 @@ def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: 
         return cls(**kw)
     except InputError as e:
         key = e.field.split("[")[0]
-        raise DesignError(file_of(key), f"{prefix_of(key)}{e.field}", e.reason) from None
+        cls_ = type(e) if isinstance(e, DesignError) else DesignError
+        raise cls_(file_of(key), f"{prefix_of(key)}{e.field}", e.reason) from None
 
 
 def _construct(cls, kwargs, file, prefix):

@@ -40,8 +40,3 @@ class InertiaError(DesignError):
 
 class StudyError(InputError):
     """A study file, trajectory or URDF given to a study is malformed."""
-
-
-def where(file: str | Path | None, field: str, reason: str, cls: type[InputError] = DesignError):
-    """Build an error of class ``cls`` (a small helper for readable raise sites)."""
-    return cls(file, field, reason)

@@ -22,7 +22,7 @@ from .assembly import build_assembly
 from .design import Design, load_design
 from .errors import DesignError, StudyError
 from .model import build_head_model
-from .torque import TorqueResult, compute_readouts, compute_torque_study, design_load_solids
+from .torque import TorqueResult, check_within_limits, compute_readouts, compute_torque_study, design_load_solids
 
 G = 9.81
 """Gravity, m/s^2: Pinocchio's default model gravity, used by the torques; here for the
@@ -88,14 +88,14 @@ class Fig12Result:
                 "mass_kg": L.mass_kg,
                 "D_m": L.D_m,
                 "com_height_m": L.com_height_m,
-                "J_tilt_kgm2": L.J_kgm2,
+                f"J_{self.joint}_kgm2": L.J_kgm2,
                 "Jc_kgm2": L.Jc_kgm2,
                 "m_up_kg": L.m_up_kg,
                 "m_down_kg": L.m_down_kg,
                 "r_up_m": L.r_up_m,
                 "r_down_m": L.r_down_m,
                 "total_mass_kg": build_assembly(d).total_mass_kg,
-                "tilt": {
+                self.joint: {
                     "torque_at_deg": s.readouts[self.joint],
                     "peak_Nm": s.peak_Nm[self.joint],
                     "rms_Nm": s.rms_Nm[self.joint],
@@ -104,15 +104,28 @@ class Fig12Result:
                 "paper_torque_at_deg_Nm": self.paper_Nm.get(name, {}),
             }
         keys = [f"{a:g}" for a in self.readout_deg]
+        cs, lc = self._pair()
+        paper_keys = [k for k in keys if k in self.paper_Nm.get(cs, {}) and k in self.paper_Nm.get(lc, {})]
         return {
             "schema_version": 1,
             "units": "SI (kg, m, kg·m^2, N·m, J); the paper's numbers were read as N·mm and converted",
             "designs": designs,
             "reduction": {k: self.reduction(k) for k in keys},
-            "paper_reduction": {k: self.reduction(k, "paper") for k in keys},
+            "paper_reduction": {k: self.reduction(k, "paper") for k in paper_keys},
+            "assumed_components": self.assumed_components(),
             "fit": self.fit,
             "findings": self.findings,
         }
+
+    def assumed_components(self) -> dict:
+        """The catalogue the fitted designs share: mass properties and their sources."""
+        d = next(iter(self.designs.values()))
+        out = {}
+        for name in d.catalogue.__dataclass_fields__:
+            c = getattr(d.catalogue, name)
+            out[name] = {"mass_kg": c.mass_kg, "size_m": list(c.size_m), "density_kg_m3": c.density_kg_m3,
+                         "inertia_kgm2": list(c.inertia_kgm2) if c.inertia_kgm2 else None, "com_m": list(c.com_m), "source": c.source}
+        return out
 
     def plot(self, ax=None):
         """Tilt torque against angle for both designs, in N·mm, the paper's points marked.
@@ -181,7 +194,7 @@ def run_fig12(study) -> Fig12Result:
             if p["design"] in (None, name):
                 try:
                     d.get(p["path"])
-                except (AttributeError, KeyError, IndexError, TypeError):
+                except (AttributeError, KeyError, IndexError, TypeError, ValueError):
                     raise StudyError(study.path, f"fit.parameters[{i}].path", f"{p['path']!r} is not a numeric field of design {name!r}") from None
     keys = [(n, a) for n in study.paper for a in study.paper[n]]
     targets = np.array([study.paper[n][a] for n, a in keys])
@@ -193,7 +206,11 @@ def run_fig12(study) -> Fig12Result:
             head = build_head_model(d)
             if name not in trajectories:
                 trajectories[name] = study.profile.build(head.joint_names)
-            out[name] = compute_readouts(head, trajectories[name], study.joint, [float(a) for a in study.paper.get(name, {})])
+                check_within_limits(head, trajectories[name], study.path)
+            try:
+                out[name] = compute_readouts(head, trajectories[name], study.joint, [float(a) for a in study.readout_deg])
+            except StudyError as e:
+                raise StudyError(study.path, "readout_deg", e.reason) from None
         return out
 
     def residuals(x):
@@ -213,7 +230,6 @@ def run_fig12(study) -> Fig12Result:
     shipped = {p["label"]: _shipped_value(base, p) for p in params}
     fit = {
         "method": "scipy.optimize.least_squares (trf, bounded) on relative errors of the paper's torques",
-        "profile": "",
         "parameters": [
             {"path": p["path"], "design": p["design"] or "all", "label": p["label"], "start": p["start"],
              "lower": p["lower"], "upper": p["upper"], "value": float(v), "shipped": shipped[p["label"]]}
@@ -226,9 +242,9 @@ def run_fig12(study) -> Fig12Result:
         "evaluations": int(sol.nfev),
     }
 
-    studies = {}
+    studies, heads = {}, {}
     for name, d in fitted.items():
-        head = build_head_model(d)
+        head = heads[name] = build_head_model(d)
         asm = build_assembly(d)
         traj = study.profile.build(head.joint_names)
         studies[name] = compute_torque_study(
@@ -240,11 +256,11 @@ def run_fig12(study) -> Fig12Result:
                       if study.profile.kind == "ramp_cruise" else f"({study.profile.kind})")
     result = Fig12Result(study.title, study.joint, study.readout_deg, fitted, studies, study.paper, fit, tolerance=study.tolerance)
     result.findings = compute_findings(result, study)
-    result.findings["eq3_check"] = {name: compute_eq3_check(fitted[name], studies[name], study.joint) for name in fitted}
+    result.findings["eq3_check"] = {name: compute_eq3_check(fitted[name], studies[name], study.joint, heads[name]) for name in fitted}
     return result
 
 
-def compute_eq3_check(design: Design, res: TorqueResult, joint: str = "tilt") -> dict:
+def compute_eq3_check(design: Design, res: TorqueResult, joint: str = "tilt", head=None) -> dict:
     """Eq. 3 from the design's parameters against Pinocchio's RNEA along the run.
 
     Eq. 3 (with the physics' signs): T = J·alpha + (m_d·r_d - m_u·r_u)·g·sin(theta), where J is
@@ -256,7 +272,7 @@ def compute_eq3_check(design: Design, res: TorqueResult, joint: str = "tilt") ->
         ``max_relative_difference`` over the run's samples, and the J used.
     """
     asm = build_assembly(design)
-    head = build_head_model(design)
+    head = head if head is not None else build_head_model(design)
     tilt = asm.joint(joint)
     # Parts of the load in the tilt link frame (the tilt origin lies on the axis).
     solids = [s for p in asm.parts if p.link == "transmission_frame" for s in p.solids]
@@ -343,40 +359,54 @@ def compute_findings(res: Fig12Result, study) -> dict:
         inside = (ang >= 0) & (ang <= 90)
         red_curve = 1 - s_cs.torque(j)[inside] / tau_lc_on_cs[inside]
         k_min = int(np.argmin(red_curve))
+        holds97 = bool(red0 > 0.97 and red_curve[k_min] > 0.97)
         findings["reduction_more_than_97pct_at_any_angle"] = {
             "paper_claim": "the torque could be effectively reduced by more than 97% in the BBCPD at any angle",
             "paper_numbers": {"0": red0, "90": red90},
             "model_min_reduction": float(red_curve[k_min]),
             "model_min_at_deg": float(ang[inside][k_min]),
-            "holds": bool(red0 > 0.97 and red_curve[k_min] > 0.97),
-            "verdict": (f"False by the paper's own numbers: at 0 deg 1 - 46.9/129.8 = {red0:.1%}. The reduction is "
-                        f"{red90:.1%} only where gravity dominates; during the acceleration only inertia acts and the "
-                        f"reduction is the ratio of the two J's.") if red0 <= 0.97 else "Holds.",
+            "holds": holds97,
+            "verdict": ("Holds." if holds97 else
+                        f"False by the paper's own numbers: at 0 deg 1 - {P[cs]['0'] * 1e3:g}/{P[lc]['0'] * 1e3:g} = {red0:.1%}. "
+                        f"The reduction reaches {red90:.1%} only where gravity dominates; while the head accelerates, inertia "
+                        "dominates and the reduction is about 1 - J_BBCPD/J_lowCoG."),
         }
         s = res.studies[cs]
         tau = s.torque(j)
         k_peak = int(np.argmax(np.abs(tau)))
+        ramp_deg = math.degrees(ramp_end_rad)
+        holds_cs = bool(implied[cs]["max_torque_in_run_Nm"] <= P[cs]["90"])
+        holds_lc = bool(implied[lc]["max_torque_in_run_Nm"] <= P[lc]["90"])
+
+        def max_verdict(n, label):
+            if implied[n]["max_torque_in_run_Nm"] <= P[n]["90"]:
+                return f"True for the {label}, where gravity dominates."
+            return (f"False for the {label}: by Eq. 3 the torque just before the speed ramp ends at {ramp_deg:.0f} deg is "
+                    f"J·alpha + m·g·D·sin({ramp_deg:.0f} deg) = {P[n]['0'] * 1e3:.1f} + {P[n]['90'] * 1e3:.1f}·{math.sin(ramp_end_rad):.3f} "
+                    f"= {implied[n]['max_torque_in_run_Nm'] * 1e3:.1f} N·mm > {P[n]['90'] * 1e3:.1f} N·mm at 90 deg; it then drops "
+                    "by J·alpha when the acceleration stops, so the curve does not rise monotonically either.")
+
         findings["maximum_at_90_deg"] = {
             "paper_claim": "When the angle was 90 deg, the torques reached their maximum values",
             "bbcpd_model_peak_Nm": float(abs(tau[k_peak])),
             "bbcpd_model_peak_at_deg": float(np.degrees(s.angle(j)[k_peak])),
             "bbcpd_paper_implied_peak_Nm": implied[cs]["max_torque_in_run_Nm"],
-            "holds_for_bbcpd": bool(implied[cs]["max_torque_in_run_Nm"] <= P[cs]["90"]),
-            "holds_for_low_cog": bool(implied[lc]["max_torque_in_run_Nm"] <= P[lc]["90"]),
-            "verdict": (
-                f"False for the BBCPD: by Eq. 3 the torque just before the ramp ends at {math.degrees(ramp_end_rad):.0f} deg is "
-                f"J·alpha + m·g·D·sin({math.degrees(ramp_end_rad):.0f} deg) = {P[cs]['0']*1e3:.1f} + {P[cs]['90']*1e3:.1f}·"
-                f"{math.sin(ramp_end_rad):.3f} = {implied[cs]['max_torque_in_run_Nm']*1e3:.1f} N·mm > {P[cs]['90']*1e3:.1f} N·mm at 90 deg; "
-                "then it drops by J·alpha when the acceleration stops, so the curve does not rise monotonically either. "
-                "True for the low-CoG device, where gravity dominates."
-            ),
+            "holds_for_bbcpd": holds_cs,
+            "holds_for_low_cog": holds_lc,
+            "verdict": max_verdict(cs, "BBCPD") + " " + max_verdict(lc, "low-CoG device"),
         }
+        # The claim reads torque at 0 deg as inertia. True on this profile iff the gravity term
+        # vanishes there (the run starts at rest at 0 deg with the CoM plumb below the axis) —
+        # check it on the model: torque order at 0 deg equals inertia order.
+        J_cs, J_lc = res.studies[cs].load[j].J_kgm2, res.studies[lc].load[j].J_kgm2
+        t0_cs, t0_lc = res.studies[cs].readouts[j]["0"], res.studies[lc].readouts[j]["0"]
+        holds_J = bool((t0_cs < t0_lc) == (J_cs < J_lc)) and abs(t0_cs / (J_cs * alpha) - 1) < 1e-6
         findings["inertia_and_braking"] = {
             "paper_claim": "the smaller the torque at 0 deg, the smaller the rotational inertia",
-            "holds": True,
-            "verdict": f"Correct on this profile: at 0 deg sin(theta) = 0 so the torque is J·alpha alone; J_BBCPD/J_lowCoG = "
-                       f"{P[cs]['0'] / P[lc]['0']:.3f} from the paper, "
-                       f"{res.studies[cs].load[j].J_kgm2 / res.studies[lc].load[j].J_kgm2:.3f} in the fitted model.",
+            "holds": holds_J,
+            "verdict": (f"{'Correct' if holds_J else 'Not so'} on this profile: at 0 deg the model's torque is J·alpha to "
+                        f"{abs(t0_cs / (J_cs * alpha) - 1):.1e} (sin 0 = 0); J_BBCPD/J_lowCoG = {P[cs]['0'] / P[lc]['0']:.3f} "
+                        f"from the paper's torques, {J_cs / J_lc:.3f} in the fitted model."),
         }
         e_cs, e_lc = s_cs.energy_J[j], s_lc.energy_J[j]
         findings["energy"] = {

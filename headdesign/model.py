@@ -53,7 +53,7 @@ class HeadModel:
         jid = self.joint_id(name)
         pin.forwardKinematics(self.model, self.data, q)
         pin.computeJointJacobians(self.model, self.data, q)
-        J = pin.getJointJacobian(self.model, self.data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = np.asarray(pin.getJointJacobian(self.model, self.data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)).reshape(6, -1)
         axis = J[3:, self.v_index(name)]
         return self.data.oMi[jid].translation.copy(), axis / np.linalg.norm(axis)
 
@@ -61,7 +61,7 @@ class HeadModel:
         """Unit axis of a revolute joint in its own joint frame."""
         jid = self.joint_id(name)
         pin.computeJointJacobians(self.model, self.data, self.neutral())
-        J = pin.getJointJacobian(self.model, self.data, jid, pin.ReferenceFrame.LOCAL)
+        J = np.asarray(pin.getJointJacobian(self.model, self.data, jid, pin.ReferenceFrame.LOCAL)).reshape(6, -1)
         return J[3:, self.v_index(name)].copy()
 
     @property
@@ -81,12 +81,14 @@ def _finish(model: pin.Model, name: str, joints: list[str] | None, file=None, q_
         if jm.nq != 1 or jm.nv != 1:
             raise StudyError(file, "joints", f"joint {j!r} is not a one-degree-of-freedom joint ({jm.shortname()})")
     lock = [model.getJointId(j) for j in all_joints if j not in joints]
+    q0 = pin.neutral(model)
+    for jn, val in (q_lock or {}).items():
+        if not model.existJointName(jn):
+            raise StudyError(file, "lock", f"no joint {jn!r} in {name!r}")
+        if jn in joints:
+            raise StudyError(file, "lock", f"joint {jn!r} is studied, not locked")
+        q0[model.joints[model.getJointId(jn)].idx_q] = val
     if lock:
-        q0 = pin.neutral(model)
-        for jn, val in (q_lock or {}).items():
-            if not model.existJointName(jn):
-                raise StudyError(file, "lock", f"no joint {jn!r} in {name!r}")
-            q0[model.joints[model.getJointId(jn)].idx_q] = val
         model = pin.buildReducedModel(model, lock, q0)
     order = sorted(joints, key=lambda j: model.joints[model.getJointId(j)].idx_q)
     return HeadModel(model=model, data=model.createData(), name=name, joint_names=tuple(order))

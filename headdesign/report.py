@@ -89,7 +89,7 @@ def fig12_section(res, figure_name: str) -> ReportPiece:
     L.append("")
     rows = []
     for name, v in d["designs"].items():
-        for a, tau in v["tilt"]["torque_at_deg"].items():
+        for a, tau in v[j]["torque_at_deg"].items():
             paper = v["paper_torque_at_deg_Nm"].get(a)
             err = None if paper is None else tau / paper - 1
             rows.append([name, f"{a}°", _fmt(paper * 1e3 if paper is not None else None), _fmt(tau * 1e3), f"{err:+.2e}" if err is not None else "–"])
@@ -114,33 +114,42 @@ def fig12_section(res, figure_name: str) -> ReportPiece:
     L.append("")
     rows = []
     for name, v in d["designs"].items():
-        rows.append([name, v["assembly"], _fmt(v["mass_kg"]), _fmt(v["D_m"] * 1e3), _fmt(v["com_height_m"] * 1e3), _fmt(v["J_tilt_kgm2"]), _fmt(v["Jc_kgm2"]),
+        rows.append([name, v["assembly"], _fmt(v["mass_kg"]), _fmt(v["D_m"] * 1e3), _fmt(v["com_height_m"] * 1e3), _fmt(v[f"J_{j}_kgm2"]), _fmt(v["Jc_kgm2"]),
                      _fmt(v["m_up_kg"]), _fmt(v["m_down_kg"]), _fmt(v["r_up_m"] * 1e3), _fmt(v["r_down_m"] * 1e3),
-                     _fmt(v["tilt"]["peak_Nm"] * 1e3), _fmt(v["tilt"]["rms_Nm"] * 1e3), _fmt(v["tilt"]["energy_J"])])
+                     _fmt(v[j]["peak_Nm"] * 1e3), _fmt(v[j]["rms_Nm"] * 1e3), _fmt(v[j]["energy_J"])])
     L.append(_table(["design", "assembly", "m (kg)", "D (mm)", "CoM height (mm)", "J (kg·m²)", "J_c (kg·m²)", "m_u (kg)", "m_d (kg)",
                      "r_u (mm)", "r_d (mm)", "peak (N·mm)", "RMS (N·mm)", "work (J)"], rows))
     L.append("")
-    L.append("J is the CRBA mass-matrix entry of `tilt`; m, D from Pinocchio's subtree inertia; J_c = J − m·D² (Eq. 1); "
-             "m_u, m_d, r_u, r_d by cutting the design's solids with the horizontal plane through the axis. "
-             "Identity checked in the tests: m_u·r_u − m_d·r_d = m·(CoM height).")
+    L.append(f"J is the CRBA mass-matrix entry of `{j}`; m, D and J_c (about the parallel axis through the CoM) from "
+             "Pinocchio's subtree inertia, so Eq. 1, J = J_c + m·D², is a check (tests); m_u, m_d, r_u, r_d by cutting the "
+             "design's solids with the horizontal plane through the axis, and m_u·r_u − m_d·r_d = m·(CoM height).")
+    L.append("")
+    L.append("Component mass properties the fitted designs assume (the shared catalogue):")
+    L.append("")
+    L.append(_table(["component", "mass (kg)", "size (m)", "inertia from", "source"],
+                    [[f"`{k}`", _fmt(c["mass_kg"]), " × ".join(_fmt(x, 3) for x in c["size_m"]),
+                      f"uniform solid, ρ ≤ {_fmt(c['density_kg_m3'])} kg/m³" if c["density_kg_m3"] else "explicit tensor", c["source"]]
+                     for k, c in d["assumed_components"].items()]))
     L.append("")
     L.append("### Reduction")
     L.append("")
-    rows = [[f"{a}°", f"{d['paper_reduction'][a]:.1%}", f"{d['reduction'][a]:.1%}"] for a in d["reduction"]]
+    rows = [[f"{a}°", f"{d['paper_reduction'][a]:.1%}" if a in d["paper_reduction"] else "–", f"{d['reduction'][a]:.1%}"] for a in d["reduction"]]
     L.append(_table(["angle", "paper's numbers", "model"], rows))
     L.append("")
     f = d["findings"]
+    cs, lc = res._pair()
     L.append("### What the paper got wrong, and what we decided")
     L.append("")
     L.append(f"1. **Units.** {f['units']['why']}")
     if "implied_by_paper" in f:
         ip = f["implied_by_paper"]
         pc = ip["per_design"]
+        pcs, plc = pc[cs], pc[lc]
         st = ip["same_load_translated"]
         L.append(f"2. **What the four numbers imply, by Eq. 3 alone.** The speed ramp ends at {ip['ramp_ends_at_deg']:.0f}°; before it "
                  f"only α = {ip['alpha_rad_s2']:.4g} rad/s² acts at 0° (sin 0 = 0), after it only gravity at 90°. So J = τ(0°)/α and "
-                 f"m·D = τ(90°)/g: BBCPD J = {pc['bbcpd']['J_kgm2']:.4g} kg·m², m·D = {pc['bbcpd']['mD_kg_m'] * 1e3:.3g} kg·mm; low-CoG "
-                 f"J = {pc['low_cog']['J_kgm2']:.4g} kg·m², m·D = {pc['low_cog']['mD_kg_m']:.4g} kg·m. Since J ≥ m·D² for any body, the "
+                 f"m·D = τ(90°)/g: BBCPD J = {pcs['J_kgm2']:.4g} kg·m², m·D = {pcs['mD_kg_m'] * 1e3:.3g} kg·mm; low-CoG "
+                 f"J = {plc['J_kgm2']:.4g} kg·m², m·D = {plc['mD_kg_m']:.4g} kg·m. Since J ≥ m·D² for any body, the "
                  f"low-CoG tilt load weighs at least {ip['low_cog_min_load_mass_kg']:.3g} kg with D ≤ {ip['low_cog_max_D_m'] * 1e3:.0f} mm — "
                  f"heavy for 'lightweight aluminium'. If both assemblies were the same load shifted along its CoM line, "
                  f"m = {st['m_kg']:.3g} kg and D = {st['D_low_cog_m'] * 1e3:.0f} mm (low-CoG) vs {st['D_bbcpd_m'] * 1e3:.2f} mm (BBCPD). "
@@ -151,7 +160,7 @@ def fig12_section(res, figure_name: str) -> ReportPiece:
         mx = f["maximum_at_90_deg"]
         L.append(f"4. **'Maximum at 90°'** — {mx['verdict']} Model: BBCPD peak {mx['bbcpd_model_peak_Nm'] * 1e3:.1f} N·mm at "
                  f"{mx['bbcpd_model_peak_at_deg']:.1f}°. The paper's '98.6 % reduction of the maximum torque' compares 90° values; "
-                 f"peak to peak it is {1 - mx['bbcpd_model_peak_Nm'] / d['designs']['low_cog']['tilt']['peak_Nm']:.1%}.")
+                 f"peak to peak it is {1 - mx['bbcpd_model_peak_Nm'] / d['designs'][lc][j]['peak_Nm']:.1%}.")
         L.append(f"5. **Inertia and braking** — {f['inertia_and_braking']['verdict']}")
         L.append(f"6. **Energy** — {f['energy']['verdict']}")
         L.append("7. **Eq. 3's notation.** The text writes T = Jω − M with ω 'the angular acceleration'; we read ω as the angular "
@@ -161,11 +170,13 @@ def fig12_section(res, figure_name: str) -> ReportPiece:
                  "to a largest relative difference of "
                  + ", ".join(f"{v['max_relative_difference']:.1e} ({n})" for n, v in f["eq3_check"].items())
                  + "; the tests hold this to 1e-9.")
+    lay_cs, lay_lc = res.designs[cs].layout, res.designs[lc].layout
     L.append("8. **Assembly details the text leaves open** (decided, stated in `headdesign/assembly.py`): in the BBCPD the right "
              "camera hangs upside down under the top bar (its image is rotated 180°) and its servo drives reversed; the "
-             "low-CoG device of Fig. 11 keeps the same pan stacks upright on the bottom bar and hangs from a shaft higher on "
-             "the frame (fitted); the BBCPD's shaft sits 2 mm above the optical centres after the fit, within the rounding "
-             "of the paper's 180 mm.")
+             "low-CoG device of Fig. 11 keeps the same pan stacks upright on the bottom bar and hangs from a shaft "
+             f"{(lay_lc.tilt_axis_height_m - lay_lc.optical_center_height_m) * 1e3:.1f} mm above its optical centres (fitted); "
+             f"after the fit the BBCPD's shaft sits {(lay_cs.tilt_axis_height_m - lay_cs.optical_center_height_m) * 1e3:+.1f} mm "
+             "from its optical centres, within the rounding of the paper's 180 mm.")
     L.append("")
     return ReportPiece("\n".join(L), {figure_name: res.plot()})
 
@@ -192,26 +203,30 @@ def torque_section(res, figure_name: str) -> ReportPiece:
     return ReportPiece("\n".join(L), {figure_name: res.plot_all()})
 
 
-def build_report(studies_dir: str | Path = "studies", out_dir: str | Path = "report", progress=None):
-    """Run every study in ``studies_dir`` and write ``out_dir/README.md`` and its figures.
+def run_studies(studies_dir: str | Path = "studies", progress=None):
+    """Load every study in ``studies_dir`` (all validated first), then run them.
 
     Returns:
-        (path of the report, list of (study, result)).
+        list of (study, result).
     """
-    import matplotlib.pyplot as plt
+    from .study import load_study, run_study
 
-    from .study import Fig12Study, load_study, run_study
-
-    studies_dir, out_dir = Path(studies_dir), Path(out_dir)
-    files = sorted(studies_dir.glob("*.toml"))
-    studies = [load_study(f) for f in files]  # bad input stops here, before anything is written
+    studies = [load_study(f) for f in sorted(Path(studies_dir).glob("*.toml"))]
     results = []
     for s in studies:
         if progress:
             progress(f"running {s.path}")
         results.append((s, run_study(s)))
-    design_files = sorted((studies_dir / "designs").glob("*.toml"))
-    design_files = [p for p in design_files if p.name != "catalogue.toml"]
+    return results
+
+
+def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
+    """Write ``out_dir/README.md`` and its figures from computed results."""
+    import matplotlib.pyplot as plt
+
+    from .study import Fig12Study
+
+    out_dir = Path(out_dir)
     pieces = [design_section(design_files)]
     for s, r in results:
         if isinstance(s, Fig12Study):
@@ -233,4 +248,4 @@ def build_report(studies_dir: str | Path = "studies", out_dir: str | Path = "rep
         for name, fig in p.figures.items():
             save_figure(fig, out_dir / "figures" / name)
             plt.close(fig)
-    return write_text(out_dir / "README.md", text), results
+    return write_text(out_dir / "README.md", text)

@@ -49,6 +49,9 @@ class ProfileSpec:
             # waypoints: t_s and q_deg per joint
             import numpy as np
 
+            for jn in p["q_rad"]:
+                if jn not in joints:
+                    raise StudyError(self.file, f"profile.q_deg.{jn}", f"not a joint of the model ({', '.join(joints)})")
             q = np.zeros((len(p["t_s"]), len(joints)))
             for i, jn in enumerate(joints):
                 q[:, i] = p["q_rad"].get(jn, hold.get(jn, 0.0))
@@ -117,6 +120,7 @@ class UrdfSource:
         if self.design is not None:
             d = load_design(self.design)
             return build_head_model(d), d
+        # (joints and lock_rad apply to URDF sources; the loader refuses them with a design)
         path = self.urdf if self.urdf is not None else example_robot_urdf(self.example_robot_data)
         return load_urdf(path, list(self.joints) if self.joints else None, self.lock_rad), None
 
@@ -181,6 +185,8 @@ def load_study(path: str | Path):
             joints = tuple(js)
         lock_t = mr.table("lock_deg", default={})
         lock = {k: math.radians(Reader(path, lock_t, "model.lock_deg.", StudyError).float(k)) for k in lock_t}
+        if "design" in mr.t and (joints or lock):
+            raise StudyError(path, "model.joints" if joints else "model.lock_deg", "applies to a URDF; a design's model always has tilt, left_pan, right_pan")
         src = UrdfSource(
             design=(path.parent / mr.str("design")) if "design" in mr.t else None,
             urdf=(path.parent / mr.str("urdf")) if "urdf" in mr.t else None,
@@ -199,6 +205,7 @@ def load_study(path: str | Path):
         raise StudyError(path, "designs", "must list at least two design files")
     readout = tuple(r.vector("readout_deg", None))
     pr = Reader(path, r.table("paper"), "paper.", StudyError)
+    readout_keys = {f"{a:g}" for a in readout}
     unit = pr.str("unit")
     scales = {"N·m": 1.0, "N*m": 1.0, "N·mm": 1e-3, "N*mm": 1e-3}
     if unit not in scales:
@@ -210,7 +217,15 @@ def load_study(path: str | Path):
         if not isinstance(v, dict):
             raise StudyError(path, f"paper.{k}", "must be a table of angle_deg = torque")
         vr = Reader(path, v, f"paper.{k}.", StudyError)
-        paper[k] = {a: vr.float(a) * scales[unit] for a in v}
+        paper[k] = {}
+        for a in v:
+            try:
+                key = f"{float(a):g}"
+            except ValueError:
+                raise StudyError(path, f"paper.{k}.{a}", "keys are angles in degrees, e.g. \"90\"") from None
+            if key not in readout_keys:
+                raise StudyError(path, f"paper.{k}.{a}", f"angle not in readout_deg {list(readout)}")
+            paper[k][key] = vr.float(a) * scales[unit]
     fr = Reader(path, r.table("fit"), "fit.", StudyError)
     fr.allow({"tolerance", "parameters"})
     params = []
@@ -240,6 +255,8 @@ def run_torque_study(study: TorqueStudy):
     from .torque import check_within_limits, compute_torque_study, design_load_solids
 
     head, design = study.source.load()
+    if study.readout_joint is not None and study.readout_joint not in head.joint_names:
+        raise StudyError(study.path, "readout.joint", f"{study.readout_joint!r} is not a studied joint ({', '.join(head.joint_names)})")
     traj = study.profile.build(head.joint_names)
     check_within_limits(head, traj, study.path)
     solids_for = None
@@ -247,7 +264,12 @@ def run_torque_study(study: TorqueStudy):
         asm = build_assembly(design)
         solids_for = lambda j, q: design_load_solids(head, asm, j, q)  # noqa: E731
     load_joints = (study.readout_joint,) if study.readout_joint else ()
-    res = compute_torque_study(head, traj, study.readout_joint, study.readout_deg, load_joints=load_joints, solids_for=solids_for)
+    try:
+        res = compute_torque_study(head, traj, study.readout_joint, study.readout_deg, load_joints=load_joints, solids_for=solids_for)
+    except StudyError as e:
+        if e.file == "<memory>":
+            raise StudyError(study.path, e.field, e.reason) from None
+        raise
     res.title = study.title
     src = study.source
     res.source = (f"design {src.design.name}" if src.design else f"URDF {src.urdf}" if src.urdf

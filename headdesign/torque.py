@@ -94,7 +94,10 @@ def compute_load_properties(head: HeadModel, joint: str, q: np.ndarray | None = 
     M = pin.crba(model, data, q)
     iv = head.v_index(joint)
     J = float(M[iv, iv])
-    props = dict(joint=joint, mass_kg=m, D_m=D, com_height_m=float(rel @ up), J_kgm2=J, Jc_kgm2=J - m * D * D)
+    # J_c from the subtree's own rotational inertia about its CoM, independent of the CRBA
+    # entry: Eq. 1 (J = J_c + m D^2) is then a check, not a definition.
+    Jc = float(axis @ Y.inertia @ axis)
+    props = dict(joint=joint, mass_kg=m, D_m=D, com_height_m=float(rel @ up), J_kgm2=J, Jc_kgm2=Jc)
     if solids is None:
         pin.forwardKinematics(model, data, q)
         solids = []
@@ -149,7 +152,7 @@ def design_load_solids(head: HeadModel, assembly, joint: str = "tilt", q: np.nda
     jid = head.joint_id(joint)
     subtree = set(_subtree_joints(model, jid))
     out = []
-    for link in {p.link for p in assembly.parts}:
+    for link in sorted({p.link for p in assembly.parts}):
         if link == "base":
             continue
         fid = model.getFrameId(link)
@@ -203,7 +206,7 @@ class TorqueResult:
     def angle(self, joint: str) -> np.ndarray:
         return self.q_rad[:, self.trajectory.column(joint)]
 
-    def to_dict(self, samples: bool = False) -> dict:
+    def to_dict(self) -> dict:
         out = {
             "schema_version": 1,
             "units": "SI (s, rad, N·m, J, kg, m)",
@@ -223,8 +226,6 @@ class TorqueResult:
                 for j in self.joint_names
             },
         }
-        if samples:
-            out["samples"] = {"t_s": self.t_s.tolist(), "q_rad": self.q_rad.tolist(), "tau_Nm": self.tau_Nm.tolist()}
         return out
 
     def plot(self, joint: str, ax=None, against: str = "angle", scale: float = 1.0, unit: str = "N·m", **kw):
@@ -306,14 +307,19 @@ def _order(head: HeadModel, traj: Trajectory) -> np.ndarray:
 
 def compute_readouts(head: HeadModel, traj: Trajectory, joint: str, angles_deg) -> dict[str, float]:
     """Torque of ``joint`` at the first instant it passes each angle (exact state, no
-    interpolation of torques). Angles the run never reaches are left out."""
+    interpolation of torques).
+
+    Raises:
+        StudyError: for an angle the run never reaches."""
+    from .errors import StudyError
+
     perm = _order(head, traj)
     k = traj.column(joint)
     out = {}
     for ang in angles_deg:
         t = traj.time_at_angle(joint, math.radians(ang))
         if t is None:
-            continue
+            raise StudyError(None, "readout", f"joint {joint!r} never reaches {ang:g} deg in this run")
         tau = compute_torques(head, traj.q(t)[:, perm], traj.v(t)[:, perm], traj.a(t)[:, perm])[0]
         out[_deg_key(ang)] = float(tau[list(perm).index(k)])
     return out

@@ -73,11 +73,14 @@ class Trajectory:
         k = self.column(joint)
         c = self.q_pp.c[..., k] if self.q_pp.c.ndim == 3 else self.q_pp.c
         scalar = PPoly(c, self.q_pp.x, extrapolate=False)
-        if np.isclose(scalar(self.q_pp.x[0]), angle_rad, rtol=0, atol=1e-12):
-            return float(self.q_pp.x[0])
         roots = scalar.solve(angle_rad, discontinuity=False, extrapolate=False)
-        roots = roots[np.isfinite(roots)]
-        return float(roots.min()) if roots.size else None
+        roots = list(roots[np.isfinite(roots)])
+        # Breakpoints where the joint sits exactly at the angle (the start, or the end of a
+        # rest-to-rest move, a double root that solve() may miss).
+        for x in self.q_pp.x:
+            if abs(float(scalar(x)) - angle_rad) <= 1e-9 * max(1.0, abs(angle_rad)):
+                roots.append(float(x))
+        return float(min(roots)) if roots else None
 
 
 def _integrate(highest: PPoly, order: int, q0: float) -> PPoly:
@@ -95,7 +98,7 @@ def _combine(driven: str, pp: PPoly, joints, hold_rad: dict[str, float] | None, 
         raise StudyError(None, "profile.joint", f"{driven!r} is not one of the model's joints ({', '.join(joints)})")
     for j in hold_rad:
         if j not in joints:
-            raise StudyError(None, "profile.hold", f"{j!r} is not one of the model's joints ({', '.join(joints)})")
+            raise StudyError(None, f"profile.hold_deg.{j}", f"{j!r} is not one of the model's joints ({', '.join(joints)})")
     k, m = pp.c.shape
     c = np.zeros((k, m, len(joints)))
     for i, j in enumerate(joints):
@@ -112,7 +115,7 @@ def _positive(field: str, v: float):
 
 
 def build_ramp_cruise(joint: str, speed_rad_s: float, accel_time_s: float, end_rad: float, start_rad: float = 0.0,
-                      joints=None, hold_rad=None, overrun_s: float = 0.05) -> Trajectory:
+                      joints=None, hold_rad=None, overrun_s: float = 0.0) -> Trajectory:
     """Start at rest, ramp the speed linearly to ``speed_rad_s`` in ``accel_time_s``, then cruise
     past ``end_rad`` (the paper's Fig. 12 run: pi/3 rad/s, 0.5 s, 0 -> 90 deg).
 

@@ -35,7 +35,7 @@ def test_urdf_writes(root, tmp_path):
     [
         ((r"^mass_kg = 0.10$", "mass_kg = -0.1"), "camera.mass_kg"),
         ((r"^mass_kg = 0.065$", "mass_kg = nan"), "servo.mass_kg"),
-        ((r"^\[camera\]$", "[camera"), ""),
+        ((r"^\[camera\]$", "[camera"), "TOML syntax error"),
     ],
 )
 def test_bad_design_exit_2_one_line_nothing_written(design_dir, tmp_path, capsys, edit, field):
@@ -128,3 +128,56 @@ def test_ci_runs_exactly_the_readme_test_command(root):
     ci = (root / ".ci" / "run").read_text()
     cmd = 'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python -m pytest'
     assert cmd in readme and cmd in ci
+
+
+def test_run_with_a_broken_study_writes_nothing(root, tmp_path, capsys):
+    studies = tmp_path / "studies"
+    shutil.copytree(root / "studies", studies)
+    (studies / "fig12.toml").write_text((studies / "fig12.toml").read_text().replace('"90" = 49.5', '"ninety" = 49.5'))
+    rc = main(["run", "--studies", str(studies), "--report", str(tmp_path / "report"), "--urdf-dir", str(tmp_path / "urdf")])
+    assert rc == 2
+    assert "paper.bbcpd.ninety" in capsys.readouterr().err
+    assert not (tmp_path / "urdf").exists() and not (tmp_path / "report").exists()
+
+
+def test_outputs_are_world_readable(root, tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        assert main(["urdf", str(root / "studies/designs/bbcpd.toml"), "-o", str(tmp_path), "-q"]) == 0
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "bbcpd.urdf").stat().st_mode) == 0o644
+
+
+def test_unwritable_json_is_bad_input(tmp_path, capsys):
+    rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckPitch",
+               "--end-deg", "30", "--json", str(tmp_path), "--figure", str(tmp_path / "r.png")])
+    assert rc == 2
+    assert "cannot write" in capsys.readouterr().err
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_bad_readout_flag(capsys):
+    rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckPitch",
+               "--end-deg", "30", "--readout-deg", "0,abc"])
+    assert rc == 2
+    assert "command line: --readout-deg" in capsys.readouterr().err
+
+
+def test_readout_never_reached_is_bad_input(tmp_path, capsys):
+    rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckPitch",
+               "--end-deg", "30", "--readout-deg", "35", "--figure", str(tmp_path / "r.png")])
+    assert rc == 2
+    assert "never reaches 35 deg" in capsys.readouterr().err
+
+
+def test_rest_to_rest_end_angle_is_read(tmp_path):
+    out = tmp_path / "o.json"
+    rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckPitch",
+               "--profile", "trapezoid", "--start-deg", "-20", "--end-deg", "40", "--readout-deg", "40",
+               "--json", str(out), "--figure", str(tmp_path / "r.png"), "-q"])
+    assert rc == 0
+    assert "40" in json.loads(out.read_text())["joints"]["NeckPitch"]["torque_at_deg"]

@@ -97,8 +97,7 @@ def test_bad_design_names_file_field_reason(design_dir, case):
         load_design(design_dir / "bbcpd.toml")
     e = info.value
     assert e.file.endswith(named_file)
-    if field:
-        assert e.field == field or e.field.startswith(field), e.field
+    assert e.field == field or (field and e.field.startswith(field)), e.field
     assert re.search(reason, e.reason), e.reason
     assert "\n" not in str(e)
 
@@ -122,5 +121,51 @@ def test_override_changes_one_field(design_dir):
     assert d.catalogue.servo.mass_kg == pytest.approx(0.065, rel=1e-12)
 
 
-def test_inertia_errors_are_design_errors():
-    assert issubclass(InertiaError, DesignError)
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_design_through_the_cli(design_dir, tmp_path, capsys, case):
+    """Every case: exit 2, one line naming file, field and reason, nothing written."""
+    from headdesign.cli import main
+
+    edit_file, pattern, repl, named_file, field, reason = BAD[case]
+    _edit(design_dir / edit_file, pattern, repl)
+    out = tmp_path / "out"
+    rc = main(["urdf", str(design_dir / "low_cog.toml"), str(design_dir / "bbcpd.toml"), "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1
+    assert named_file in err and field in err and re.search(reason, err)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_inertia_error_class(design_dir):
+    _edit(design_dir / "catalogue.toml", r"^density_kg_m3 = 2700.0\s+# aluminium housing.*$", "inertia_kgm2 = [1e-4, 1e-4, 3e-4, 0.0, 0.0, 0.0]")
+    with pytest.raises(InertiaError):
+        load_design(design_dir / "bbcpd.toml")
+
+
+def test_unknown_inline_component(design_dir):
+    p = design_dir / "bbcpd.toml"
+    text = p.read_text().replace('catalogue = "catalogue.toml"\n', "")
+    p.write_text(text + '\n[catalogue.gearbox]\nmass_kg = 0.1\n')
+    with pytest.raises(DesignError, match="unknown field") as info:
+        load_design(p)
+    assert info.value.field == "catalogue.gearbox"
+
+
+def test_catalogue_version_checked_with_overrides(design_dir):
+    _edit(design_dir / "catalogue.toml", r"^schema_version = 1$", "schema_version = 7")
+    p = design_dir / "bbcpd.toml"
+    text = p.read_text().replace('catalogue = "catalogue.toml"\n', "")
+    p.write_text(text + '\n[catalogue]\nfile = "catalogue.toml"\n[catalogue.camera]\nmass_kg = 0.12\n')
+    with pytest.raises(DesignError, match="unsupported version"):
+        load_design(p)
+
+
+def test_optical_centres_follow_the_shaft_when_not_given(design_dir):
+    p = design_dir / "low_cog.toml"
+    _edit(p, r"^optical_center_height_m.*$", "")
+    _edit(p, r"^tilt_axis_height_m.*$", "tilt_axis_height_m = 0.180")
+    d = load_design(p)
+    d2 = d.with_values({"layout.tilt_axis_height_m": 0.185})
+    assert d2.layout.optical_center_height_m == pytest.approx(0.185, abs=1e-12)
+    assert d.layout.optical_center_height_m == pytest.approx(0.180, abs=1e-12)

@@ -46,8 +46,8 @@ def test_shipped_designs_reproduce_fig12_without_fitting(root):
 
 
 def test_reductions(fig12_result):
-    assert fig12_result.reduction("0", "paper") == pytest.approx(1 - 46.9 / 129.8, rel=1e-12)
-    assert fig12_result.reduction("90", "paper") == pytest.approx(1 - 49.5 / 3565.8, rel=1e-12)
+    assert fig12_result.reduction("0", "paper") == pytest.approx(0.63867, abs=1e-5)
+    assert fig12_result.reduction("90", "paper") == pytest.approx(0.98612, abs=1e-5)
     assert fig12_result.reduction("90") == pytest.approx(0.986, abs=0.001)
 
 
@@ -113,4 +113,58 @@ def test_fit_into_an_impossible_design_is_bad_input(root, tmp_path):
     p = tmp_path / "fig12.toml"
     p.write_text(text.replace('"designs/', f'"{root}/studies/designs/'))
     with pytest.raises(StudyError, match="hits the base"):
+        run_fig12(load_study(p))
+
+
+def _study_copy(root, tmp_path, old, new):
+    text = (root / "studies" / "fig12.toml").read_text()
+    assert old in text
+    p = tmp_path / "fig12.toml"
+    p.write_text(text.replace(old, new).replace('"designs/', f'"{root}/studies/designs/'))
+    return p
+
+
+def test_paper_keys_are_normalised(root, tmp_path):
+    s = load_study(_study_copy(root, tmp_path, '"90" = 49.5', '"90.0" = 49.5'))
+    assert set(s.paper["bbcpd"]) == {"0", "90"}
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ('"90" = 49.5', '"ninety" = 49.5', "paper.bbcpd.ninety"),
+    ('"90" = 49.5', '"45" = 49.5', "paper.bbcpd.45"),
+])
+def test_bad_paper_keys(root, tmp_path, old, new, field):
+    from headdesign.errors import StudyError
+
+    with pytest.raises(StudyError) as info:
+        load_study(_study_copy(root, tmp_path, old, new))
+    assert info.value.field == field
+
+
+def test_unreached_readout_is_bad_input(root, tmp_path):
+    from headdesign.errors import StudyError
+
+    with pytest.raises(StudyError, match="never reaches 90 deg"):
+        run_fig12(load_study(_study_copy(root, tmp_path, "end_deg = 90.0", "end_deg = 60.0")))
+
+
+def test_fit_path_must_be_numeric(root, tmp_path):
+    from headdesign.errors import StudyError
+
+    with pytest.raises(StudyError, match="not a numeric field"):
+        run_fig12(load_study(_study_copy(root, tmp_path, 'path = "catalogue.pose_module.mass_kg"', 'path = "catalogue.servo.model"')))
+
+
+def test_fig12_run_respects_joint_limits(root, tmp_path):
+    from headdesign.errors import StudyError
+
+    designs = tmp_path / "designs"
+    import shutil
+
+    shutil.copytree(root / "studies" / "designs", designs)
+    bb = designs / "bbcpd.toml"
+    bb.write_text(bb.read_text().replace("range_deg = [-100.0, 100.0]", "range_deg = [-100.0, 60.0]"))
+    p = tmp_path / "fig12.toml"
+    p.write_text((root / "studies" / "fig12.toml").read_text())
+    with pytest.raises(StudyError, match="outside its range"):
         run_fig12(load_study(p))

@@ -52,8 +52,11 @@ def test_round_trip_mass_axes_limits(design):
     head = build_model_from_xml(xml)
     asm = build_assembly(design)
     assert head.total_mass_kg == pytest.approx(asm.total_mass_kg, rel=1e-9)
+    parsed = yourdfpy.URDF.load(io.BytesIO(xml.encode()), build_scene_graph=False, load_meshes=False)
     for j in asm.joints:
-        np.testing.assert_allclose(head.joint_axis_local(j.name), j.axis, atol=1e-12)
+        # Pinocchio's motion subspace against yourdfpy's independent reading of the file.
+        np.testing.assert_allclose(head.joint_axis_local(j.name), parsed.joint_map[j.name].axis, atol=1e-12)
+        np.testing.assert_allclose(parsed.joint_map[j.name].limit.upper, j.upper_rad, atol=1e-12)
 
 
 def test_round_trip_detects_a_tampered_urdf(bbcpd):
@@ -88,17 +91,25 @@ def test_left_right_symmetry(design):
     asm = build_assembly(design)
     L, R = asm.link_inertia("left_camera"), asm.link_inertia("right_camera")
     np.testing.assert_allclose(L.mass, R.mass, rtol=1e-12)
-    np.testing.assert_allclose(L.lever, R.lever, atol=1e-12)  # same in each link's own frame
-    np.testing.assert_allclose(L.inertia, R.inertia, rtol=1e-12, atol=1e-15)
     pl = asm.link_placement("left_camera")
     pr = asm.link_placement("right_camera")
     cl, cr = pl.act(L.lever), pr.act(R.lever)
     tilt_origin = asm.link_placement("transmission_frame").translation
+    # World-frame inertia tensors: mirrored (y -> -y) or turned by pi about x.
+    Il = pl.rotation @ L.inertia @ pl.rotation.T
+    Ir = pr.rotation @ R.inertia @ pr.rotation.T
     if design.principle == "low_cog":
         np.testing.assert_allclose(cr, cl * np.array([1, -1, 1]), atol=1e-12)
+        S = np.diag([1.0, -1.0, 1.0])
     else:
         centre = tilt_origin + np.array([0, 0, -design.layout.tilt_axis_height_m + design.catalogue.transmission_frame.inner_height_m / 2])
         np.testing.assert_allclose(cr - centre, (cl - centre) * np.array([1, -1, -1]), atol=1e-12)
+        S = np.diag([1.0, -1.0, -1.0])
+    np.testing.assert_allclose(Ir, S @ Il @ S, rtol=1e-12, atol=1e-15)
+    # The whole tilt load's CoM: in the BBCPD the two stacks cancel about the frame centre.
+    if design.principle == "center_symmetric":
+        mid = (cl * L.mass + cr * R.mass) / (L.mass + R.mass)
+        np.testing.assert_allclose(mid, centre, atol=1e-12)
 
 
 def test_optical_frames_follow_opencv_convention(design):
