@@ -185,9 +185,15 @@ def cmd_report(args, designs=None) -> int:
     if designs is not None:
         _write_urdfs(designs, args.urdf_dir, args.quiet)
     _say(f"wrote {write_report(results, design_files, args.report)}", args.quiet)
-    failed = [s.path for s, r in results if isinstance(s, Fig12Study) and not r.within_tolerance]
+    from .servo.identify import IdentifyStudy
+
+    failed = [f"{s.path}: fit: does not reproduce the paper within tolerance" for s, r in results if isinstance(s, Fig12Study) and not r.within_tolerance]
+    failed += [f"{s.path}: identification does not recover the hidden model within tolerance" for s, r in results
+               if isinstance(s, IdentifyStudy) and not r.recovered]
     for f in failed:
-        print(f"{f}: fit: does not reproduce the paper within tolerance", file=sys.stderr)
+        print(f, file=sys.stderr)
+    # PID studies may legitimately report a servo that cannot meet the spec (the low-CoG tilt):
+    # the report says so; `headdesign tune` exits 1 for it.
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -196,6 +202,102 @@ def cmd_run(args) -> int:
 
     designs = [load_design(p) for p in find_design_files(Path(args.studies) / "designs")]
     return cmd_report(args, designs)
+
+
+def cmd_tune(args) -> int:
+    import matplotlib.pyplot as plt
+
+    from ._io import save_figure, write_json
+    from .servo.pid_study import PidStudy
+    from .study import load_study, run_study
+
+    study = load_study(args.study)
+    if not isinstance(study, PidStudy):
+        from .errors import StudyError
+
+        raise StudyError(args.study, "kind", 'headdesign tune takes a kind = "pid" study')
+    res = run_study(study, progress=None if args.quiet else print)
+    payload = res.to_dict()
+    figs = {f"{Path(study.figure).stem}_steps.png": res.plot_steps(), f"{Path(study.figure).stem}_bode.png": res.plot_bode()}
+    if not args.quiet:
+        print(f"{res.title} ({res.design}, {res.principle}); gains {Gains_units()}")
+        for j, d in payload["servos"].items():
+            st = d["step"]
+            print(f"  {j:<10} {d['tuner']:<9} Kp {d['Kp']:9.4g} Ki {d['Ki']:9.4g} Kd {d['Kd']:9.4g}  firmware "
+                  f"{d['firmware']['Kp']:.4g}/{d['firmware']['Ki']:.4g}/{d['firmware']['Kd']:.4g}  settle {st['settling_time_s']:.3g} s  "
+                  f"overshoot {st['overshoot_deg']:.4f} deg  PM {d['margins']['phase_deg']:.1f} deg  GM {d['margins']['gain_db']:.1f} dB  "
+                  f"{'meets spec' if d['meets_spec'] else 'MISSES spec'}")
+    if args.json:
+        write_json(args.json, payload)
+        _say(f"wrote {args.json}", args.quiet)
+    for name, fig in figs.items():
+        _say(f"wrote {save_figure(fig, Path(args.figure_dir) / name)}", args.quiet)
+        plt.close(fig)
+    if not res.meets_spec:
+        for j, d in payload["servos"].items():
+            if not d["meets_spec"]:
+                miss = ", ".join(f"{k} by {v:.4g}" for k, v in d["shortfall"].items() if v)
+                print(f"{study.path}: servos.{j}: no gains found that meet the spec; best ({d['tuner']}) Kp={d['Kp']:.4g} "
+                      f"Ki={d['Ki']:.4g} Kd={d['Kd']:.4g} misses {miss}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def Gains_units() -> str:
+    from .servo.model import Gains
+
+    return Gains.UNITS
+
+
+def cmd_servo_identify(args) -> int:
+    from ._io import write_json
+    from .servo.identify import fit_servo_model, load_log
+    from .servo.model import load_servo_model, save_servo_model
+
+    nominal = load_servo_model(args.nominal)
+    logs = [load_log(p) for p in args.logs]
+    holdout = [load_log(p) for p in (args.holdout or [])]
+    res = fit_servo_model(logs, nominal, holdout)
+    payload = res.to_dict()
+    if not args.quiet:
+        print(f"fitted {len(logs)} log(s); free: {', '.join(res.free)}; held at nominal: {', '.join(res.held)}")
+        for k, v in payload["determined_by_the_logs"].items():
+            print(f"  {k:<26} {v['value']:.6g}  (rel. std {v['rel_std']:.2%})" if v["rel_std"] is not None else f"  {k:<26} {v['value']:.6g}")
+        print(f"  fit RMS {res.rms_counts:.3g} counts, Jacobian condition number {res.condition_number:.3g}")
+        for k, v in res.validation_nrmse.items():
+            print(f"  held-out {k}: NRMSE {v:.3%}")
+    if args.json:
+        write_json(args.json, payload)
+        _say(f"wrote {args.json}", args.quiet)
+    if args.output:
+        _say(f"wrote {save_servo_model(res.model, args.output)}", args.quiet)
+    return EXIT_OK
+
+
+def cmd_servo_logs(args) -> int:
+    from .design import load_design
+    from .errors import StudyError
+    from .model import build_head_model
+    from .servo.identify import generate_logs, save_log
+    from .servo.model import compute_servo_load, load_servo_model
+
+    model = load_servo_model(args.model)
+    head = build_head_model(load_design(args.design))
+    if args.joint not in head.joint_names:
+        raise StudyError("command line", "--joint", f"{args.joint!r} is not a joint of the design ({', '.join(head.joint_names)})")
+    load = compute_servo_load(head, args.joint)
+    try:
+        gains = tuple(float(x) for x in args.gains.split(","))
+        amps = [math.radians(float(a)) for a in args.amplitudes_deg.split(",")]
+    except ValueError:
+        raise StudyError("command line", "--gains/--amplitudes-deg", "expected comma-separated numbers") from None
+    if len(gains) != 3:
+        raise StudyError("command line", "--gains", "expected Kp,Ki,Kd (SI)")
+    logs = generate_logs(model, load, gains, amps, duration_s=args.duration_s,
+                         noise_rad=args.noise_counts * model.parameters.resolution_rad, with_current=args.current, seed=args.seed)
+    for amp, lg in zip(args.amplitudes_deg.split(","), logs):
+        _say(f"wrote {save_log(lg, Path(args.output) / f'{args.joint}_step_{amp.strip()}deg.csv')}", args.quiet)
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -241,6 +343,41 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--figure-dir", default="report/figures", help="folder for the figure (default: report/figures)")
     common(t)
     t.set_defaults(func=cmd_torque)
+
+    tu = sub.add_parser("tune", help="tune the PID gains of a design's servos (a kind = \"pid\" study)",
+                        description="Tune Kp, Ki, Kd of each servo against its model and load: the paper's procedure and an optimizer, "
+                                    "both reported. Exit 1 when no gains meet the spec (the best ones are printed with their shortfall).")
+    tu.add_argument("study", metavar="STUDY.toml")
+    tu.add_argument("--json", metavar="OUT.json")
+    tu.add_argument("--figure-dir", default="report/figures")
+    common(tu)
+    tu.set_defaults(func=cmd_tune)
+
+    sv = sub.add_parser("servo", help="servo models: identify from step logs, make synthetic logs")
+    ssub = sv.add_subparsers(dest="servo_command", required=True, metavar="SERVO_COMMAND")
+    si = ssub.add_parser("identify", help="fit a servo model to step-response logs",
+                         description="Fit the servo model to closed-loop step logs (CSV: t_s, command_deg, position_deg[, current_A][, duty]; "
+                                     "metadata lines '# kp = ...', '# ki', '# kd', '# load_inertia_kgm2', optional gravity).")
+    si.add_argument("logs", nargs="+", metavar="LOG.csv")
+    si.add_argument("--nominal", default="studies/servos/ht_s_4315.toml", help="model to start from and hold unidentifiable parameters at")
+    si.add_argument("--holdout", nargs="*", metavar="LOG.csv", help="logs kept out of the fit, for validation (NRMSE)")
+    si.add_argument("--json", metavar="OUT.json")
+    si.add_argument("-o", "--output", metavar="MODEL.toml", help="write the identified model file")
+    common(si)
+    si.set_defaults(func=cmd_servo_identify)
+    sl = ssub.add_parser("logs", help="synthetic step logs from a known model (for testing identification)")
+    sl.add_argument("--model", default="studies/servos/ht_s_4315.toml")
+    sl.add_argument("--design", default="studies/designs/bbcpd.toml")
+    sl.add_argument("--joint", default="tilt")
+    sl.add_argument("--gains", default="40,5,0.5", help="Kp,Ki,Kd in SI (duty/rad, duty/(rad·s), duty·s/rad)")
+    sl.add_argument("--amplitudes-deg", default="0.2,1,3,10,30")
+    sl.add_argument("--duration-s", type=float, default=0.6)
+    sl.add_argument("--noise-counts", type=float, default=0.3, help="encoder jitter, in counts (std)")
+    sl.add_argument("--current", action="store_true", help="log the motor current too")
+    sl.add_argument("--seed", type=int, default=0)
+    sl.add_argument("-o", "--output", default="logs")
+    common(sl)
+    sl.set_defaults(func=cmd_servo_logs)
 
     r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.")
     r.add_argument("--studies", default="studies")

@@ -203,6 +203,114 @@ def torque_section(res, figure_name: str) -> ReportPiece:
     return ReportPiece("\n".join(L), {figure_name: res.plot_all()})
 
 
+def pid_section(res, figure_name: str, other=None) -> ReportPiece:
+    """PID tuning of one design's servos; ``other`` is another design's PidResult to compare."""
+    import math as _m
+
+    from .servo.tune import verify
+
+    d = res.to_dict()
+    stem = Path(figure_name).stem
+    L = [f"## {res.title}", ""]
+    L.append(f"Design `{res.design}` ({res.principle}). Each servo's plant: the model file (`studies/servos/ht_s_4315.toml`: "
+             "every parameter states its source) carrying its own load from the Pinocchio model — CRBA inertia at the posture "
+             "and the gravity torque A·sin(θ+φ). Spec (Sec. 6.2.1, made explicit): a 20° step enters and stays within ±0.022° "
+             "(one 14-bit encoder count), no overshoot beyond it, no fluctuation beyond it over the final hold window, phase "
+             "margin ≥ 45°, gain margin ≥ 6 dB; duty and current saturate in the simulation. Gains in SI: "
+             "Kp duty/rad, Ki duty/(rad·s), Kd duty·s/rad; firmware units by the model file's scale table.")
+    L.append("")
+    L.append(f"![step responses](figures/{stem}_steps.png)")
+    L.append("")
+    L.append(f"![Bode](figures/{stem}_bode.png)")
+    L.append("")
+    rows = []
+    for j, v in d["servos"].items():
+        for t in ("optimizer", "paper"):
+            o = v["tuners"][t]
+            st = o["step"]
+            rows.append([f"`{j}`", t + (" ✔" if v["tuner"] == t else ""), _fmt(o["Kp"]), _fmt(o["Ki"]), _fmt(o["Kd"]),
+                         "/".join(_fmt(o["firmware"][k]) for k in ("Kp", "Ki", "Kd")), _fmt(st["settling_time_s"]),
+                         _fmt(st["overshoot_deg"], 3), _fmt(st["steady_state_error_deg"], 3), _fmt(st["fluctuation_deg"], 3),
+                         _fmt(o["margins"]["phase_deg"], 3), _fmt(o["margins"]["gain_db"], 3), "yes" if o["meets_spec"] else "**no**"])
+    L.append(_table(["servo", "tuner (✔ selected)", "Kp", "Ki", "Kd", "firmware Kp/Ki/Kd", "settling (s)", "overshoot (°)", "steady error (°)",
+                     "fluctuation (°)", "PM (°)", "GM (dB)", "meets spec"], rows))
+    L.append("")
+    L.append("Worst posture of each servo's steps shown. Load per servo: " + "; ".join(
+        f"`{j}` J = {_fmt(v['load']['inertia_kgm2'])} kg·m² (+ armature {_fmt(v['load']['armature_kgm2'])}), gravity amplitude "
+        f"{_fmt(v['load']['gravity_amplitude_Nm'])} N·m" for j, v in d["servos"].items()) + ".")
+    L.append("")
+    misses = [j for j, v in d["servos"].items() if not v["meets_spec"]]
+    for j in misses:
+        sh = d["servos"][j]["shortfall"]
+        L.append(f"**`{j}` cannot meet the spec with this servo model**: the best gains ({d['servos'][j]['tuner']}) miss it by "
+                 + ", ".join(f"{k.replace('_', ' ')} {_fmt(v)}" for k, v in sh.items() if v) + ".")
+        L.append("")
+    pg = {j: v["paper_gains_in_model"] for j, v in d["servos"].items() if "paper_gains_in_model" in v}
+    if pg:
+        first = next(iter(res.servos.values()))
+        L.append(f"**The paper's printed gains** are in the real firmware's unknown units; under this model file's scale table "
+                 f"({first.model.firmware.source}) they give: " + "; ".join(
+                     f"`{j}` overshoot {_fmt(v['step']['overshoot_deg'], 3)}°, fluctuation {_fmt(v['step']['fluctuation_deg'], 3)}°, "
+                     f"PM {_fmt(v['margins']['phase_deg'], 3)}° — {'meets' if v['meets_spec'] else 'misses'} the spec"
+                     for j, v in pg.items()) + ". This says nothing about the paper's servos, only that the units are not "
+                 "the ones assumed here. One ratio does not depend on the gain unit if Kp and Ki share it and the firmware "
+                 "integrates over seconds: the paper's tilt Ki/Kp = 1240/0.60 = 2067 1/s puts the integral corner far above any "
+                 "bandwidth this plant reaches, an integral-dominated loop.")
+        L.append("")
+    paper_fail = [j for j, v in d["servos"].items() if not v["tuners"]["paper"]["meets_spec"]]
+    if paper_fail:
+        L.append("**The paper's procedure, automated**, stops Kp at the onset of overshoot; with Coulomb friction that leaves a "
+                 "steady-state error (the P-only loop stalls where friction balances Kp·e) which the largest Ki that does not "
+                 "make the steady response fluctuate by more than 0.022° removes too slowly for the window, and Kd cannot "
+                 f"fix it: it misses the spec on {', '.join(f'`{j}`' for j in paper_fail)}. The constrained optimizer does "
+                 "better because it trades the three gains together.")
+        L.append("")
+    if other is not None and "tilt" in res.servos and "tilt" in other.servos:
+        mine, theirs = res.servos["tilt"], other.servos["tilt"]
+        cross = verify(mine.model, mine.load, theirs.selected.gains, mine.selected.spec, f"{other.design} gains")
+        w = cross.worst_step
+        L.append(f"**Different tilt gains for different assemblies.** The `{other.design}` tilt gains (Kp {_fmt(theirs.selected.gains.kp)}, "
+                 f"Ki {_fmt(theirs.selected.gains.ki)}, Kd {_fmt(theirs.selected.gains.kd)}) on the `{res.design}` tilt servo: "
+                 f"worst step from {_fmt(_m.degrees(w.posture_rad))}° — overshoot {_fmt(_m.degrees(w.overshoot_rad), 3)}°, steady error "
+                 f"{_fmt(_m.degrees(w.steady_state_error_rad), 3)}°, settling {_fmt(w.settling_time_s)} s: "
+                 f"{'meets' if cross.meets_spec else 'misses'} the spec. The load inertias differ by "
+                 f"{mine.load.inertia_kgm2 / theirs.load.inertia_kgm2:.2f}x and the gravity torque by "
+                 f"{_fmt(mine.load.gravity_amplitude_Nm / max(theirs.load.gravity_amplitude_Nm, 1e-12), 3)}x.")
+        L.append("")
+    return ReportPiece("\n".join(L), {f"{stem}_steps.png": res.plot_steps(), f"{stem}_bode.png": res.plot_bode()})
+
+
+def identify_section(res, figure_name: str) -> ReportPiece:
+    d = res.to_dict()
+    L = [f"## {res.title}", ""]
+    L.append("Synthetic closed-loop step logs from a hidden model (parameters off nominal, `studies/identify_synthetic.toml`), "
+             "with encoder jitter and 14-bit quantisation, Coulomb/static friction, small (linear) and large (current-limited) "
+             "steps; `headdesign servo identify` fits them with `scipy.optimize.least_squares` on the simulated firmware loop.")
+    L.append("")
+    L.append(f"![identification](figures/{figure_name})")
+    L.append("")
+    rows = []
+    fit = d["fit"]["determined_by_the_logs"]
+    for k, v in d["truth_lumped"].items():
+        rows.append([k, _fmt(v), _fmt(fit[k]["value"]), f"{d['relative_errors'][k]:+.2%}", f"{fit[k]['rel_std']:.2%}" if fit[k]["rel_std"] is not None else "–",
+                     "checked ±{:.0%}".format(res.tolerance) if k in res.identifiable else ("checked ±½ sample" if k == "dead_time_s" else "weakly determined")])
+    L.append(_table(["lumped quantity (SI)", "truth", "identified", "error", "Jacobian rel. std", "test"], rows))
+    L.append("")
+    L.append(f"Recovered within tolerance: **{'yes' if d['recovered_within_tolerance'] else 'NO'}**. Free: {', '.join(d['fit']['free'])}; "
+             f"held at nominal: {', '.join(d['fit']['held_at_nominal'])}. Fit RMS {d['fit']['fit_rms_counts']:.2f} counts, Jacobian "
+             f"condition number {d['fit']['jacobian_condition_number']:.3g}; held-out NRMSE "
+             + ", ".join(f"{v:.3%}" for v in d["fit"]["validation_nrmse"].values()) + ".")
+    L.append("")
+    L.append("What position logs determine: the speed per unit duty K = k_v/b, the time constant J/b, the current-limited "
+             "acceleration (when the limit engages — large steps, heavy loads) and the dead time to a fraction of a sample. "
+             "Torque constant, resistance and inertia are not separable from them, so the individual physical values depend on "
+             "the ones held at nominal. The friction deadband τ_c/k_v is only weakly determined: the integrator hides it, the "
+             "residual is rough in it (stick-slip, quantisation) and the Jacobian's standard deviation understates the spread; "
+             "log the duty or current, or a slow ramp, to pin it down.")
+    L.append("")
+    return ReportPiece("\n".join(L), {figure_name: res.plot()})
+
+
 def run_studies(studies_dir: str | Path = "studies", progress=None):
     """Load every study in ``studies_dir`` (all validated first), then run them.
 
@@ -216,7 +324,7 @@ def run_studies(studies_dir: str | Path = "studies", progress=None):
     for s in studies:
         if progress:
             progress(f"running {s.path}")
-        results.append((s, run_study(s)))
+        results.append((s, run_study(s, progress)))
     return results
 
 
@@ -226,11 +334,20 @@ def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
 
     from .study import Fig12Study
 
+    from .servo.identify import IdentifyStudy
+    from .servo.pid_study import PidStudy
+
     out_dir = Path(out_dir)
     pieces = [design_section(design_files)]
+    pids = [r for s, r in results if isinstance(s, PidStudy)]
     for s, r in results:
         if isinstance(s, Fig12Study):
             pieces.insert(0, fig12_section(r, s.figure))
+        elif isinstance(s, PidStudy):
+            others = [o for o in pids if o is not r and o.principle != r.principle]
+            pieces.append(pid_section(r, s.figure, others[0] if others else None))
+        elif isinstance(s, IdentifyStudy):
+            pieces.append(identify_section(r, s.figure))
         else:
             pieces.append(torque_section(r, s.figure))
     head = [

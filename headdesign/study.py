@@ -18,7 +18,7 @@ from ._toml import Reader, read_toml
 from .errors import StudyError
 from .trajectory import Trajectory, build_ramp_cruise, build_s_curve, build_spline, build_trapezoid, load_csv
 
-STUDY_KINDS = ("fig12", "torque")
+STUDY_KINDS = ("fig12", "torque", "pid", "identify")
 PROFILE_KINDS = ("ramp_cruise", "trapezoid", "s_curve", "csv", "waypoints")
 
 
@@ -167,6 +167,14 @@ def load_study(path: str | Path):
     kind = r.str("kind")
     if kind not in STUDY_KINDS:
         raise StudyError(path, "kind", f"unknown study kind {kind!r}; expected one of {', '.join(STUDY_KINDS)}")
+    if kind == "pid":
+        from .servo.pid_study import load_pid_study
+
+        return load_pid_study(path, doc)
+    if kind == "identify":
+        from .servo.identify import load_identify_study
+
+        return load_identify_study(path, doc)
     title = r.str("title", default=path.stem)
     figure = r.str("figure", default=f"{path.stem}.png")
     profile = read_profile(path, r.table("profile"))
@@ -277,10 +285,17 @@ def run_torque_study(study: TorqueStudy):
     return res
 
 
-def run_study(study):
+def run_study(study, progress=None):
     """Run any loaded study; returns its Result."""
+    from .servo.identify import IdentifyStudy, run_identify_study
+    from .servo.pid_study import PidStudy, run_pid_study
+
+    if isinstance(study, IdentifyStudy):
+        return run_identify_study(study)
     if isinstance(study, Fig12Study):
         from .fig12 import run_fig12
 
         return run_fig12(study)
+    if isinstance(study, PidStudy):
+        return run_pid_study(study, progress)
     return run_torque_study(study)

@@ -1,0 +1,1 @@
+"""Servo models of the HT-S-4315, identification from step logs, PID tuning (python-control)."""

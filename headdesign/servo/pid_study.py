@@ -1,0 +1,222 @@
+"""The PID study (``kind = "pid"``): tune the three servos of one design against their loads.
+
+Each joint gets its own servo model file and its own load from the design's Pinocchio model
+(CRBA inertia, gravity). Both tuners run for every servo; the optimizer's gains are selected
+when they meet the spec, else the paper procedure's if those do, else the better of the two
+(with the margin by which it misses). The paper's printed gains are simulated through the
+model file's firmware scale table, for comparison only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._toml import Reader, read_toml
+from ..errors import StudyError
+from .model import Gains, ServoLoad, ServoModel, compute_servo_load, load_servo_model
+from .tune import StepSpec, TuneOutcome, step_response, tune_optimizer, tune_paper, verify
+
+JOINTS = ("left_pan", "right_pan", "tilt")
+
+
+@dataclass(frozen=True)
+class PidStudy:
+    path: Path
+    title: str
+    design: Path
+    servos: dict[str, Path]
+    spec: dict[str, StepSpec]
+    paper_gains_fw: dict[str, tuple[float, float, float]]
+    optimizer: dict
+    figure: str
+
+
+def load_pid_study(path: Path, doc: dict) -> PidStudy:
+    r = Reader(path, doc, "", StudyError)
+    r.allow({"schema_version", "kind", "title", "figure", "design", "servos", "spec", "paper_gains", "optimizer"})
+    sv = Reader(path, r.table("servos"), "servos.", StudyError)
+    sv.allow(set(JOINTS))
+    servos = {j: path.parent / sv.str(j) for j in JOINTS}
+    for j, p in servos.items():
+        if not p.is_file():
+            raise StudyError(path, f"servos.{j}", f"servo model file {p} not found")
+    st = r.table("spec", default={})
+    sr = Reader(path, st, "spec.", StudyError)
+    sr.allow({"amplitude_deg", "band_deg", "duration_s", "hold_s", "min_phase_margin_deg", "min_gain_margin_db", "postures_deg"})
+    base = dict(amplitude_rad=math.radians(sr.float("amplitude_deg", 20.0)), band_rad=math.radians(sr.float("band_deg", 0.022)),
+                duration_s=sr.float("duration_s", 0.8), hold_s=sr.float("hold_s", 0.3),
+                min_phase_margin_deg=sr.float("min_phase_margin_deg", 45.0), min_gain_margin_db=sr.float("min_gain_margin_db", 6.0))
+    for k in ("amplitude_rad", "band_rad", "duration_s", "hold_s"):
+        if base[k] <= 0:
+            raise StudyError(path, f"spec.{k.replace('_rad', '_deg')}", f"must be > 0, got {base[k]}")
+    if base["hold_s"] >= base["duration_s"] - 0.01:
+        raise StudyError(path, "spec.hold_s", "must leave time to settle before the hold window")
+    pt = sr.table("postures_deg", default={})
+    Reader(path, pt, "spec.postures_deg.", StudyError).allow(set(JOINTS))
+    spec = {}
+    for j in JOINTS:
+        post = Reader(path, pt, "spec.postures_deg.", StudyError).vector(j, None, default=(0.0,))
+        if not post:
+            raise StudyError(path, f"spec.postures_deg.{j}", "give at least one start angle")
+        spec[j] = StepSpec(**base, postures_rad=tuple(math.radians(a) for a in post))
+    pg = r.table("paper_gains", default={})
+    Reader(path, pg, "paper_gains.", StudyError).allow(set(JOINTS))
+    paper = {}
+    for j, g in pg.items():
+        gr = Reader(path, g, f"paper_gains.{j}.", StudyError)
+        gr.allow({"Kp", "Ki", "Kd"})
+        paper[j] = (gr.float("Kp"), gr.float("Ki"), gr.float("Kd"))
+    opt = Reader(path, r.table("optimizer", default={}), "optimizer.", StudyError)
+    opt.allow({"seed", "maxiter", "popsize"})
+    return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, paper,
+                    {"seed": opt.int("seed", 0), "maxiter": opt.int("maxiter", 25), "popsize": opt.int("popsize", 10)},
+                    r.str("figure", default=f"{path.stem}.png"))
+
+
+@dataclass
+class ServoTuning:
+    joint: str
+    model: ServoModel
+    load: ServoLoad
+    paper: TuneOutcome
+    optimizer: TuneOutcome
+    paper_gains: TuneOutcome | None = None
+
+    @property
+    def selected(self) -> TuneOutcome:
+        if self.optimizer.meets_spec:
+            return self.optimizer
+        if self.paper.meets_spec:
+            return self.paper
+        return min((self.optimizer, self.paper), key=lambda o: sum(v for v in o.shortfall().values() if math.isfinite(v)) + (1e6 if any(not math.isfinite(v) for v in o.shortfall().values()) else 0))
+
+
+@dataclass
+class PidResult:
+    """Gains for the three servos of one design, both tuners, the paper's gains."""
+
+    title: str
+    design: str
+    principle: str
+    servos: dict[str, ServoTuning] = field(default_factory=dict)
+
+    @property
+    def meets_spec(self) -> bool:
+        return all(s.selected.meets_spec for s in self.servos.values())
+
+    def _outcome_dict(self, o: TuneOutcome, model: ServoModel) -> dict:
+        g = o.gains
+        w = o.worst_step
+        return {
+            "Kp": g.kp, "Ki": g.ki, "Kd": g.kd, "units": Gains.UNITS,
+            "firmware": model.firmware.to_firmware(g.kp, g.ki, g.kd),
+            "step": w.to_dict(o.spec),
+            "steps": [s.to_dict(o.spec) for s in o.steps],
+            "margins": {"phase_deg": o.margins["phase_deg"], "gain_db": o.margins["gain_db"], "closed_loop_stable": o.margins["closed_loop_stable"]},
+            "meets_spec": o.meets_spec,
+            "shortfall": o.shortfall(),
+            "tuner": o.tuner,
+        }
+
+    def to_dict(self) -> dict:
+        out = {"schema_version": 1, "design": self.design, "assembly": self.principle, "title": self.title, "servos": {}, "meets_spec": self.meets_spec}
+        for j, s in self.servos.items():
+            d = self._outcome_dict(s.selected, s.model)
+            d["load"] = {"inertia_kgm2": s.load.inertia_kgm2, "armature_kgm2": s.model.parameters.armature_kgm2,
+                         "gravity_amplitude_Nm": s.load.gravity_amplitude_Nm, "gravity_phase_rad": s.load.gravity_phase_rad}
+            d["servo_model"] = s.model.path
+            d["tuners"] = {"paper": self._outcome_dict(s.paper, s.model), "optimizer": self._outcome_dict(s.optimizer, s.model)}
+            if s.paper_gains is not None:
+                d["paper_gains_in_model"] = self._outcome_dict(s.paper_gains, s.model)
+                d["paper_gains_in_model"]["firmware_scale_assumed"] = s.model.firmware.source
+            out["servos"][j] = d
+        return out
+
+    def plot_steps(self):
+        """Step responses of the selected gains (and the other tuner), zoomed on the ±band."""
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex="col")
+        for c, (j, s) in enumerate(self.servos.items()):
+            for o, style in ((s.optimizer, "-"), (s.paper, "--")):
+                for posture in o.spec.postures_rad:
+                    t, th = step_response(s.model, s.load, o.gains, o.spec, posture)
+                    rel = np.degrees(th - posture)
+                    lab = f"{o.tuner} (from {math.degrees(posture):g}°)"
+                    axes[0, c].plot(t, rel, style, label=lab)
+                    axes[1, c].plot(t, rel - math.degrees(o.spec.amplitude_rad), style, label=lab)
+            band = math.degrees(s.optimizer.spec.band_rad)
+            axes[1, c].axhspan(-band, band, color="tab:green", alpha=0.15, label=f"±{band:g}° band")
+            axes[1, c].set_ylim(-6 * band, 6 * band)
+            axes[0, c].set_title(f"{j}: {'meets' if s.selected.meets_spec else 'MISSES'} the spec ({s.selected.tuner})", fontsize=9)
+            axes[0, c].set_ylabel("step response (deg)")
+            axes[1, c].set_ylabel("error to target (deg)")
+            axes[1, c].set_xlabel("time (s)")
+            for a in axes[:, c]:
+                a.grid(True, alpha=0.3)
+            axes[1, c].legend(fontsize=7, loc="lower right")
+        fig.suptitle(f"{self.title}: {math.degrees(s.optimizer.spec.amplitude_rad):g}° steps, nonlinear model (python-control input_output_response)", fontsize=10)
+        fig.tight_layout()
+        return fig
+
+    def plot_bode(self):
+        """Open-loop Bode plots of the linearised loops with the selected gains."""
+        import control as ct
+        import matplotlib.pyplot as plt
+
+        from .model import build_loop_tf
+
+        fig, (am, ph) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        w = np.logspace(0, math.log10(math.pi / 0.001) - 0.01, 400)
+        for j, s in self.servos.items():
+            L = build_loop_tf(s.model.parameters, s.load, s.selected.gains)
+            mag, phase, om = ct.frequency_response(L, w)
+            am.semilogx(om, 20 * np.log10(np.abs(mag)), label=f"{j} (PM {s.selected.margins['phase_deg']:.0f}°, GM {s.selected.margins['gain_db']:.1f} dB)")
+            ph.semilogx(om, np.degrees(np.unwrap(phase)), label=j)
+        am.axhline(0, color="k", lw=0.8)
+        ph.axhline(-180, color="k", lw=0.8)
+        am.set_ylabel("|L| (dB)")
+        ph.set_ylabel("phase of L (deg)")
+        ph.set_xlabel("frequency (rad/s)")
+        am.set_title(f"{self.title}: open loop L = C(z)·G(z), selected gains", fontsize=10)
+        am.legend(fontsize=8)
+        for a in (am, ph):
+            a.grid(True, which="both", alpha=0.3)
+        fig.tight_layout()
+        return fig
+
+
+def run_pid_study(study: PidStudy, progress=None) -> PidResult:
+    from ..design import load_design
+    from ..model import build_head_model
+
+    design = load_design(study.design)
+    head = build_head_model(design)
+    res = PidResult(study.title, design.name, design.principle)
+    for j in JOINTS:
+        model = load_servo_model(study.servos[j])
+        load = compute_servo_load(head, j, source=f"design {design.name}")
+        spec = study.spec[j]
+        lim = design.joints[j]
+        for post in spec.postures_rad:
+            if not (lim.lower_rad <= post and post + spec.amplitude_rad <= lim.upper_rad):
+                raise StudyError(study.path, f"spec.postures_deg.{j}", f"a step from {math.degrees(post):g} deg leaves the joint range")
+        if progress:
+            progress(f"tuning {design.name}/{j}")
+        paper = tune_paper(model, load, spec)
+        opt = tune_optimizer(model, load, spec, **study.optimizer)
+        pg = None
+        if j in study.paper_gains_fw:
+            kp, ki, kd = model.firmware.from_firmware(*study.paper_gains_fw[j])
+            pg = verify(model, load, Gains(kp, ki, kd), spec, "paper's printed gains")
+        res.servos[j] = ServoTuning(j, model, load, paper, opt, pg)
+    return res
+
+
+def load_pid(path) -> PidStudy:
+    path = Path(path)
+    return load_pid_study(path, read_toml(path, StudyError))

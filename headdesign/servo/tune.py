@@ -1,0 +1,302 @@
+"""PID tuning of each servo against its model and its load (python-control + scipy.optimize).
+
+The spec (Sec. 6.2.1 of the paper, made explicit): a step of ``amplitude`` (20 deg) enters and
+stays within ±``band`` (0.022 deg, one encoder count) of the target; no overshoot beyond the
+band; no oscillation (the response over the final hold window fluctuates by at most the band);
+as fast as possible; the actuator limits are in the simulation (duty ±1, current limit); and
+the linearised loop has a phase margin >= 45 deg and a gain margin >= 6 dB. A margin target
+alone does not prevent overshoot, so the time-domain constraints are explicit.
+
+Two tuners:
+- :func:`tune_paper` — the paper's procedure automated on the model: raise Kp from 0 until
+  overshoot appears and keep the largest without; then raise Ki until the steady response
+  fluctuates by more than the band and keep the largest without; then the smallest Kd that
+  suppresses what remains.
+- :func:`tune_optimizer` — differential evolution over log-gains, minimising the settling
+  time with the spec as constraints.
+
+Step metrics are python-control's ``step_info`` (settling band = band/amplitude, ``timepts``
+given); margins ``stability_margins`` of the discrete loop; the reported responses are
+``input_output_response`` of the closed loop as a discrete ``nlsys``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import Gains, ServoLoad, ServoModel, build_closed_loop_nlsys, build_loop_tf, initial_state, simulate, step_command
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """The tuning spec. Angles in rad, times in s."""
+
+    amplitude_rad: float = math.radians(20.0)
+    band_rad: float = math.radians(0.022)
+    duration_s: float = 0.8
+    hold_s: float = 0.3
+    t_step_s: float = 0.01
+    min_phase_margin_deg: float = 45.0
+    min_gain_margin_db: float = 6.0
+    postures_rad: tuple[float, ...] = (0.0,)
+
+    @property
+    def settle_by_s(self) -> float:
+        """Latest settling time (after the command) that leaves the hold window to check."""
+        return self.duration_s - self.hold_s - self.t_step_s
+
+
+@dataclass
+class StepMetrics:
+    """Metrics of one step response (true output angle), SI."""
+
+    posture_rad: float
+    rise_time_s: float
+    settling_time_s: float
+    overshoot_rad: float
+    steady_state_error_rad: float
+    fluctuation_rad: float
+    peak_duty: float
+    peak_current_A: float
+    settled: bool
+
+    def meets(self, spec: StepSpec) -> bool:
+        b = spec.band_rad * (1 + 1e-9)
+        return (self.settled and self.overshoot_rad <= b and self.fluctuation_rad <= b
+                and self.steady_state_error_rad <= b)
+
+    def to_dict(self, spec: StepSpec) -> dict:
+        return {
+            "amplitude_deg": math.degrees(spec.amplitude_rad),
+            "start_deg": math.degrees(self.posture_rad),
+            "rise_time_s": self.rise_time_s,
+            "settling_time_s": self.settling_time_s,
+            "overshoot_deg": math.degrees(self.overshoot_rad),
+            "steady_state_error_deg": math.degrees(self.steady_state_error_rad),
+            "fluctuation_deg": math.degrees(self.fluctuation_rad),
+            "peak_duty": self.peak_duty,
+            "peak_current_A": self.peak_current_A,
+            "meets_spec": self.meets(spec),
+        }
+
+
+def compute_step_metrics(t, theta, posture, spec: StepSpec, duty=None, current=None) -> StepMetrics:
+    """Step metrics of one response with python-control's ``step_info``."""
+    import control as ct
+
+    A = spec.amplitude_rad
+    sel = t >= spec.t_step_s - 1e-12
+    tt = t[sel] - t[sel][0]
+    y = theta[sel] - posture
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            info = ct.step_info(y, timepts=tt, final_output=A, SettlingTimeThreshold=spec.band_rad / A)
+    except IndexError:  # python-control 0.10 fails when the response never reaches 10 %
+        info = {"SettlingTime": math.inf, "RiseTime": math.inf}
+    hold = t >= t[-1] - spec.hold_s + 1e-12
+    yh = theta[hold] - posture
+    ts = float(info["SettlingTime"])
+    overshoot = max(0.0, float(np.max(y)) - A)
+    settled = math.isfinite(ts) and ts <= spec.settle_by_s + 1e-12 and bool(np.all(np.abs(yh - A) <= spec.band_rad * (1 + 1e-9)))
+    return StepMetrics(
+        posture_rad=posture,
+        rise_time_s=float(info["RiseTime"]),
+        settling_time_s=ts if math.isfinite(ts) else math.inf,
+        overshoot_rad=overshoot,
+        steady_state_error_rad=float(abs(np.mean(yh) - A)),
+        fluctuation_rad=float(np.ptp(yh)),
+        peak_duty=float(np.max(np.abs(duty))) if duty is not None else math.nan,
+        peak_current_A=float(np.max(np.abs(current))) if current is not None else math.nan,
+        settled=settled,
+    )
+
+
+def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpec):
+    """Worst-case metrics over the spec's postures for a batch of gains.
+
+    Returns dict of arrays (B,): settling_time_s (inf if not settled), overshoot_rad,
+    fluctuation_rad, sse_rad, settled (bool)."""
+    p = model.parameters
+    kp, ki, kd = np.broadcast_arrays(np.asarray(kp, float), np.asarray(ki, float), np.asarray(kd, float))
+    B = kp.size
+    worst = {"settling_time_s": np.zeros(B), "overshoot_rad": np.zeros(B), "fluctuation_rad": np.zeros(B),
+             "sse_rad": np.zeros(B), "settled": np.ones(B, bool)}
+    for posture in spec.postures_rad:
+        cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, posture, spec.t_step_s)
+        r = simulate(p, load, (kp.ravel(), ki.ravel(), kd.ravel()), cmd)
+        for b in range(B):
+            m = compute_step_metrics(r.t_s, r.position_rad[:, b], posture, spec)
+            worst["settling_time_s"][b] = max(worst["settling_time_s"][b], m.settling_time_s if m.settled else math.inf)
+            worst["overshoot_rad"][b] = max(worst["overshoot_rad"][b], m.overshoot_rad)
+            worst["fluctuation_rad"][b] = max(worst["fluctuation_rad"][b], m.fluctuation_rad)
+            worst["sse_rad"][b] = max(worst["sse_rad"][b], m.steady_state_error_rad)
+            worst["settled"][b] &= m.settled
+    return worst
+
+
+def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains) -> dict:
+    """Phase and gain margins of the linearised discrete loop (python-control)."""
+    import control as ct
+
+    L = build_loop_tf(model.parameters, load, gains)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(L)
+    cl = ct.feedback(L, 1)
+    stable = bool(np.all(np.abs(cl.poles()) < 1.0))
+    gm_db = 20 * math.log10(gm) if gm is not None and np.isfinite(gm) and gm > 0 else math.inf
+    return {"phase_deg": float(pm) if np.isfinite(pm) else math.inf, "gain_db": gm_db,
+            "phase_crossover_rad_s": float(wpc) if np.isfinite(wpc) else None,
+            "gain_crossover_rad_s": float(wgc) if np.isfinite(wgc) else None, "closed_loop_stable": stable}
+
+
+def margins_ok(m: dict, spec: StepSpec) -> bool:
+    return m["closed_loop_stable"] and m["phase_deg"] >= spec.min_phase_margin_deg and m["gain_db"] >= spec.min_gain_margin_db
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass
+class TuneOutcome:
+    """One tuner's gains for one servo and how they perform."""
+
+    tuner: str
+    gains: Gains
+    steps: list[StepMetrics]
+    margins: dict
+    spec: StepSpec
+    trace: dict = field(default_factory=dict)
+
+    @property
+    def meets_spec(self) -> bool:
+        return all(s.meets(self.spec) for s in self.steps) and margins_ok(self.margins, self.spec)
+
+    @property
+    def worst_step(self) -> StepMetrics:
+        return max(self.steps, key=lambda s: (not s.meets(self.spec), s.settling_time_s))
+
+    def shortfall(self) -> dict:
+        """By how much the gains miss each part of the spec (0 where they meet it), SI/deg/dB."""
+        w = self.worst_step
+        b = self.spec.band_rad
+        return {
+            "overshoot_deg": max(0.0, math.degrees(max(s.overshoot_rad for s in self.steps) - b)),
+            "fluctuation_deg": max(0.0, math.degrees(max(s.fluctuation_rad for s in self.steps) - b)),
+            "steady_state_error_deg": max(0.0, math.degrees(max(s.steady_state_error_rad for s in self.steps) - b)),
+            "settling_s": 0.0 if all(s.settled for s in self.steps) else (w.settling_time_s - self.spec.settle_by_s if math.isfinite(w.settling_time_s) else math.inf),
+            "phase_margin_deg": max(0.0, self.spec.min_phase_margin_deg - self.margins["phase_deg"]),
+            "gain_margin_db": max(0.0, self.spec.min_gain_margin_db - self.margins["gain_db"]),
+        }
+
+
+def verify(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec, tuner: str, trace=None) -> TuneOutcome:
+    """Run the gains through python-control's ``input_output_response`` of the nonlinear
+    closed loop at every posture of the spec, and compute margins."""
+    steps = [compute_step_metrics(*_nlsys_step(model, load, gains, spec, posture), posture, spec) for posture in spec.postures_rad]
+    # duty/current peaks from the batch simulator (same update)
+    for s in steps:
+        cmd = step_command(spec.amplitude_rad, spec.duration_s, model.parameters.sample_period_s, s.posture_rad, spec.t_step_s)
+        r = simulate(model.parameters, load, (gains.kp, gains.ki, gains.kd), cmd)
+        s.peak_duty = float(np.max(np.abs(r.duty)))
+        s.peak_current_A = float(np.max(np.abs(r.current_A)))
+    return TuneOutcome(tuner, gains, steps, compute_margins(model, load, gains), spec, trace or {})
+
+
+def _nlsys_step(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec, posture: float):
+    import control as ct
+
+    p = model.parameters
+    cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, posture, spec.t_step_s)
+    t = np.arange(len(cmd)) * p.sample_period_s
+    d = int(np.ceil(p.latency_s / p.sample_period_s - 1e-9))
+    seen = np.concatenate([np.full(d, cmd[0]), cmd[: len(cmd) - d]]) if d else cmd
+    sys = build_closed_loop_nlsys(p, load, gains)
+    x0 = initial_state(p, load, gains, posture, posture)
+    resp = ct.input_output_response(sys, t, seen, x0)
+    return t, np.asarray(resp.outputs[0]).ravel()
+
+
+def step_response(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec, posture: float):
+    """(t, theta) of one step, through python-control (for plots)."""
+    return _nlsys_step(model, load, gains, spec, posture)
+
+
+# --------------------------------------------------------------------------------------------
+def _first_true(mask) -> int | None:
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else None
+
+
+def tune_paper(model: ServoModel, load: ServoLoad, spec: StepSpec, kp_range=(1e-2, 1e3), ki_range=(1e-2, 1e4), kd_range=(1e-5, 10.0),
+               n_grid: int = 60) -> TuneOutcome:
+    """The paper's procedure (Sec. 6.2.1), automated on the model."""
+    b = spec.band_rad
+    trace = {}
+    # 1. Kp up from 0 (Ki = Kd = 0) until overshoot appears; keep the largest without.
+    kps = np.geomspace(*kp_range, n_grid)
+    m = _batch_metrics(model, load, kps, 0.0, 0.0, spec)
+    k = _first_true(m["overshoot_rad"] > b)
+    if k is None:
+        kp = kps[-1]
+    elif k == 0:
+        kp = kps[0]
+    else:  # refine between the last without and the first with overshoot
+        fine = np.linspace(kps[k - 1], kps[k], 20)
+        mf = _batch_metrics(model, load, fine, 0.0, 0.0, spec)
+        kf = _first_true(mf["overshoot_rad"] > b)
+        kp = fine[max(0, (kf if kf is not None else len(fine)) - 1)]
+    trace["kp_scan"] = {"values": kps.tolist(), "overshoot_deg": np.degrees(m["overshoot_rad"]).tolist()}
+    # 2. Ki up from 0 until the steady response fluctuates by more than the band.
+    kis = np.concatenate([[0.0], np.geomspace(*ki_range, n_grid)])
+    m = _batch_metrics(model, load, kp, kis, 0.0, spec)
+    k = _first_true(m["fluctuation_rad"] > b)
+    ki = kis[-1] if k is None else kis[max(0, k - 1)]
+    trace["ki_scan"] = {"values": kis.tolist(), "fluctuation_deg": np.degrees(m["fluctuation_rad"]).tolist()}
+    # 3. The smallest Kd that suppresses what remains (overshoot, oscillation, settling).
+    kds = np.concatenate([[0.0], np.geomspace(*kd_range, n_grid)])
+    m = _batch_metrics(model, load, kp, ki, kds, spec)
+    ok = m["settled"] & (m["overshoot_rad"] <= b * (1 + 1e-9)) & (m["fluctuation_rad"] <= b * (1 + 1e-9)) & (m["sse_rad"] <= b * (1 + 1e-9))
+    k = _first_true(ok)
+    kd = kds[k] if k is not None else kds[int(np.argmin(m["overshoot_rad"] + m["fluctuation_rad"]))]
+    trace["kd_scan"] = {"values": kds.tolist(), "meets_time_spec": ok.tolist()}
+    return verify(model, load, Gains(float(kp), float(ki), float(kd)), spec, "paper", trace)
+
+
+def tune_optimizer(model: ServoModel, load: ServoLoad, spec: StepSpec, bounds_log10=((-2, 3), (-2, 4), (-5, 1)),
+                   seed: int = 0, maxiter: int = 25, popsize: int = 10) -> TuneOutcome:
+    """Differential evolution over log10 gains: minimise the worst settling time subject to the
+    spec (time-domain constraints from the simulation, margins from python-control)."""
+    from scipy.optimize import differential_evolution
+
+    b = spec.band_rad
+    cache = {}
+
+    def objective(X):
+        X = np.atleast_2d(X)
+        if X.shape[0] != 3:
+            X = X.T
+        kp, ki, kd = 10.0 ** X
+        m = _batch_metrics(model, load, kp, ki, kd, spec)
+        viol = (np.maximum(0, m["overshoot_rad"] - b) + np.maximum(0, m["fluctuation_rad"] - b) + np.maximum(0, m["sse_rad"] - b)) / b
+        ts = np.where(np.isfinite(m["settling_time_s"]), m["settling_time_s"], spec.duration_s)
+        cost = ts + np.where(m["settled"], 0.0, spec.duration_s) + spec.duration_s * np.minimum(viol, 100.0)
+        for i in np.flatnonzero(cost < spec.duration_s):  # time-feasible: check the margins
+            key = (round(X[0, i], 6), round(X[1, i], 6), round(X[2, i], 6))
+            if key not in cache:
+                cache[key] = compute_margins(model, load, Gains(kp[i], ki[i], kd[i]))
+            mg = cache[key]
+            short = max(0.0, spec.min_phase_margin_deg - mg["phase_deg"]) / 10 + max(0.0, spec.min_gain_margin_db - mg["gain_db"]) / 2
+            if not mg["closed_loop_stable"]:
+                short += 10
+            cost[i] += spec.duration_s * short
+        return cost
+
+    res = differential_evolution(objective, bounds_log10, seed=seed, maxiter=maxiter, popsize=popsize, tol=1e-6,
+                                 polish=False, vectorized=True, updating="deferred", init="sobol")
+    kp, ki, kd = 10.0 ** res.x
+    return verify(model, load, Gains(float(kp), float(ki), float(kd)), spec, "optimizer",
+                  {"evaluations": int(res.nfev), "generations": int(res.nit), "cost": float(res.fun)})

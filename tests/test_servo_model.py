@@ -1,0 +1,154 @@
+"""Servo model: exact ZOH step, python-control nlsys == batch simulator, load from Pinocchio."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.signal import cont2discrete
+
+from headdesign.model import build_head_model
+from headdesign.servo.model import (
+    Gains, ServoLoad, ServoModelError, build_closed_loop_nlsys, build_loop_tf, compute_servo_load, initial_state,
+    load_servo_model, simulate, step_command, zoh_step,
+)
+
+
+@pytest.fixture(scope="module")
+def servo(root):
+    return load_servo_model(root / "studies" / "servos" / "ht_s_4315.toml")
+
+
+def test_nominal_model_matches_the_catalogue_spec(servo, bbcpd):
+    p = servo.parameters
+    assert p.stall_torque_Nm == pytest.approx(bbcpd.catalogue.servo.stall_torque_Nm, rel=0.01)
+    assert p.no_load_speed_rad_s == pytest.approx(bbcpd.catalogue.servo.no_load_speed_rad_s, rel=0.01)
+    assert math.degrees(p.resolution_rad) == pytest.approx(0.022, abs=5e-5)
+    assert all(src.strip() for src in servo.sources.values())
+
+
+@pytest.mark.parametrize("b", [0.8, 0.005, 0.0])
+def test_zoh_step_equals_scipy_cont2discrete(b):
+    J, Ts = 0.03, 1e-3
+    A = np.array([[0.0, 1.0], [0.0, -b / J]])
+    B = np.array([[0.0], [1.0 / J]])
+    Ad, Bd, *_ = cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), Ts, method="zoh")
+    x = np.array([0.3, -1.2])
+    w = 0.7
+    ref = Ad @ x + Bd[:, 0] * w
+    th, om = zoh_step(x[0], x[1], w, b, J, Ts)
+    np.testing.assert_allclose([th, om], ref, rtol=1e-10, atol=1e-14)
+
+
+def test_nlsys_matches_the_batch_simulator(servo):
+    import control as ct
+
+    p = servo.parameters
+    load = ServoLoad("tilt", 0.06, 3.5, 0.0)
+    g = Gains(60.0, 80.0, 1.5)
+    cmd = step_command(math.radians(20), 0.4, p.sample_period_s, start_rad=math.radians(30))
+    r = simulate(p, load, (g.kp, g.ki, g.kd), cmd)
+    d = int(math.ceil(p.latency_s / p.sample_period_s - 1e-9))
+    seen = np.concatenate([np.full(d, cmd[0]), cmd[:-d]])
+    resp = ct.input_output_response(build_closed_loop_nlsys(p, load, g), r.t_s, seen, initial_state(p, load, g, cmd[0], cmd[0]))
+    np.testing.assert_allclose(resp.outputs[0], r.position_rad[:, 0], rtol=0, atol=1e-12)
+
+
+def test_batch_equals_one_by_one(servo):
+    p = servo.parameters
+    load = ServoLoad("left_pan", 6e-4)
+    cmd = step_command(math.radians(10), 0.3, p.sample_period_s)
+    kps = np.array([5.0, 50.0, 200.0])
+    batch = simulate(p, load, (kps, 2.0, 0.5), cmd)
+    for i, kp in enumerate(kps):
+        one = simulate(p, load, (kp, 2.0, 0.5), cmd)
+        np.testing.assert_array_equal(batch.position_rad[:, i], one.position_rad[:, 0])
+
+
+def test_saturation_and_current_limit_hold(servo):
+    p = servo.parameters
+    load = ServoLoad("tilt", 0.06, 3.5, 0.0)
+    r = simulate(p, load, (500.0, 0.0, 0.0), step_command(math.radians(45), 0.5, p.sample_period_s))
+    assert np.max(np.abs(r.duty)) <= 1.0
+    assert np.max(np.abs(r.current_A)) <= p.current_limit_A * (1 + 1e-12)
+    # Speed never exceeds the no-load speed.
+    v = np.diff(r.position_rad[:, 0]) / p.sample_period_s
+    assert np.max(np.abs(v)) <= p.no_load_speed_rad_s * 1.001
+
+
+def test_static_friction_holds_a_small_error(servo):
+    """P-only: the servo stalls where Kp·e·k_v no longer beats static friction."""
+    p = servo.parameters
+    kp = 2.0
+    r = simulate(p, ServoLoad("left_pan", 6e-4), (kp, 0.0, 0.0), step_command(math.radians(5), 1.0, p.sample_period_s))
+    err = math.radians(5) - r.position_rad[-1, 0]
+    assert 0 < err <= p.static_friction_Nm / (p.torque_per_duty_Nm * kp) + p.resolution_rad
+
+
+def test_load_from_pinocchio(bbcpd, low_cog):
+    for d in (bbcpd, low_cog):
+        head = build_head_model(d)
+        L = compute_servo_load(head, "tilt")
+        M = pin.crba(head.model, head.data, head.neutral())
+        assert L.inertia_kgm2 == pytest.approx(M[head.v_index("tilt"), head.v_index("tilt")], rel=1e-12)
+        rng = np.random.default_rng(3)
+        for th in rng.uniform(-1.5, 1.5, 5):
+            q = head.neutral()
+            q[head.q_index("tilt")] = th
+            g = pin.computeGeneralizedGravity(head.model, head.data, q)[head.v_index("tilt")]
+            assert float(L.gravity_Nm(th)) == pytest.approx(g, rel=1e-9, abs=1e-12)
+    assert compute_servo_load(build_head_model(bbcpd), "left_pan").gravity_amplitude_Nm == pytest.approx(0.0, abs=1e-12)
+
+
+def test_pans_and_tilt_carry_different_loads(bbcpd, low_cog):
+    pb, pl = build_head_model(bbcpd), build_head_model(low_cog)
+    assert compute_servo_load(pb, "tilt").inertia_kgm2 < compute_servo_load(pl, "tilt").inertia_kgm2 / 2
+    assert compute_servo_load(pb, "left_pan").inertia_kgm2 == pytest.approx(compute_servo_load(pl, "left_pan").inertia_kgm2, rel=1e-12)
+    assert compute_servo_load(pb, "left_pan").inertia_kgm2 < compute_servo_load(pb, "tilt").inertia_kgm2 / 10
+
+
+def test_linear_loop_has_an_integrator(servo):
+    import control as ct
+
+    L = build_loop_tf(servo.parameters, ServoLoad("tilt", 0.02), Gains(10.0, 5.0, 0.1))
+    assert L.isdtime()
+    assert np.sum(np.isclose(L.poles(), 1.0, atol=1e-9)) == 2  # plant integrator + PID integrator
+
+
+@pytest.mark.parametrize("edit, field", [
+    ("resistance_ohm = { value = 4.6", "resistance_ohm = { value = -4.6"),
+    ("gear_efficiency = { value = 0.70", "gear_efficiency = { value = 1.7"),
+    ('static_friction_Nm = { value = 0.05', 'static_friction_Nm = { value = 0.01'),
+])
+def test_non_physical_model_files(root, tmp_path, edit, field):
+    text = (root / "studies" / "servos" / "ht_s_4315.toml").read_text()
+    assert edit in text
+    p = tmp_path / "m.toml"
+    p.write_text(text.replace(edit, field))
+    with pytest.raises(ServoModelError) as info:
+        load_servo_model(p)
+    assert info.value.file.endswith("m.toml")
+    assert info.value.field.startswith("parameters.")
+
+
+def test_missing_parameter_and_source(root, tmp_path):
+    text = (root / "studies" / "servos" / "ht_s_4315.toml").read_text()
+    lines = [ln for ln in text.splitlines() if not ln.startswith("latency_s")]
+    p = tmp_path / "m.toml"
+    p.write_text("\n".join(lines))
+    with pytest.raises(ServoModelError, match="missing"):
+        load_servo_model(p)
+    p.write_text(text.replace('source = "assumed: 1 kHz firmware position loop"', 'source = " "'))
+    with pytest.raises(ServoModelError, match="say where"):
+        load_servo_model(p)
+
+
+def test_model_file_round_trip(servo, tmp_path):
+    from headdesign.servo.model import save_servo_model
+
+    p = save_servo_model(servo, tmp_path / "copy.toml")
+    again = load_servo_model(p)
+    assert again.parameters == servo.parameters
+    assert again.sources == servo.sources
