@@ -291,8 +291,14 @@ def cmd_servo_logs(args) -> int:
         amps = [math.radians(float(a)) for a in args.amplitudes_deg.split(",")]
     except ValueError:
         raise StudyError("command line", "--gains/--amplitudes-deg", "expected comma-separated numbers") from None
-    if len(gains) != 3:
-        raise StudyError("command line", "--gains", "expected Kp,Ki,Kd (SI)")
+    if len(gains) != 3 or any(not math.isfinite(g) or g < 0 for g in gains):
+        raise StudyError("command line", "--gains", "expected Kp,Ki,Kd >= 0 (SI)")
+    if args.seed < 0:
+        raise StudyError("command line", "--seed", f"must be >= 0, got {args.seed}")
+    if not args.duration_s > 10 * model.parameters.sample_period_s:
+        raise StudyError("command line", "--duration-s", f"must be longer than 10 firmware samples, got {args.duration_s}")
+    if args.noise_counts < 0:
+        raise StudyError("command line", "--noise-counts", f"must be >= 0, got {args.noise_counts}")
     logs = generate_logs(model, load, gains, amps, duration_s=args.duration_s,
                          noise_rad=args.noise_counts * model.parameters.resolution_rad, with_current=args.current, seed=args.seed)
     for amp, lg in zip(args.amplitudes_deg.split(","), logs):

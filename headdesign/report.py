@@ -207,17 +207,22 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
     """PID tuning of one design's servos; ``other`` is another design's PidResult to compare."""
     import math as _m
 
-    from .servo.tune import verify
+    from .servo.tune import StepMetrics, verify
 
     d = res.to_dict()
     stem = Path(figure_name).stem
+    spec = next(iter(res.servos.values())).selected.spec
+    amp, band = _m.degrees(spec.amplitude_rad), _m.degrees(spec.band_rad)
+    models = sorted({f"`{Path(s.model.path).as_posix()}`" for s in res.servos.values()})
     L = [f"## {res.title}", ""]
-    L.append(f"Design `{res.design}` ({res.principle}). Each servo's plant: the model file (`studies/servos/ht_s_4315.toml`: "
-             "every parameter states its source) carrying its own load from the Pinocchio model — CRBA inertia at the posture "
-             "and the gravity torque A·sin(θ+φ). Spec (Sec. 6.2.1, made explicit): a 20° step enters and stays within ±0.022° "
-             "(one 14-bit encoder count), no overshoot beyond it, no fluctuation beyond it over the final hold window, phase "
-             "margin ≥ 45°, gain margin ≥ 6 dB; duty and current saturate in the simulation. Gains in SI: "
-             "Kp duty/rad, Ki duty/(rad·s), Kd duty·s/rad; firmware units by the model file's scale table.")
+    L.append(f"Design `{res.design}` ({res.principle}). Each servo's plant: its model file ({', '.join(models)}: every "
+             "parameter states its source) carrying its own load from the Pinocchio model — CRBA inertia at the posture and "
+             f"the gravity torque A·sin(θ+φ). Spec (Sec. 6.2.1, made explicit): a {amp:g}° step enters and stays within "
+             f"±{band:g}° (one 14-bit encoder count) by {spec.settle_by_s:.3g} s after the command, then holds for {spec.hold_s:g} s: "
+             f"no overshoot beyond the band, no fluctuation beyond it and at most {StepMetrics.MAX_REVERSALS} direction "
+             f"reversals in the hold window (no hunting), phase margin ≥ {spec.min_phase_margin_deg:g}°, gain margin ≥ "
+             f"{spec.min_gain_margin_db:g} dB; duty and current saturate in the simulation. Gains in SI: Kp duty/rad, "
+             "Ki duty/(rad·s), Kd duty·s/rad; firmware units by the model file's scale table.")
     L.append("")
     L.append(f"![step responses](figures/{stem}_steps.png)")
     L.append("")
@@ -230,20 +235,33 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
             st = o["step"]
             rows.append([f"`{j}`", t + (" ✔" if v["tuner"] == t else ""), _fmt(o["Kp"]), _fmt(o["Ki"]), _fmt(o["Kd"]),
                          "/".join(_fmt(o["firmware"][k]) for k in ("Kp", "Ki", "Kd")), _fmt(st["settling_time_s"]),
-                         _fmt(st["overshoot_deg"], 3), _fmt(st["steady_state_error_deg"], 3), _fmt(st["fluctuation_deg"], 3),
-                         _fmt(o["margins"]["phase_deg"], 3), _fmt(o["margins"]["gain_db"], 3), "yes" if o["meets_spec"] else "**no**"])
-    L.append(_table(["servo", "tuner (✔ selected)", "Kp", "Ki", "Kd", "firmware Kp/Ki/Kd", "settling (s)", "overshoot (°)", "steady error (°)",
-                     "fluctuation (°)", "PM (°)", "GM (dB)", "meets spec"], rows))
+                         _fmt(st["minimum_move_time_s"], 3), _fmt(st["overshoot_deg"], 3), _fmt(st["steady_state_error_deg"], 3),
+                         _fmt(st["fluctuation_deg"], 3), st["reversals_in_hold"], _fmt(o["margins"]["phase_deg"], 3),
+                         _fmt(o["margins"]["gain_db"], 3), "yes" if o["meets_spec"] else "**no**"])
+    L.append(_table(["servo", "tuner (✔ selected)", "Kp", "Ki", "Kd", "firmware Kp/Ki/Kd", "settling (s)", "bang-bang bound (s)",
+                     "overshoot (°)", "steady error (°)", "fluctuation (°)", "reversals", "PM (°)", "GM (dB)", "meets spec"], rows))
     L.append("")
-    L.append("Worst posture of each servo's steps shown. Load per servo: " + "; ".join(
-        f"`{j}` J = {_fmt(v['load']['inertia_kgm2'])} kg·m² (+ armature {_fmt(v['load']['armature_kgm2'])}), gravity amplitude "
-        f"{_fmt(v['load']['gravity_amplitude_Nm'])} N·m" for j, v in d["servos"].items()) + ".")
+    L.append("Worst posture of each servo's steps shown; the bang-bang bound is the fastest any controller could move the "
+             "load with the current-limited torque left over after gravity. Load per servo: " + "; ".join(
+                 f"`{j}` J = {_fmt(v['load']['inertia_kgm2'])} kg·m² (+ armature {_fmt(v['load']['armature_kgm2'])}), gravity "
+                 f"amplitude {_fmt(v['load']['gravity_amplitude_Nm'])} N·m" for j, v in d["servos"].items()) + ".")
     L.append("")
-    misses = [j for j, v in d["servos"].items() if not v["meets_spec"]]
-    for j in misses:
-        sh = d["servos"][j]["shortfall"]
-        L.append(f"**`{j}` cannot meet the spec with this servo model**: the best gains ({d['servos'][j]['tuner']}) miss it by "
-                 + ", ".join(f"{k.replace('_', ' ')} {_fmt(v)}" for k, v in sh.items() if v) + ".")
+    L.append("Robustness of the selected gains (time-domain spec re-checked on perturbed models): " + "; ".join(
+        f"`{j}` {sum(v['robustness'].values())}/{len(v['robustness'])}"
+        + (f" (fails: {', '.join(k for k, ok in v['robustness'].items() if not ok)})" if not all(v["robustness"].values()) else "")
+        for j, v in d["servos"].items()) + ". The optimizer asks for the time-domain spec on these perturbed models "
+             "as well as the nominal one (an optimum on one model sits on the edge of every constraint); where no gains meet "
+             "it on all of them it falls back to the nominal model, and the count above says how fragile those gains are.")
+    L.append("")
+    for j, v in d["servos"].items():
+        if v["meets_spec"]:
+            continue
+        sh = v["shortfall"]
+        bounds = ", ".join(f"{_fmt(st['minimum_move_time_s'], 3)} s from {_fmt(st['start_deg'])}°" for st in v["steps"])
+        L.append(f"**`{j}` does not meet the spec with its servo model**: the best gains ({v['tuner']}) miss it by "
+                 + ", ".join(f"{k.replace('_', ' ')} {_fmt(x)}" for k, x in sh.items() if x)
+                 + f". No controller can move the load {amp:g}° faster than {bounds} (bang-bang bound) against "
+                 f"{_fmt(spec.settle_by_s, 3)} s allowed to settle.")
         L.append("")
     pg = {j: v["paper_gains_in_model"] for j, v in d["servos"].items() if "paper_gains_in_model" in v}
     if pg:
@@ -252,18 +270,27 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
                  f"({first.model.firmware.source}) they give: " + "; ".join(
                      f"`{j}` overshoot {_fmt(v['step']['overshoot_deg'], 3)}°, fluctuation {_fmt(v['step']['fluctuation_deg'], 3)}°, "
                      f"PM {_fmt(v['margins']['phase_deg'], 3)}° — {'meets' if v['meets_spec'] else 'misses'} the spec"
-                     for j, v in pg.items()) + ". This says nothing about the paper's servos, only that the units are not "
-                 "the ones assumed here. One ratio does not depend on the gain unit if Kp and Ki share it and the firmware "
-                 "integrates over seconds: the paper's tilt Ki/Kp = 1240/0.60 = 2067 1/s puts the integral corner far above any "
-                 "bandwidth this plant reaches, an integral-dominated loop.")
+                     + ("" if all(x is not None for x in v["firmware_registers"].values()) else
+                        f" (and {', '.join(k for k, x in v['firmware_registers'].items() if x is None)} does not fit the assumed "
+                        f"{first.model.firmware.register_bits}-bit register at ×{_fmt(first.model.firmware.register_scale)})")
+                     for j, v in pg.items()) + ". This says nothing about the paper's servos, only that their units are not "
+                 "the ones assumed here. One ratio is unit-free if Kp and Ki share a unit and the firmware integrates over "
+                 "seconds: Ki/Kp = " + ", ".join(f"{_fmt(s.paper_gains.gains.ki / s.paper_gains.gains.kp)} 1/s (`{j}`)"
+                                                for j, s in res.servos.items() if s.paper_gains is not None)
+                 + ", against " + ", ".join(f"{_fmt(s.selected.gains.ki / s.selected.gains.kp, 3)} 1/s" for s in res.servos.values())
+                 + " for the selected gains: the paper's loops are integral-dominated.")
         L.append("")
-    paper_fail = [j for j, v in d["servos"].items() if not v["tuners"]["paper"]["meets_spec"]]
-    if paper_fail:
-        L.append("**The paper's procedure, automated**, stops Kp at the onset of overshoot; with Coulomb friction that leaves a "
-                 "steady-state error (the P-only loop stalls where friction balances Kp·e) which the largest Ki that does not "
-                 "make the steady response fluctuate by more than 0.022° removes too slowly for the window, and Kd cannot "
-                 f"fix it: it misses the spec on {', '.join(f'`{j}`' for j in paper_fail)}. The constrained optimizer does "
-                 "better because it trades the three gains together.")
+    for j, v in d["servos"].items():
+        pt = v["tuners"]["paper"]
+        if pt["meets_spec"]:
+            continue
+        st = pt["step"]
+        L.append(f"**The paper's procedure, automated, on `{j}`** (Kp up to the onset of overshoot: {_fmt(pt['Kp'])}; then the "
+                 f"largest Ki without a fluctuation beyond the band: {_fmt(pt['Ki'])}; then the smallest Kd that suppresses what "
+                 f"remains: {_fmt(pt['Kd'])}) misses the spec: steady error {_fmt(st['steady_state_error_deg'], 3)}°, "
+                 f"{'never settles in the window' if st['settling_time_s'] is None or not _m.isfinite(st['settling_time_s']) else 'settles in ' + _fmt(st['settling_time_s']) + ' s'}. "
+                 "With friction the P-only loop stalls where static friction balances Kp·e·k_v; the Ki it then allows removes "
+                 "that error too slowly, and Kd cannot help. Tuning one gain at a time cannot trade them off.")
         L.append("")
     if other is not None and "tilt" in res.servos and "tilt" in other.servos:
         mine, theirs = res.servos["tilt"], other.servos["tilt"]
@@ -274,8 +301,10 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
                  f"worst step from {_fmt(_m.degrees(w.posture_rad))}° — overshoot {_fmt(_m.degrees(w.overshoot_rad), 3)}°, steady error "
                  f"{_fmt(_m.degrees(w.steady_state_error_rad), 3)}°, settling {_fmt(w.settling_time_s)} s: "
                  f"{'meets' if cross.meets_spec else 'misses'} the spec. The load inertias differ by "
-                 f"{mine.load.inertia_kgm2 / theirs.load.inertia_kgm2:.2f}x and the gravity torque by "
-                 f"{_fmt(mine.load.gravity_amplitude_Nm / max(theirs.load.gravity_amplitude_Nm, 1e-12), 3)}x.")
+                 f"{_fmt(mine.load.inertia_kgm2 / theirs.load.inertia_kgm2, 3)}x, the gravity torque by "
+                 f"{_fmt(mine.load.gravity_amplitude_Nm / max(theirs.load.gravity_amplitude_Nm, 1e-12), 3)}x; the selected tilt "
+                 f"settles in {_fmt(mine.selected.worst_step.settling_time_s, 3)} s here against "
+                 f"{_fmt(theirs.selected.worst_step.settling_time_s, 3)} s there.")
         L.append("")
     return ReportPiece("\n".join(L), {f"{stem}_steps.png": res.plot_steps(), f"{stem}_bode.png": res.plot_bode()})
 

@@ -11,7 +11,7 @@ from scipy.signal import cont2discrete
 
 from headdesign.model import build_head_model
 from headdesign.servo.model import (
-    Gains, ServoLoad, ServoModelError, build_closed_loop_nlsys, build_loop_tf, compute_servo_load, initial_state,
+    delay_command, Gains, ServoLoad, ServoModelError, build_closed_loop_nlsys, build_loop_tf, compute_servo_load, initial_state,
     load_servo_model, simulate, step_command, zoh_step,
 )
 
@@ -52,8 +52,10 @@ def test_nlsys_matches_the_batch_simulator(servo):
     r = simulate(p, load, (g.kp, g.ki, g.kd), cmd)
     d = int(math.ceil(p.latency_s / p.sample_period_s - 1e-9))
     seen = np.concatenate([np.full(d, cmd[0]), cmd[:-d]])
-    resp = ct.input_output_response(build_closed_loop_nlsys(p, load, g), r.t_s, seen, initial_state(p, load, g, cmd[0], cmd[0]))
+    resp = ct.input_output_response(build_closed_loop_nlsys(p, load, g), r.t_s, seen, initial_state(p, load, g, cmd[0]))
     np.testing.assert_allclose(resp.outputs[0], r.position_rad[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(resp.outputs[2], r.duty[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(resp.outputs[3], r.current_A[:, 0], rtol=0, atol=1e-12)
 
 
 def test_batch_equals_one_by_one(servo):
@@ -152,3 +154,31 @@ def test_model_file_round_trip(servo, tmp_path):
     again = load_servo_model(p)
     assert again.parameters == servo.parameters
     assert again.sources == servo.sources
+
+
+def test_p_only_start_sags_under_gravity(servo):
+    """Without integral action the servo cannot hold gravity at zero error: it starts sagged
+    by the error where Kp·e·k_v balances the gravity torque (and stays there)."""
+    p = servo.parameters
+    load = ServoLoad("tilt", 0.06, 3.5, 0.0)
+    post = math.radians(70)
+    kp = 20.0
+    cmd = np.full(200, post)
+    r = simulate(p, load, (kp, 0.0, 0.0), cmd)
+    sag = load.gravity_Nm(post) / p.torque_per_duty_Nm / kp
+    assert r.position_rad[0, 0] == pytest.approx(post - sag, rel=1e-12)
+    assert abs(r.position_rad[-1, 0] - (post - sag)) < 3 * p.resolution_rad
+
+
+def test_delay_command_rounds_up_to_a_sample(servo):
+    cmd = np.r_[np.zeros(5), np.ones(5)]
+    np.testing.assert_array_equal(delay_command(cmd, 0.0015, 0.001), np.r_[np.zeros(7), np.ones(3)])
+    np.testing.assert_array_equal(delay_command(cmd, 0.0, 0.001), cmd)
+
+
+def test_register_values(servo):
+    fw = servo.firmware
+    regs = fw.to_registers(*fw.from_firmware(5.75, 113.0, 0.5))
+    assert regs == {"Kp": 575, "Ki": 11300, "Kd": 50}
+    too_big = fw.to_registers(*fw.from_firmware(1.0, 2.0**fw.register_bits, 0.0))
+    assert too_big["Ki"] is None and too_big["Kp"] == 100

@@ -65,33 +65,77 @@ def test_low_cog_tilt_needs_different_gains(pid_bbcpd, pid_low_cog):
     assert lc.load.gravity_amplitude_Nm > 50 * bb.load.gravity_amplitude_Nm
 
 
-def test_low_cog_tilt_cannot_meet_the_spec_and_says_by_how_much(pid_low_cog):
-    v = pid_low_cog.to_dict()["servos"]["tilt"]
-    assert not v["meets_spec"]
-    assert any(x > 0 for x in v["shortfall"].values())
-    # The physics behind it: holding gravity at 90 deg leaves little torque to accelerate.
+def test_low_cog_tilt_meets_the_spec_but_slower(pid_bbcpd, pid_low_cog):
+    bb, lc = pid_bbcpd.servos["tilt"].selected, pid_low_cog.servos["tilt"].selected
+    assert lc.meets_spec
+    assert lc.worst_step.settling_time_s > 2.5 * bb.worst_step.settling_time_s
+    # The physics behind it: holding gravity near 90 deg leaves little torque to accelerate,
+    # and no controller beats the bang-bang bound.
     s = pid_low_cog.servos["tilt"]
     assert s.load.gravity_amplitude_Nm > 0.8 * s.model.parameters.max_torque_Nm
+    for st in lc.steps:
+        assert st.settling_time_s >= st.minimum_move_time_s
 
 
-def test_paper_gains_reported_under_the_scale_table(pid_bbcpd):
-    v = pid_bbcpd.to_dict()["servos"]["tilt"]["paper_gains_in_model"]
-    fw = pid_bbcpd.servos["tilt"].model.firmware
-    assert v["firmware"]["Kp"] == pytest.approx(0.60, rel=1e-9)
-    assert v["Kp"] == pytest.approx(0.60 * fw.kp_unit, rel=1e-9)
+def test_paper_gains_verdict_matches_an_independent_simulation(pid_bbcpd):
+    """The paper's tilt gains under the scale table: the reported verdict equals a batch
+    re-simulation's, and the linear loop's stability agrees with the closed-loop poles."""
+    s = pid_bbcpd.servos["tilt"]
+    o = s.paper_gains
+    spec = o.spec
+    for st in o.steps:
+        cmd = step_command(spec.amplitude_rad, spec.duration_s, s.model.parameters.sample_period_s, st.posture_rad, spec.t_step_s)
+        r = simulate(s.model.parameters, s.load, (o.gains.kp, o.gains.ki, o.gains.kd), cmd)
+        m = compute_step_metrics(r.t_s, r.position_rad[:, 0], st.posture_rad, spec)
+        assert m.meets(spec) == st.meets(spec)
+        assert m.overshoot_rad == pytest.approx(st.overshoot_rad, rel=1e-9, abs=1e-12)
+    assert o.margins["closed_loop_stable"] == (o.margins["phase_deg"] > 0 and o.margins["gain_db"] > 0)
 
 
-def test_margins_detect_instability(root):
+def test_margins_shrink_with_gain_and_agree_with_the_poles(root):
     m = load_servo_model(root / "studies" / "servos" / "ht_s_4315.toml")
-    mg = compute_margins(m, ServoLoad("tilt", 0.02), Gains(5000.0, 0.0, 0.0))
-    assert not (mg["closed_loop_stable"] and mg["phase_deg"] >= 45)
+    load = ServoLoad("tilt", 0.02)
+    pms, stable = [], []
+    for kp in (5.0, 50.0, 500.0, 2000.0):
+        mg = compute_margins(m, load, Gains(kp, 1.0, 0.05))
+        pms.append(mg["phase_deg"])
+        stable.append(mg["closed_loop_stable"])
+        assert mg["closed_loop_stable"] == (mg["gain_db"] > 0)
+    assert all(a >= b for a, b in zip(pms, pms[1:]))
+    assert stable[0] and not stable[-1]
 
 
-def test_tune_cli_exit_codes(root, tmp_path, capsys):
+def test_hunting_within_the_band_is_not_accepted():
+    """A limit cycle of one count inside the band fails the spec (no oscillation)."""
+    spec = StepSpec(duration_s=1.0, hold_s=0.3)
+    t = np.arange(1001) * 1e-3
+    A = spec.amplitude_rad
+    q = 2 * math.pi / 16384
+    y = np.where(t < 0.05, A * t / 0.05, A + 0.4 * q * np.sign(np.sin(2 * math.pi * 50 * t)))
+    m = compute_step_metrics(t, y, 0.0, spec)
+    assert m.fluctuation_rad < spec.band_rad and m.reversals > 10
+    assert not m.meets(spec)
+
+
+def test_creep_is_not_fluctuation():
+    spec = StepSpec(duration_s=1.0, hold_s=0.3)
+    t = np.arange(1001) * 1e-3
+    y = spec.amplitude_rad * 0.9 + 0.01 * t  # slow monotone creep, far from the target
+    m = compute_step_metrics(t, y, 0.0, spec)
+    assert m.fluctuation_rad < 1e-9 and m.reversals == 0 and not m.settled
+
+
+def test_a_spec_no_gains_can_meet_exits_1_with_the_best(root, tmp_path, capsys):
+    """A settling window shorter than the low-CoG tilt's bang-bang bound from 70 deg."""
     from headdesign.cli import main
 
+    p = tmp_path / "pid.toml"
+    text = (root / "studies/pid_low_cog.toml").read_text().replace('"designs/', f'"{root}/studies/designs/').replace('"servos/', f'"{root}/studies/servos/')
+    text = text.replace("duration_s = 1.2", "duration_s = 0.6")
+    assert "duration_s = 0.6" in text
+    p.write_text(text)
     out = tmp_path / "lc.json"
-    rc = main(["tune", str(root / "studies/pid_low_cog.toml"), "--json", str(out), "--figure-dir", str(tmp_path), "-q"])
+    rc = main(["tune", str(p), "--json", str(out), "--figure-dir", str(tmp_path), "-q"])
     assert rc == 1
     err = capsys.readouterr().err
     assert "servos.tilt: no gains found that meet the spec" in err
@@ -103,6 +147,6 @@ def test_tune_cli_bad_spec(root, tmp_path, capsys):
 
     p = tmp_path / "pid.toml"
     text = (root / "studies/pid.toml").read_text().replace('"designs/', f'"{root}/studies/designs/').replace('"servos/', f'"{root}/studies/servos/')
-    p.write_text(text.replace("hold_s = 0.3", "hold_s = 0.9"))
+    p.write_text(text.replace("hold_s = 0.3", "hold_s = 1.5"))
     assert main(["tune", str(p)]) == 2
     assert "spec.hold_s" in capsys.readouterr().err

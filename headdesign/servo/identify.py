@@ -90,15 +90,18 @@ def load_log(path: str | Path) -> StepLog:
     if not path.is_file():
         raise LogError(path, "", "file not found")
     meta, rows = {}, []
-    with open(path, newline="", encoding="utf-8") as f:
-        for line in f:
-            if line.startswith("#"):
-                if "=" in line:
-                    k, _, v = line[1:].partition("=")
-                    meta[k.strip()] = v.strip()
-                continue
-            if line.strip():
-                rows.append(line.strip())
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as e:
+        raise LogError(path, "", f"not UTF-8 text: {e}") from None
+    for line in lines:
+        if line.startswith("#"):
+            if "=" in line:
+                k, _, v = line[1:].partition("=")
+                meta[k.strip()] = v.strip()
+            continue
+        if line.strip():
+            rows.append(line.strip())
     if not rows:
         raise LogError(path, "", "no header line and no samples")
     header = [h.strip() for h in next(csv.reader([rows[0]]))]
@@ -143,6 +146,13 @@ def load_log(path: str | Path) -> StepLog:
                 out_meta[k] = float(meta[k])
             except ValueError:
                 raise LogError(path, k, f"must be a number, got {meta[k]!r}") from None
+            if not math.isfinite(out_meta[k]):
+                raise LogError(path, k, f"must be finite, got {meta[k]}")
+    for k in ("kp", "ki", "kd"):
+        if out_meta[k] < 0:
+            raise LogError(path, k, f"gains must be >= 0, got {out_meta[k]}")
+    if out_meta["load_inertia_kgm2"] <= 0:
+        raise LogError(path, "load_inertia_kgm2", f"must be > 0, got {out_meta['load_inertia_kgm2']}")
     cur = data[:, header.index("current_A")] if "current_A" in header else None
     duty = data[:, header.index("duty")] if "duty" in header else None
     return StepLog(t, cmd, pos, cur, duty, out_meta, str(path))
@@ -198,6 +208,7 @@ class IdentificationResult:
     rms_counts: float
     validation_nrmse: dict[str, float] = field(default_factory=dict)
     logs: list[str] = field(default_factory=list)
+    not_excited: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         p = self.model.parameters
@@ -208,6 +219,7 @@ class IdentificationResult:
             "logs": self.logs,
             "free": {k: {"value": getattr(p, k), "rel_std": self.param_rel_std.get(k)} for k in self.free},
             "held_at_nominal": {k: getattr(p, k) for k in self.held},
+            "not_excited_by_the_logs": list(self.not_excited),
             "dead_time_s": self.dead_time_s,
             "determined_by_the_logs": {k: {"value": v, "rel_std": self.lumped_rel_std.get(k)} for k, v in self.lumped.items()},
             "jacobian_condition_number": self.condition_number,
@@ -251,6 +263,16 @@ def _simulate_logs(params_batch: dict, logs: list[StepLog], dead_time_s):
     return pos, cur, duty
 
 
+def _position_rms_counts(res, logs, has_current) -> float:
+    """RMS of the position part of the residual vector, in encoder counts."""
+    parts, k = [], 0
+    for lg in logs:
+        n = len(lg.t_s)
+        parts.append(res[k:k + n])
+        k += 2 * n if has_current else n
+    return float(np.sqrt(np.mean(np.concatenate(parts) ** 2)))
+
+
 def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[StepLog] | None = None,
                     free: tuple[str, ...] | None = None) -> IdentificationResult:
     """Fit the servo model to step logs. See the module docstring for what is identifiable."""
@@ -262,7 +284,6 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
         if not np.allclose(dt, Ts, rtol=1e-3, atol=1e-9):
             raise LogError(lg.path, "t_s", f"samples every {np.median(dt):.6g} s; the model's firmware period is {Ts} s (resample the log)")
     has_current = all(lg.current_A is not None for lg in logs)
-    has_duty = all(lg.duty is not None for lg in logs)
     free = tuple(free or (CURRENT_FREE if has_current else POSITION_FREE))
     p0 = nominal.parameters
     names = [f for f in ServoParameters.__dataclass_fields__]
@@ -307,7 +328,7 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
         return ((R[1:] - R[0]) / h[:, None]).T
 
     lo = np.concatenate([np.full(len(free), -3.0), [0.0]])
-    hi = np.concatenate([np.full(len(free), 3.0), [50.0]])
+    hi = np.concatenate([np.full(len(free), 3.0), [max(50.0, 3 * x0[-1] + 10.0)]])
     sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale="jac", max_nfev=200)
     # Friction acts through stick-slip: the residual is rough in it and the local fit can stall
     # near its start. Scan it (one batched simulation) with the rest at the fit, refit from the best.
@@ -325,12 +346,23 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
     fitted_vals["latency_s"] = float(dead[0])
     fitted = replace(p0, **fitted_vals)
     J = sol.jac
+    # Parameters the logs do not excite (a current limit never reached ...) have a null
+    # Jacobian column: hold them at nominal and refit, rather than "identify" noise.
+    col = np.linalg.norm(J, axis=0)
+    unexcited = [i for i in range(len(free)) if col[i] < 1e-6 * col.max()]
+    if unexcited:
+        keep = tuple(f for i, f in enumerate(free) if i not in unexcited)
+        res = fit_servo_model(logs, nominal, holdout, keep)
+        res.not_excited = tuple(free[i] for i in unexcited) + res.not_excited
+        return res
     m, n = J.shape
     s2 = float(np.sum(sol.fun**2) / max(1, m - n))
     try:
         cov = s2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
         cov = np.full((n, n), np.inf)
+    if not np.all(np.isfinite(np.diag(cov))):
+        raise LogError(None, "logs", "the logs do not determine the free parameters (singular Jacobian); log larger and smaller steps")
     cond = float(np.linalg.cond(J))
     param_std = {name: float(math.sqrt(max(cov[i, i], 0.0))) for i, name in enumerate(free)}  # log-space std = rel std
     Jl = logs[0].load.inertia_kgm2
@@ -358,7 +390,7 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
     result = IdentificationResult(
         model=replace(nominal, parameters=fitted, sources=sources),
         free=free, held=held, dead_time_s=float(dead[0]), lumped=lump, lumped_rel_std=lump_std, param_rel_std=param_std,
-        condition_number=cond, rms_counts=float(np.sqrt(np.mean(sol.fun**2))),
+        condition_number=cond, rms_counts=_position_rms_counts(sol.fun, logs, has_current),
         logs=[lg.path or f"<generated {i}>" for i, lg in enumerate(logs)],
     )
     for i, lg in enumerate(holdout or []):

@@ -101,7 +101,7 @@ class ServoParameters:
 
     @property
     def stall_torque_Nm(self) -> float:
-        """Output torque at stall with full duty and no current limit, N·m."""
+        """Output torque at stall with full duty and no current limit, N·m (= k_v)."""
         return self.torque_per_duty_Nm
 
     @property
@@ -127,6 +127,16 @@ class FirmwareScale:
 
     def to_firmware(self, kp: float, ki: float, kd: float) -> dict[str, float]:
         return {"Kp": kp / self.kp_unit, "Ki": ki / self.ki_unit, "Kd": kd / self.kd_unit}
+
+    def to_registers(self, kp: float, ki: float, kd: float) -> dict[str, int | None]:
+        """Register values (firmware gain x ``register_scale``, rounded); None where a value
+        does not fit an unsigned ``register_bits`` register."""
+        top = 2**self.register_bits - 1
+        out = {}
+        for k, v in self.to_firmware(kp, ki, kd).items():
+            r = int(round(v * self.register_scale))
+            out[k] = r if 0 <= r <= top else None
+        return out
 
     def from_firmware(self, kp: float, ki: float, kd: float) -> tuple[float, float, float]:
         return kp * self.kp_unit, ki * self.ki_unit, kd * self.kd_unit
@@ -294,22 +304,26 @@ def _broadcast(B, *arrays):
     return [np.broadcast_to(np.asarray(a, dtype=float), (B,)).astype(float) for a in arrays]
 
 
-def zoh_step(theta, omega, w, b, J, Ts):
-    """Exact solution over one sample of ``J·ω̇ = w − b·ω``, ``θ̇ = ω`` with w held.
-
-    All arguments broadcast; ``b = 0`` is handled by its limit."""
+def zoh_coefficients(b, J, Ts):
+    """Exact one-sample solution of ``J·ω̇ = w − b·ω``, ``θ̇ = ω`` with w held:
+    ``θ' = θ + c1·ω + c2·w``, ``ω' = c3·ω + c4·w``. Broadcasts; ``b = 0`` by its limit."""
+    b = np.asarray(b, dtype=float)
     a = b / J
     small = a * Ts < 1e-9
     a_safe = np.where(small, 1.0, a)
+    b_safe = np.where(small, 1.0, b)
     e = np.exp(-a_safe * Ts)
-    w_over_b = np.where(small, 0.0, w / np.where(small, 1.0, b))
-    omega_new = np.where(small, omega + w / J * Ts, omega * e + w_over_b * (1 - e))
-    theta_new = np.where(
-        small,
-        theta + omega * Ts + 0.5 * w / J * Ts**2,
-        theta + w_over_b * Ts + (omega - w_over_b) * (1 - e) / a_safe,
-    )
-    return theta_new, omega_new
+    c1 = np.where(small, Ts, (1 - e) / a_safe)
+    c2 = np.where(small, Ts**2 / (2 * J), (Ts - (1 - e) / a_safe) / b_safe)
+    c3 = np.where(small, 1.0, e)
+    c4 = np.where(small, Ts / J, (1 - e) / b_safe)
+    return c1, c2, c3, c4
+
+
+def zoh_step(theta, omega, w, b, J, Ts):
+    """One exact sample of ``J·ω̇ = w − b·ω`` (see :func:`zoh_coefficients`)."""
+    c1, c2, c3, c4 = zoh_coefficients(b, J, Ts)
+    return theta + c1 * omega + c2 * w, c3 * omega + c4 * w
 
 
 _PARAM_NAMES = tuple(f.name for f in fields(ServoParameters))
@@ -331,6 +345,8 @@ class _Loop:
     gA: np.ndarray
     gphi: np.ndarray
     Ts: float
+    coef_free: tuple = ()
+    coef_limited: tuple = ()
 
 
 def _make_loop(params, load, gains, B: int | None = None) -> _Loop:
@@ -347,8 +363,12 @@ def _make_loop(params, load, gains, B: int | None = None) -> _Loop:
     if not np.allclose(Ts, Ts[0]):
         raise ValueError("a batch must share one sample period")
     N, Kt, R, eta, V = p["gear_ratio"], p["torque_constant_Nm_A"], p["resistance_ohm"], p["gear_efficiency"], p["supply_voltage_V"]
-    return _Loop(kp, ki, kd, p, Jl + N**2 * p["rotor_inertia_kgm2"], eta * N * Kt * V / R, eta * N**2 * Kt**2 / R,
-                 2 * np.pi / p["encoder_counts"], gA, gphi, float(Ts[0]))
+    J = Jl + N**2 * p["rotor_inertia_kgm2"]
+    be = eta * N**2 * Kt**2 / R
+    Ts0 = float(Ts[0])
+    b = p["viscous_friction_Nms_rad"]
+    return _Loop(kp, ki, kd, p, J, eta * N * Kt * V / R, be, 2 * np.pi / p["encoder_counts"], gA, gphi, Ts0,
+                 zoh_coefficients(b + be, J, Ts0), zoh_coefficients(b, J, Ts0))
 
 
 def _loop_step(c: _Loop, theta, omega, integ, e_prev, r, jitter=0.0):
@@ -363,21 +383,22 @@ def _loop_step(c: _Loop, theta, omega, integ, e_prev, r, jitter=0.0):
     u_raw = c.kp * e + c.ki * integ_new + c.kd * d
     windup = (np.abs(u_raw) > 1.0) & (np.sign(u_raw) == np.sign(e))
     integ = np.where(windup, integ, integ_new)
-    u = np.clip(c.kp * e + c.ki * integ + c.kd * d, -1.0, 1.0)
+    u = np.minimum(np.maximum(c.kp * e + c.ki * integ + c.kd * d, -1.0), 1.0)
     u_eff = np.where(np.abs(u) < p["pwm_deadband"], 0.0, u)
     N, Kt, R = p["gear_ratio"], p["torque_constant_Nm_A"], p["resistance_ohm"]
     i0 = (p["supply_voltage_V"] * u_eff - Kt * N * omega) / R
     limited = np.abs(i0) > p["current_limit_A"]
-    i = np.clip(i0, -p["current_limit_A"], p["current_limit_A"])
+    i = np.minimum(np.maximum(i0, -p["current_limit_A"]), p["current_limit_A"])
     tau_g = c.gA * np.sin(theta + c.gphi)
     # Drive torque is affine in omega in each regime: w - b_reg * omega.
     w_drive = np.where(limited, p["gear_efficiency"] * N * Kt * p["current_limit_A"] * np.sign(i0), c.kv * u_eff)
-    b_reg = np.where(limited, p["viscous_friction_Nms_rad"], p["viscous_friction_Nms_rad"] + c.be)
     moving = np.abs(omega) > 1e-12
     net_at_rest = w_drive - tau_g  # on a body at rest there is no viscous or EMF term
     stuck = ~moving & (np.abs(net_at_rest) <= p["static_friction_Nm"])
     fric = np.where(moving, p["coulomb_friction_Nm"] * np.sign(omega), p["coulomb_friction_Nm"] * np.sign(net_at_rest))
-    th_new, om_new = zoh_step(theta, omega, w_drive - tau_g - fric, b_reg, c.J, c.Ts)
+    w = w_drive - tau_g - fric
+    c1, c2, c3, c4 = (np.where(limited, cl, cf) for cl, cf in zip(c.coef_limited, c.coef_free))
+    th_new, om_new = theta + c1 * omega + c2 * w, c3 * omega + c4 * w
     # Kinetic friction cannot reverse the motion within a sample: the body stops.
     reversed_ = moving & (np.sign(om_new) != np.sign(omega))
     om_new = np.where(reversed_ | stuck, 0.0, om_new)
@@ -385,10 +406,32 @@ def _loop_step(c: _Loop, theta, omega, integ, e_prev, r, jitter=0.0):
     return th_new, om_new, integ, e, y, u, i
 
 
-def _settled_integrator(c: _Loop, theta):
-    """Integrator state that holds the gravity torque at rest (a settled start)."""
-    hold = c.gA * np.sin(theta + c.gphi) / c.kv
-    return np.where(c.ki > 0, hold / np.where(c.ki > 0, c.ki, 1.0), 0.0)
+def _settled_start(c: _Loop, command0):
+    """Settled state before the step: (position, integrator). With integral action the
+    integrator holds gravity at the command; without it the servo sags until Kp·e holds it."""
+    hold = c.gA * np.sin(command0 + c.gphi) / c.kv  # duty that holds gravity
+    has_i = c.ki > 0
+    integ = np.where(has_i, hold / np.where(has_i, c.ki, 1.0), 0.0)
+    sag = np.where(~has_i & (c.kp > 0), hold / np.where(c.kp > 0, c.kp, 1.0), 0.0)
+    return command0 - sag, integ
+
+
+def delay_command(command, latency_s_or_params, Ts: float | None = None):
+    """The command as the firmware loop sees it: ``latency`` later, rounded up to a sample.
+
+    ``command`` is (K,) or (K, B); the latency a float, an array (B,), or ServoParameters."""
+    if isinstance(latency_s_or_params, ServoParameters):
+        lat, Ts = latency_s_or_params.latency_s, latency_s_or_params.sample_period_s
+    else:
+        lat = latency_s_or_params
+    cmd = np.asarray(command, dtype=float)
+    one = cmd.ndim == 1
+    cmd2 = cmd[:, None] if one else cmd
+    K, B = cmd2.shape
+    delay = np.broadcast_to(np.ceil(np.asarray(lat, float) / Ts - 1e-9).astype(int), (B,))
+    rows = np.arange(K)[:, None] - delay[None, :]
+    seen = np.where(rows >= 0, cmd2[np.clip(rows, 0, K - 1), np.arange(B)], cmd2[0])
+    return seen[:, 0] if one else seen
 
 
 def simulate(params: ServoParameters | dict, load: ServoLoad | dict, gains, command_rad,
@@ -402,7 +445,8 @@ def simulate(params: ServoParameters | dict, load: ServoLoad | dict, gains, comm
         gains: (kp, ki, kd) in SI, each a float or an array (B,).
         command_rad: Host command at each firmware sample, (K,) or (K, B); it reaches the loop
             ``latency_s`` later (rounded up to a sample).
-        theta0_rad: Initial position (default: the first command), at rest, settled.
+        theta0_rad: The command the servo has settled at before the run (default: the first
+            command); with integral action it rests there, without it it sags under gravity.
         noise_rad: Standard deviation of encoder jitter added before quantisation.
 
     Returns:
@@ -411,17 +455,16 @@ def simulate(params: ServoParameters | dict, load: ServoLoad | dict, gains, comm
     cmd = np.asarray(command_rad, dtype=float)
     if cmd.ndim == 1:
         cmd = cmd[:, None]
-    c0 = _make_loop(params, load, gains)
-    B = max(cmd.shape[1], c0.kp.shape[0])
-    c = _make_loop(params, load, gains, B)
+    c = _make_loop(params, load, gains)
+    B = max(cmd.shape[1], c.kp.shape[0])
+    if c.kp.shape[0] != B:
+        c = _make_loop(params, load, gains, B)
     K = cmd.shape[0]
     cmd = np.broadcast_to(cmd, (K, B))
-    delay = np.ceil(c.p["latency_s"] / c.Ts - 1e-9).astype(int)
-    rows = np.arange(K)[:, None] - delay[None, :]
-    r_seen = np.where(rows >= 0, cmd[np.clip(rows, 0, K - 1), np.arange(B)], cmd[0])
-    theta = cmd[0].copy() if theta0_rad is None else np.broadcast_to(np.asarray(theta0_rad, float), (B,)).copy()
+    r_seen = delay_command(cmd, c.p["latency_s"], c.Ts)
+    theta0 = cmd[0].copy() if theta0_rad is None else np.broadcast_to(np.asarray(theta0_rad, float), (B,)).copy()
+    theta, integ = _settled_start(c, theta0)
     omega = np.zeros(B)
-    integ = _settled_integrator(c, theta)
     rng = rng if rng is not None else np.random.default_rng(0)
     out = {k: np.empty((K, B)) for k in ("theta", "y", "u", "i")}
     e_prev = r_seen[0] - np.round(theta / c.q) * c.q
@@ -459,11 +502,16 @@ def build_pid_tf(gains: Gains, Ts: float):
     return gains.kp + gains.ki * Ts * z / (z - 1) + gains.kd * (z - 1) / (Ts * z)
 
 
-def build_loop_tf(params: ServoParameters, load: ServoLoad, gains: Gains):
-    """Open loop L(z) = C(z)·G(z), G the ZOH discretisation of the plant."""
+def build_plant_dtf(params: ServoParameters, load: ServoLoad):
+    """The ZOH discretisation of :func:`build_plant_tf` at the firmware period."""
     import control as ct
 
-    Gd = ct.c2d(build_plant_tf(params, load), params.sample_period_s, method="zoh")
+    return ct.c2d(build_plant_tf(params, load), params.sample_period_s, method="zoh")
+
+
+def build_loop_tf(params: ServoParameters, load: ServoLoad, gains: Gains, plant_dtf=None):
+    """Open loop L(z) = C(z)·G(z), G the ZOH discretisation of the plant (pass it to reuse)."""
+    Gd = plant_dtf if plant_dtf is not None else build_plant_dtf(params, load)
     return build_pid_tf(gains, params.sample_period_s) * Gd
 
 
@@ -484,15 +532,17 @@ def build_closed_loop_nlsys(params: ServoParameters, load: ServoLoad, gains: Gai
         return np.array([th[0], om[0], integ[0], e[0]])
 
     def outfcn(t, x, u, params_):
-        return np.array([x[0], np.round(x[0] / c.q[0]) * c.q[0]])
+        theta, omega, integ, e_prev = (np.array([v]) for v in x)
+        *_, y, duty, current = _loop_step(c, theta, omega, integ, e_prev, np.atleast_1d(u)[:1])
+        return np.array([x[0], y[0], duty[0], current[0]])
 
     return ct.nlsys(updfcn, outfcn, dt=c.Ts, states=["theta", "omega", "integral", "e_prev"], inputs=["command"],
-                    outputs=["theta", "measured"], name="servo_closed_loop")
+                    outputs=["theta", "measured", "duty", "current"], name="servo_closed_loop")
 
 
-def initial_state(params: ServoParameters, load: ServoLoad, gains: Gains, theta0_rad: float, command0_rad: float) -> np.ndarray:
+def initial_state(params: ServoParameters, load: ServoLoad, gains: Gains, command0_rad: float) -> np.ndarray:
     """The settled state :func:`simulate` starts from, for :func:`build_closed_loop_nlsys`."""
     c = _make_loop(params, load, (gains.kp, gains.ki, gains.kd), 1)
-    th = np.array([theta0_rad])
-    e0 = command0_rad - np.round(theta0_rad / c.q[0]) * c.q[0]
-    return np.array([theta0_rad, 0.0, _settled_integrator(c, th)[0], e0])
+    th, integ = _settled_start(c, np.array([command0_rad]))
+    e0 = command0_rad - np.round(th[0] / c.q[0]) * c.q[0]
+    return np.array([th[0], 0.0, integ[0], e0])

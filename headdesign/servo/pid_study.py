@@ -18,7 +18,7 @@ import numpy as np
 from .._toml import Reader, read_toml
 from ..errors import StudyError
 from .model import Gains, ServoLoad, ServoModel, compute_servo_load, load_servo_model
-from .tune import StepSpec, TuneOutcome, step_response, tune_optimizer, tune_paper, verify
+from .tune import StepSpec, TuneOutcome, check_robustness, step_response, tune_optimizer, tune_paper, verify
 
 JOINTS = ("left_pan", "right_pan", "tilt")
 
@@ -52,7 +52,7 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
                 min_phase_margin_deg=sr.float("min_phase_margin_deg", 45.0), min_gain_margin_db=sr.float("min_gain_margin_db", 6.0))
     for k in ("amplitude_rad", "band_rad", "duration_s", "hold_s"):
         if base[k] <= 0:
-            raise StudyError(path, f"spec.{k.replace('_rad', '_deg')}", f"must be > 0, got {base[k]}")
+            raise StudyError(path, f"spec.{k.replace('_rad', '_deg')}", f"must be > 0, got {sr.t.get(k.replace('_rad', '_deg'))}")
     if base["hold_s"] >= base["duration_s"] - 0.01:
         raise StudyError(path, "spec.hold_s", "must leave time to settle before the hold window")
     pt = sr.table("postures_deg", default={})
@@ -72,9 +72,20 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
         paper[j] = (gr.float("Kp"), gr.float("Ki"), gr.float("Kd"))
     opt = Reader(path, r.table("optimizer", default={}), "optimizer.", StudyError)
     opt.allow({"seed", "maxiter", "popsize"})
+    for k, lo in (("seed", 0), ("maxiter", 1), ("popsize", 1)):
+        if k in opt.t and (not isinstance(opt.t[k], int) or isinstance(opt.t[k], bool) or opt.t[k] < lo):
+            raise StudyError(path, f"optimizer.{k}", f"must be an integer >= {lo}, got {opt.t[k]!r}")
     return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, paper,
                     {"seed": opt.int("seed", 0), "maxiter": opt.int("maxiter", 25), "popsize": opt.int("popsize", 10)},
                     r.str("figure", default=f"{path.stem}.png"))
+
+
+def _miss_score(o: TuneOutcome) -> float:
+    """How badly gains miss the spec: the sum of the numeric shortfalls, with a large penalty
+    for a response that never settles in the window."""
+    sh = o.shortfall()
+    score = sum(v for v in sh.values() if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
+    return score + (1e6 if sh.get("never_settles_in_window") else 0.0)
 
 
 @dataclass
@@ -85,6 +96,7 @@ class ServoTuning:
     paper: TuneOutcome
     optimizer: TuneOutcome
     paper_gains: TuneOutcome | None = None
+    robustness: dict = field(default_factory=dict)
 
     @property
     def selected(self) -> TuneOutcome:
@@ -92,7 +104,7 @@ class ServoTuning:
             return self.optimizer
         if self.paper.meets_spec:
             return self.paper
-        return min((self.optimizer, self.paper), key=lambda o: sum(v for v in o.shortfall().values() if math.isfinite(v)) + (1e6 if any(not math.isfinite(v) for v in o.shortfall().values()) else 0))
+        return min((self.optimizer, self.paper), key=_miss_score)
 
 
 @dataclass
@@ -114,12 +126,14 @@ class PidResult:
         return {
             "Kp": g.kp, "Ki": g.ki, "Kd": g.kd, "units": Gains.UNITS,
             "firmware": model.firmware.to_firmware(g.kp, g.ki, g.kd),
+            "firmware_registers": model.firmware.to_registers(g.kp, g.ki, g.kd),
             "step": w.to_dict(o.spec),
             "steps": [s.to_dict(o.spec) for s in o.steps],
             "margins": {"phase_deg": o.margins["phase_deg"], "gain_db": o.margins["gain_db"], "closed_loop_stable": o.margins["closed_loop_stable"]},
             "meets_spec": o.meets_spec,
             "shortfall": o.shortfall(),
             "tuner": o.tuner,
+            "robust_tuning": o.trace.get("robust"),
         }
 
     def to_dict(self) -> dict:
@@ -129,6 +143,7 @@ class PidResult:
             d["load"] = {"inertia_kgm2": s.load.inertia_kgm2, "armature_kgm2": s.model.parameters.armature_kgm2,
                          "gravity_amplitude_Nm": s.load.gravity_amplitude_Nm, "gravity_phase_rad": s.load.gravity_phase_rad}
             d["servo_model"] = s.model.path
+            d["robustness"] = s.robustness
             d["tuners"] = {"paper": self._outcome_dict(s.paper, s.model), "optimizer": self._outcome_dict(s.optimizer, s.model)}
             if s.paper_gains is not None:
                 d["paper_gains_in_model"] = self._outcome_dict(s.paper_gains, s.model)
@@ -190,6 +205,19 @@ class PidResult:
         return fig
 
 
+_TUNING_CACHE: dict = {}
+
+
+def _tune_cached(model: ServoModel, load: ServoLoad, spec: StepSpec, optimizer: dict):
+    """Both tuners for one (servo, load, spec); identical servos (the mirrored pans, the same
+    pans in two designs) are tuned once per process."""
+    key = (model.parameters, model.firmware, load.inertia_kgm2, load.gravity_amplitude_Nm, load.gravity_phase_rad, spec,
+           tuple(sorted(optimizer.items())))
+    if key not in _TUNING_CACHE:
+        _TUNING_CACHE[key] = (tune_paper(model, load, spec), tune_optimizer(model, load, spec, **optimizer))
+    return _TUNING_CACHE[key]
+
+
 def run_pid_study(study: PidStudy, progress=None) -> PidResult:
     from ..design import load_design
     from ..model import build_head_model
@@ -201,19 +229,22 @@ def run_pid_study(study: PidStudy, progress=None) -> PidResult:
         model = load_servo_model(study.servos[j])
         load = compute_servo_load(head, j, source=f"design {design.name}")
         spec = study.spec[j]
+        if model.parameters.latency_s >= spec.settle_by_s:
+            raise StudyError(study.path, "spec.duration_s", f"leaves no time to settle after the {j} servo's {model.parameters.latency_s} s latency")
         lim = design.joints[j]
         for post in spec.postures_rad:
             if not (lim.lower_rad <= post and post + spec.amplitude_rad <= lim.upper_rad):
                 raise StudyError(study.path, f"spec.postures_deg.{j}", f"a step from {math.degrees(post):g} deg leaves the joint range")
         if progress:
             progress(f"tuning {design.name}/{j}")
-        paper = tune_paper(model, load, spec)
-        opt = tune_optimizer(model, load, spec, **study.optimizer)
+        paper, opt = _tune_cached(model, load, spec, study.optimizer)
         pg = None
         if j in study.paper_gains_fw:
             kp, ki, kd = model.firmware.from_firmware(*study.paper_gains_fw[j])
             pg = verify(model, load, Gains(kp, ki, kd), spec, "paper's printed gains")
-        res.servos[j] = ServoTuning(j, model, load, paper, opt, pg)
+        st = ServoTuning(j, model, load, paper, opt, pg)
+        st.robustness = check_robustness(model, load, st.selected.gains, spec)
+        res.servos[j] = st
     return res
 
 

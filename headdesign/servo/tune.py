@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model import Gains, ServoLoad, ServoModel, build_closed_loop_nlsys, build_loop_tf, initial_state, simulate, step_command
+from .model import Gains, ServoLoad, ServoModel, build_closed_loop_nlsys, build_loop_tf, delay_command, initial_state, simulate, step_command
 
 
 @dataclass(frozen=True)
@@ -63,21 +63,29 @@ class StepMetrics:
     peak_duty: float
     peak_current_A: float
     settled: bool
+    reversals: int = 0
+    minimum_move_time_s: float = math.nan
+
+    MAX_REVERSALS = 2
+    """More direction reversals than this in the hold window is a limit cycle ("hunting"),
+    even inside the band: the servo must come to rest."""
 
     def meets(self, spec: StepSpec) -> bool:
         b = spec.band_rad * (1 + 1e-9)
         return (self.settled and self.overshoot_rad <= b and self.fluctuation_rad <= b
-                and self.steady_state_error_rad <= b)
+                and self.steady_state_error_rad <= b and self.reversals <= self.MAX_REVERSALS)
 
     def to_dict(self, spec: StepSpec) -> dict:
         return {
             "amplitude_deg": math.degrees(spec.amplitude_rad),
+            "minimum_move_time_s": self.minimum_move_time_s,
             "start_deg": math.degrees(self.posture_rad),
             "rise_time_s": self.rise_time_s,
             "settling_time_s": self.settling_time_s,
             "overshoot_deg": math.degrees(self.overshoot_rad),
             "steady_state_error_deg": math.degrees(self.steady_state_error_rad),
             "fluctuation_deg": math.degrees(self.fluctuation_rad),
+            "reversals_in_hold": self.reversals,
             "peak_duty": self.peak_duty,
             "peak_current_A": self.peak_current_A,
             "meets_spec": self.meets(spec),
@@ -103,47 +111,64 @@ def compute_step_metrics(t, theta, posture, spec: StepSpec, duty=None, current=N
     ts = float(info["SettlingTime"])
     overshoot = max(0.0, float(np.max(y)) - A)
     settled = math.isfinite(ts) and ts <= spec.settle_by_s + 1e-12 and bool(np.all(np.abs(yh - A) <= spec.band_rad * (1 + 1e-9)))
+    # Fluctuation of the steady response: peak-to-peak about its linear trend, so that a slow
+    # monotone creep is not taken for an oscillation (the creep shows in `settled`).
+    th_ = t[hold]
+    trend = np.polyval(np.polyfit(th_ - th_[0], yh, 1), th_ - th_[0]) if len(yh) > 2 else yh
+    dv = np.diff(yh)
+    dv = dv[np.abs(dv) > 1e-12]
+    reversals = int(np.count_nonzero(np.diff(np.sign(dv)) != 0)) if dv.size > 1 else 0
     return StepMetrics(
         posture_rad=posture,
         rise_time_s=float(info["RiseTime"]),
         settling_time_s=ts if math.isfinite(ts) else math.inf,
         overshoot_rad=overshoot,
         steady_state_error_rad=float(abs(np.mean(yh) - A)),
-        fluctuation_rad=float(np.ptp(yh)),
+        fluctuation_rad=float(np.ptp(yh - trend)),
         peak_duty=float(np.max(np.abs(duty))) if duty is not None else math.nan,
         peak_current_A=float(np.max(np.abs(current))) if current is not None else math.nan,
         settled=settled,
+        reversals=reversals,
     )
 
 
-def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpec):
-    """Worst-case metrics over the spec's postures for a batch of gains.
+def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpec, variants=None):
+    """Worst-case metrics over the spec's postures (and model ``variants``, a list of
+    ServoParameters; default the model's own) for a batch of gains, in one simulation.
 
     Returns dict of arrays (B,): settling_time_s (inf if not settled), overshoot_rad,
-    fluctuation_rad, sse_rad, settled (bool)."""
+    fluctuation_rad, sse_rad, settled (bool), reversals."""
+    from dataclasses import fields as _fields
+
     p = model.parameters
-    kp, ki, kd = np.broadcast_arrays(np.asarray(kp, float), np.asarray(ki, float), np.asarray(kd, float))
-    B = kp.size
+    variants = list(variants) if variants else [p]
+    kp, ki, kd = (np.ravel(x) for x in np.broadcast_arrays(np.asarray(kp, float), np.asarray(ki, float), np.asarray(kd, float)))
+    B, P, V = kp.size, len(spec.postures_rad), len(variants)
+    # Column (variant v, posture k, candidate b) = (v*P + k)*B + b.
+    cmds = np.stack([step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, post, spec.t_step_s)
+                     for post in spec.postures_rad], axis=1)
+    params = {f.name: np.repeat([getattr(v, f.name) for v in variants], P * B) for f in _fields(type(p))}
+    r = simulate(params, load, (np.tile(kp, P * V), np.tile(ki, P * V), np.tile(kd, P * V)), np.tile(np.repeat(cmds, B, axis=1), (1, V)))
     worst = {"settling_time_s": np.zeros(B), "overshoot_rad": np.zeros(B), "fluctuation_rad": np.zeros(B),
-             "sse_rad": np.zeros(B), "settled": np.ones(B, bool)}
-    for posture in spec.postures_rad:
-        cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, posture, spec.t_step_s)
-        r = simulate(p, load, (kp.ravel(), ki.ravel(), kd.ravel()), cmd)
-        for b in range(B):
-            m = compute_step_metrics(r.t_s, r.position_rad[:, b], posture, spec)
-            worst["settling_time_s"][b] = max(worst["settling_time_s"][b], m.settling_time_s if m.settled else math.inf)
-            worst["overshoot_rad"][b] = max(worst["overshoot_rad"][b], m.overshoot_rad)
-            worst["fluctuation_rad"][b] = max(worst["fluctuation_rad"][b], m.fluctuation_rad)
-            worst["sse_rad"][b] = max(worst["sse_rad"][b], m.steady_state_error_rad)
-            worst["settled"][b] &= m.settled
+             "sse_rad": np.zeros(B), "settled": np.ones(B, bool), "reversals": np.zeros(B, int)}
+    for v in range(V):
+        for k, posture in enumerate(spec.postures_rad):
+            for b in range(B):
+                m = compute_step_metrics(r.t_s, r.position_rad[:, (v * P + k) * B + b], posture, spec)
+                worst["settling_time_s"][b] = max(worst["settling_time_s"][b], m.settling_time_s if m.settled else math.inf)
+                worst["overshoot_rad"][b] = max(worst["overshoot_rad"][b], m.overshoot_rad)
+                worst["fluctuation_rad"][b] = max(worst["fluctuation_rad"][b], m.fluctuation_rad)
+                worst["sse_rad"][b] = max(worst["sse_rad"][b], m.steady_state_error_rad)
+                worst["settled"][b] &= m.settled
+                worst["reversals"][b] = max(worst["reversals"][b], m.reversals)
     return worst
 
 
-def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains) -> dict:
+def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains, plant_dtf=None) -> dict:
     """Phase and gain margins of the linearised discrete loop (python-control)."""
     import control as ct
 
-    L = build_loop_tf(model.parameters, load, gains)
+    L = build_loop_tf(model.parameters, load, gains, plant_dtf)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(L)
@@ -153,6 +178,29 @@ def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains) -> dict:
     return {"phase_deg": float(pm) if np.isfinite(pm) else math.inf, "gain_db": gm_db,
             "phase_crossover_rad_s": float(wpc) if np.isfinite(wpc) else None,
             "gain_crossover_rad_s": float(wgc) if np.isfinite(wgc) else None, "closed_loop_stable": stable}
+
+
+def compute_minimum_move_time(model: ServoModel, load: ServoLoad, start_rad: float, amplitude_rad: float) -> float:
+    """Lower bound on the time of a rest-to-rest move, from the torque the servo has left.
+
+    Bang-bang with the current-limited torque: accelerating against the largest gravity torque
+    along the move, braking helped by at most the smallest one, and never faster than the
+    no-load speed. No controller does better; a spec window shorter than this cannot be met."""
+    p = model.parameters
+    J = load.inertia_kgm2 + p.armature_kgm2
+    th = np.linspace(start_rad, start_rad + amplitude_rad, 181)
+    g = load.gravity_Nm(th) * np.sign(amplitude_rad)  # torque the motion must overcome
+    a1 = (p.max_torque_Nm - np.max(g) - p.coulomb_friction_Nm) / J
+    a2 = (p.max_torque_Nm + np.min(g) - p.coulomb_friction_Nm) / J
+    if a1 <= 0:
+        return math.inf
+    d = abs(amplitude_rad)
+    t = math.sqrt(2 * d * a2 / (a1 * (a1 + a2))) + math.sqrt(2 * d * a1 / (a2 * (a1 + a2)))
+    v_peak = a1 * math.sqrt(2 * d * a2 / (a1 * (a1 + a2)))
+    vmax = p.no_load_speed_rad_s
+    if v_peak > vmax:  # speed-limited: accelerate, cruise, brake
+        t = vmax / a1 + vmax / a2 + (d - vmax**2 / (2 * a1) - vmax**2 / (2 * a2)) / vmax
+    return float(t)
 
 
 def margins_ok(m: dict, spec: StepSpec) -> bool:
@@ -187,7 +235,9 @@ class TuneOutcome:
             "overshoot_deg": max(0.0, math.degrees(max(s.overshoot_rad for s in self.steps) - b)),
             "fluctuation_deg": max(0.0, math.degrees(max(s.fluctuation_rad for s in self.steps) - b)),
             "steady_state_error_deg": max(0.0, math.degrees(max(s.steady_state_error_rad for s in self.steps) - b)),
-            "settling_s": 0.0 if all(s.settled for s in self.steps) else (w.settling_time_s - self.spec.settle_by_s if math.isfinite(w.settling_time_s) else math.inf),
+            "settling_s": 0.0 if all(s.settled for s in self.steps) else (w.settling_time_s - self.spec.settle_by_s if math.isfinite(w.settling_time_s) else None),
+            "never_settles_in_window": any(not math.isfinite(s.settling_time_s) for s in self.steps),
+            "reversals_in_hold": max(0, max(s.reversals for s in self.steps) - StepMetrics.MAX_REVERSALS),
             "phase_margin_deg": max(0.0, self.spec.min_phase_margin_deg - self.margins["phase_deg"]),
             "gain_margin_db": max(0.0, self.spec.min_gain_margin_db - self.margins["gain_db"]),
         }
@@ -196,33 +246,32 @@ class TuneOutcome:
 def verify(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec, tuner: str, trace=None) -> TuneOutcome:
     """Run the gains through python-control's ``input_output_response`` of the nonlinear
     closed loop at every posture of the spec, and compute margins."""
-    steps = [compute_step_metrics(*_nlsys_step(model, load, gains, spec, posture), posture, spec) for posture in spec.postures_rad]
-    # duty/current peaks from the batch simulator (same update)
-    for s in steps:
-        cmd = step_command(spec.amplitude_rad, spec.duration_s, model.parameters.sample_period_s, s.posture_rad, spec.t_step_s)
-        r = simulate(model.parameters, load, (gains.kp, gains.ki, gains.kd), cmd)
-        s.peak_duty = float(np.max(np.abs(r.duty)))
-        s.peak_current_A = float(np.max(np.abs(r.current_A)))
+    steps = []
+    for posture in spec.postures_rad:
+        t, theta, duty, current = _nlsys_step(model, load, gains, spec, posture)
+        m = compute_step_metrics(t, theta, posture, spec, duty, current)
+        m.minimum_move_time_s = compute_minimum_move_time(model, load, posture, spec.amplitude_rad)
+        steps.append(m)
     return TuneOutcome(tuner, gains, steps, compute_margins(model, load, gains), spec, trace or {})
 
 
 def _nlsys_step(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec, posture: float):
+    """(t, theta, duty, current) of one step through python-control's input_output_response."""
     import control as ct
 
     p = model.parameters
     cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, posture, spec.t_step_s)
     t = np.arange(len(cmd)) * p.sample_period_s
-    d = int(np.ceil(p.latency_s / p.sample_period_s - 1e-9))
-    seen = np.concatenate([np.full(d, cmd[0]), cmd[: len(cmd) - d]]) if d else cmd
     sys = build_closed_loop_nlsys(p, load, gains)
-    x0 = initial_state(p, load, gains, posture, posture)
-    resp = ct.input_output_response(sys, t, seen, x0)
-    return t, np.asarray(resp.outputs[0]).ravel()
+    x0 = initial_state(p, load, gains, posture)
+    resp = ct.input_output_response(sys, t, delay_command(cmd, p), x0)
+    out = np.asarray(resp.outputs)
+    return t, out[0], out[2], out[3]
 
 
 def step_response(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec, posture: float):
     """(t, theta) of one step, through python-control (for plots)."""
-    return _nlsys_step(model, load, gains, spec, posture)
+    return _nlsys_step(model, load, gains, spec, posture)[:2]
 
 
 # --------------------------------------------------------------------------------------------
@@ -259,35 +308,67 @@ def tune_paper(model: ServoModel, load: ServoLoad, spec: StepSpec, kp_range=(1e-
     # 3. The smallest Kd that suppresses what remains (overshoot, oscillation, settling).
     kds = np.concatenate([[0.0], np.geomspace(*kd_range, n_grid)])
     m = _batch_metrics(model, load, kp, ki, kds, spec)
-    ok = m["settled"] & (m["overshoot_rad"] <= b * (1 + 1e-9)) & (m["fluctuation_rad"] <= b * (1 + 1e-9)) & (m["sse_rad"] <= b * (1 + 1e-9))
+    ok = (m["settled"] & (m["overshoot_rad"] <= b * (1 + 1e-9)) & (m["fluctuation_rad"] <= b * (1 + 1e-9))
+          & (m["sse_rad"] <= b * (1 + 1e-9)) & (m["reversals"] <= StepMetrics.MAX_REVERSALS))
     k = _first_true(ok)
     kd = kds[k] if k is not None else kds[int(np.argmin(m["overshoot_rad"] + m["fluctuation_rad"]))]
     trace["kd_scan"] = {"values": kds.tolist(), "meets_time_spec": ok.tolist()}
     return verify(model, load, Gains(float(kp), float(ki), float(kd)), spec, "paper", trace)
 
 
+ROBUSTNESS_CASES = (
+    ("coulomb_friction_Nm", 0.8), ("coulomb_friction_Nm", 1.2),
+    ("rotor_inertia_kgm2", 0.9), ("rotor_inertia_kgm2", 1.1),
+    ("current_limit_A", 0.9),
+)
+"""Model perturbations the selected gains are re-checked against (static friction scales with
+Coulomb friction)."""
+
+
+def robustness_variants(model: ServoModel) -> list:
+    """The nominal parameters and the perturbed ones of :data:`ROBUSTNESS_CASES`."""
+    from dataclasses import replace
+
+    p = model.parameters
+    out = [p]
+    for name, f in ROBUSTNESS_CASES:
+        kw = {name: getattr(p, name) * f}
+        if name == "coulomb_friction_Nm":
+            kw["static_friction_Nm"] = p.static_friction_Nm * f
+        out.append(replace(p, **kw))
+    return out
+
+
 def tune_optimizer(model: ServoModel, load: ServoLoad, spec: StepSpec, bounds_log10=((-2, 3), (-2, 4), (-5, 1)),
-                   seed: int = 0, maxiter: int = 25, popsize: int = 10) -> TuneOutcome:
+                   seed: int = 0, maxiter: int = 25, popsize: int = 10, robust: bool = True) -> TuneOutcome:
     """Differential evolution over log10 gains: minimise the worst settling time subject to the
-    spec (time-domain constraints from the simulation, margins from python-control)."""
+    spec (time-domain constraints from the simulation, margins from python-control). With
+    ``robust`` the time-domain spec must hold on the perturbed models of
+    :data:`ROBUSTNESS_CASES` too, so the gains do not sit on the edge of one model."""
     from scipy.optimize import differential_evolution
+
+    variants = robustness_variants(model) if robust else None
+
+    from .model import build_plant_dtf
 
     b = spec.band_rad
     cache = {}
+    Gd = build_plant_dtf(model.parameters, load)
 
     def objective(X):
         X = np.atleast_2d(X)
         if X.shape[0] != 3:
             X = X.T
         kp, ki, kd = 10.0 ** X
-        m = _batch_metrics(model, load, kp, ki, kd, spec)
+        m = _batch_metrics(model, load, kp, ki, kd, spec, variants)
         viol = (np.maximum(0, m["overshoot_rad"] - b) + np.maximum(0, m["fluctuation_rad"] - b) + np.maximum(0, m["sse_rad"] - b)) / b
+        viol = viol + 0.2 * np.maximum(0, m["reversals"] - StepMetrics.MAX_REVERSALS)
         ts = np.where(np.isfinite(m["settling_time_s"]), m["settling_time_s"], spec.duration_s)
         cost = ts + np.where(m["settled"], 0.0, spec.duration_s) + spec.duration_s * np.minimum(viol, 100.0)
         for i in np.flatnonzero(cost < spec.duration_s):  # time-feasible: check the margins
             key = (round(X[0, i], 6), round(X[1, i], 6), round(X[2, i], 6))
             if key not in cache:
-                cache[key] = compute_margins(model, load, Gains(kp[i], ki[i], kd[i]))
+                cache[key] = compute_margins(model, load, Gains(kp[i], ki[i], kd[i]), Gd)
             mg = cache[key]
             short = max(0.0, spec.min_phase_margin_deg - mg["phase_deg"]) / 10 + max(0.0, spec.min_gain_margin_db - mg["gain_db"]) / 2
             if not mg["closed_loop_stable"]:
@@ -298,5 +379,24 @@ def tune_optimizer(model: ServoModel, load: ServoLoad, spec: StepSpec, bounds_lo
     res = differential_evolution(objective, bounds_log10, seed=seed, maxiter=maxiter, popsize=popsize, tol=1e-6,
                                  polish=False, vectorized=True, updating="deferred", init="sobol")
     kp, ki, kd = 10.0 ** res.x
-    return verify(model, load, Gains(float(kp), float(ki), float(kd)), spec, "optimizer",
-                  {"evaluations": int(res.nfev), "generations": int(res.nit), "cost": float(res.fun)})
+    out = verify(model, load, Gains(float(kp), float(ki), float(kd)), spec, "optimizer",
+                 {"evaluations": int(res.nfev), "generations": int(res.nit), "cost": float(res.fun), "robust": robust})
+    if robust and not out.meets_spec:
+        # No gains meet the spec on every perturbed model: settle for the nominal one and say so.
+        nominal = tune_optimizer(model, load, spec, bounds_log10, seed, maxiter, popsize, robust=False)
+        if nominal.meets_spec:
+            return nominal
+    return out
+
+
+def check_robustness(model: ServoModel, load: ServoLoad, gains: Gains, spec: StepSpec) -> dict:
+    """Does the time-domain spec still hold when the model is off by typical amounts?
+
+    Returns ``{"<param> x<factor>": meets}`` for :data:`ROBUSTNESS_CASES`."""
+    out = {}
+    b = spec.band_rad * (1 + 1e-9)
+    for (name, f), variant in zip(ROBUSTNESS_CASES, robustness_variants(model)[1:]):
+        w = _batch_metrics(model, load, gains.kp, gains.ki, gains.kd, spec, [variant])
+        out[f"{name} x{f:g}"] = bool(w["settled"][0] and w["overshoot_rad"][0] <= b and w["fluctuation_rad"][0] <= b
+                                     and w["sse_rad"][0] <= b and w["reversals"][0] <= StepMetrics.MAX_REVERSALS)
+    return out
