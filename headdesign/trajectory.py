@@ -139,15 +139,20 @@ def build_ramp_cruise(joint: str, speed_rad_s: float, accel_time_s: float, end_r
     return _combine(joint, _integrate(a, 2, start_rad), joints, hold_rad, "ramp_cruise")
 
 
-def build_trapezoid(joint: str, start_rad: float, end_rad: float, speed_rad_s: float, accel_rad_s2: float,
-                    joints=None, hold_rad=None) -> Trajectory:
-    """Rest-to-rest move with a trapezoidal speed (a triangle if the cruise speed is not reached)."""
-    _positive("profile.speed", speed_rad_s)
-    _positive("profile.accel", accel_rad_s2)
+def _rest_to_rest(start_rad, end_rad, **limits) -> tuple[float, float]:
+    """Check the limits (> 0) and the span; return (distance, direction sign)."""
+    for name, v in limits.items():
+        _positive(f"profile.{name}", v)
     span = end_rad - start_rad
     if span == 0:
         raise StudyError(None, "profile.end", "end equals start: the move would not move")
-    d, s = abs(span), math.copysign(1.0, span)
+    return abs(span), math.copysign(1.0, span)
+
+
+def build_trapezoid(joint: str, start_rad: float, end_rad: float, speed_rad_s: float, accel_rad_s2: float,
+                    joints=None, hold_rad=None) -> Trajectory:
+    """Rest-to-rest move with a trapezoidal speed (a triangle if the cruise speed is not reached)."""
+    d, s = _rest_to_rest(start_rad, end_rad, speed=speed_rad_s, accel=accel_rad_s2)
     v = min(speed_rad_s, math.sqrt(d * accel_rad_s2))
     ta = v / accel_rad_s2
     tv = (d - v * ta) / v
@@ -159,13 +164,7 @@ def build_trapezoid(joint: str, start_rad: float, end_rad: float, speed_rad_s: f
 def build_s_curve(joint: str, start_rad: float, end_rad: float, speed_rad_s: float, accel_rad_s2: float,
                   jerk_rad_s3: float, joints=None, hold_rad=None) -> Trajectory:
     """Rest-to-rest, jerk-limited 7-segment move (double-S profile)."""
-    _positive("profile.speed", speed_rad_s)
-    _positive("profile.accel", accel_rad_s2)
-    _positive("profile.jerk", jerk_rad_s3)
-    span = end_rad - start_rad
-    if span == 0:
-        raise StudyError(None, "profile.end", "end equals start: the move would not move")
-    d, s = abs(span), math.copysign(1.0, span)
+    d, s = _rest_to_rest(start_rad, end_rad, speed=speed_rad_s, accel=accel_rad_s2, jerk=jerk_rad_s3)
     A, J = accel_rad_s2, jerk_rad_s3
 
     def accel_phase(v):
