@@ -220,6 +220,7 @@ class IdentificationResult:
             "free": {k: {"value": getattr(p, k), "rel_std": self.param_rel_std.get(k)} for k in self.free},
             "held_at_nominal": {k: getattr(p, k) for k in self.held},
             "not_excited_by_the_logs": list(self.not_excited),
+            "tied": {"static_friction_Nm": "nominal static/Coulomb ratio x the fitted Coulomb friction"},
             "dead_time_s": self.dead_time_s,
             "determined_by_the_logs": {k: {"value": v, "rel_std": self.lumped_rel_std.get(k)} for k, v in self.lumped.items()},
             "jacobian_condition_number": self.condition_number,
@@ -287,7 +288,8 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
     free = tuple(free or (CURRENT_FREE if has_current else POSITION_FREE))
     p0 = nominal.parameters
     names = [f for f in ServoParameters.__dataclass_fields__]
-    held = tuple(n for n in names if n not in free and n not in ("latency_s", "encoder_counts", "sample_period_s"))
+    # static friction is tied to the Coulomb friction by the nominal ratio (not held, not free)
+    held = tuple(n for n in names if n not in free and n not in ("latency_s", "encoder_counts", "sample_period_s", "static_friction_Nm"))
     static_ratio = p0.static_friction_Nm / p0.coulomb_friction_Nm if p0.coulomb_friction_Nm > 0 else 1.0
     q = p0.resolution_rad
     x0 = np.zeros(len(free) + 1)  # log-ratios to nominal, then the dead time in ms
