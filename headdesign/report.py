@@ -29,6 +29,16 @@ def _fmt(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
+def _display_path(p) -> str:
+    """A path as the report shows it: from the last ``studies`` folder on, so that the report
+    does not depend on where the checkout lives."""
+    parts = Path(p).parts
+    if "studies" in parts:
+        i = len(parts) - 1 - parts[::-1].index("studies")
+        return Path(*parts[i:]).as_posix()
+    return Path(p).name
+
+
 def _table(header, rows) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
@@ -58,7 +68,7 @@ def design_section(design_paths) -> ReportPiece:
         asm = build_assembly(d)
         lines.append(f"### `{d.name}` — {d.principle}")
         lines.append("")
-        lines.append(f"{d.description}. Source: `{Path(p).as_posix()}`; URDF: `urdf/{d.name}.urdf`; "
+        lines.append(f"{d.description}. Source: `{_display_path(p)}`; URDF: `urdf/{d.name}.urdf`; "
                      f"total mass {_fmt(asm.total_mass_kg)} kg.")
         lines.append("")
         rows = []
@@ -213,7 +223,7 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
     stem = Path(figure_name).stem
     spec = next(iter(res.servos.values())).selected.spec
     amp, band = _m.degrees(spec.amplitude_rad), _m.degrees(spec.band_rad)
-    models = sorted({f"`{Path(s.model.path).as_posix()}`" for s in res.servos.values()})
+    models = sorted({f"`{_display_path(s.model.path)}`" for s in res.servos.values()})
     L = [f"## {res.title}", ""]
     L.append(f"Design `{res.design}` ({res.principle}). Each servo's plant: its model file ({', '.join(models)}: every "
              "parameter states its source) carrying its own load from the Pinocchio model — CRBA inertia at the posture and "

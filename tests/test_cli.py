@@ -105,6 +105,8 @@ def test_run_rebuilds_report_in_a_copy(root, tmp_path):
     assert rc == 0
     text = (tmp_path / "report" / "README.md").read_text()
     assert "Fig. 12 reproduced" in text and "N·mm" in text
+    # The committed report is what the code generates (like `urdf --check`): rerun `headdesign run`.
+    assert text == (root / "report" / "README.md").read_text(), "report/README.md is stale: run `headdesign run`"
     for f in ("fig12_tilt_torque.png", "romeo_neck_pitch.png", "tiago_pro_head_tilt.png"):
         assert (tmp_path / "report" / "figures" / f).is_file()
     assert (tmp_path / "urdf" / "bbcpd.urdf").read_text() == (root / "urdf" / "bbcpd.urdf").read_text()
