@@ -6,8 +6,11 @@ Exit codes: 0 ok, 1 a requirement or spec not met, 2 bad input (one line: file: 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
+import threading
+import time
 from pathlib import Path
 
 from . import __version__
@@ -306,6 +309,109 @@ def cmd_servo_logs(args) -> int:
     return EXIT_OK
 
 
+def _parse_pairs(text: str | None, flag: str, cast=float) -> dict:
+    from .errors import StudyError
+
+    out = {}
+    for item in (text.split(",") if text else []):
+        k, _, v = item.partition("=")
+        try:
+            out[k.strip()] = cast(v)
+        except ValueError:
+            raise StudyError("command line", flag, f"expected NAME=VALUE pairs, got {item!r}") from None
+    return out
+
+
+def cmd_export(args) -> int:
+    from ._io import write_json
+    from .design import load_design
+    from .errors import StudyError
+    from .servo.firmware import ExportError, build_firmware_config
+
+    try:
+        tuning = json.loads(Path(args.tuning).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ExportError(args.tuning, "", "file not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ExportError(args.tuning, "", f"not JSON: {e}") from None
+    design = load_design(args.design)
+    ids = _parse_pairs(args.ids, "--ids", int) or None
+    doc = build_firmware_config(tuning, design, args.tuning, ids=ids, baud_rate=args.baud)
+    if args.output:
+        _say(f"wrote {write_json(args.output, doc)}", args.quiet)
+    if args.port:
+        return _write_to_port(doc, args.port, args.quiet)
+    if not args.output:
+        raise StudyError("command line", "-o/--port", "give an output file, a port, or both")
+    return EXIT_OK
+
+
+def _write_to_port(doc, port, quiet) -> int:
+    from .servo.bus import Bus, BusError, write_firmware
+    from .servo.protocol import load_register_map
+
+    rmap = load_register_map(doc["bus"]["register_map"])
+    try:
+        bus = Bus(port, rmap, baudrate=doc["bus"]["baud_rate"])
+    except BusError as e:
+        from .errors import StudyError
+
+        raise StudyError("command line", "--port", e.reason) from None
+    with bus:
+        outcomes = write_firmware(bus, doc)
+    for o in outcomes:
+        _say(f"servo {o.servo_id} ({o.joint}): {o.status}" + (f" — {o.error}" if o.error else ""), quiet and o.status == "configured")
+    return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
+
+
+def cmd_servo_emulate(args) -> int:
+    from dataclasses import replace
+
+    from .design import load_design
+    from .model import build_head_model
+    from .servo.emulator import EmulatedServo, Emulator, Faults, PtyServer
+    from .servo.model import compute_servo_load, load_servo_model
+    from .servo.protocol import load_register_map
+
+    model = load_servo_model(args.model)
+    truth = _parse_pairs(args.truth_scale, "--truth-scale")
+    if truth:
+        p = model.parameters
+        model = replace(model, parameters=replace(p, **{k: getattr(p, k) * v for k, v in truth.items()}))
+    rmap = load_register_map(model.register_map)
+    head = build_head_model(load_design(args.design))
+    ids = _parse_pairs(args.ids, "--ids", int) or {"left_pan": 1, "tilt": 2, "right_pan": 3}
+    servos = [EmulatedServo(i, rmap, model, compute_servo_load(head, j)) for j, i in ids.items()]
+    faults = Faults(**_parse_pairs(args.faults, "--faults"), seed=args.seed)
+    with PtyServer(Emulator(servos, faults)) as srv:
+        print(srv.path, flush=True)
+        try:
+            time.sleep(args.duration_s) if args.duration_s else threading.Event().wait()
+        except KeyboardInterrupt:
+            pass
+    return EXIT_OK
+
+
+def cmd_servo_record(args) -> int:
+    from .design import load_design
+    from .model import build_head_model
+    from .servo.bus import Bus, BusError, record_step
+    from .servo.identify import save_log
+    from .servo.model import compute_servo_load
+    from .servo.protocol import load_register_map
+
+    rmap = load_register_map(args.register_map)
+    load = compute_servo_load(build_head_model(load_design(args.design)), args.joint)
+    try:
+        with Bus(args.port, rmap, baudrate=args.baud) as bus:
+            log = record_step(bus, args.id, math.radians(args.step), args.duration_s, load)
+    except BusError as e:
+        print(f"headdesign: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT if e.register == "port" else EXIT_FAILED
+    _say(f"wrote {save_log(log, args.output)}", args.quiet)
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="headdesign",
@@ -371,6 +477,30 @@ def build_parser() -> argparse.ArgumentParser:
     si.add_argument("-o", "--output", metavar="MODEL.toml", help="write the identified model file")
     common(si)
     si.set_defaults(func=cmd_servo_identify)
+    se = ssub.add_parser("emulate", help="a servo emulator on a pseudo-terminal (prints its path)")
+    se.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal (the only transport)")
+    se.add_argument("--model", default="studies/servos/ht_s_4315.toml")
+    se.add_argument("--design", default="studies/designs/bbcpd.toml", help="the loads the emulated servos carry")
+    se.add_argument("--ids", help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
+    se.add_argument("--truth-scale", help="hidden parameters: name=factor pairs applied to the model")
+    se.add_argument("--faults", help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
+    se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
+    common(se)
+    se.set_defaults(func=cmd_servo_emulate)
+    sr = ssub.add_parser("record", help="a step test through the driver, logged for identification")
+    sr.add_argument("--port", required=True)
+    sr.add_argument("--id", type=int, required=True)
+    sr.add_argument("--step", type=float, default=20.0, help="step, deg")
+    sr.add_argument("--duration-s", type=float, default=0.6)
+    sr.add_argument("--design", default="studies/designs/bbcpd.toml")
+    sr.add_argument("--joint", default="tilt", help="the joint the servo drives (its load goes into the log)")
+    sr.add_argument("--register-map", default="studies/servos/registers_sms_sts.toml")
+    sr.add_argument("--baud", type=int, default=1_000_000)
+    sr.add_argument("-o", "--output", required=True)
+    common(sr)
+    sr.set_defaults(func=cmd_servo_record)
+
     sl = ssub.add_parser("logs", help="synthetic step logs from a known model (for testing identification)")
     sl.add_argument("--model", default="studies/servos/ht_s_4315.toml")
     sl.add_argument("--design", default="studies/designs/bbcpd.toml")
@@ -384,6 +514,18 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("-o", "--output", default="logs")
     common(sl)
     sl.set_defaults(func=cmd_servo_logs)
+
+    ex = sub.add_parser("export", help="firmware configuration from a tuning result (and write it to the servos)",
+                        description="Build the per-servo firmware configuration (IDs, baud rate, gains, zero offset, angle limits, "
+                                    "drive direction, speed/acceleration/torque limits, raw registers), validated against its JSON Schema.")
+    ex.add_argument("tuning", metavar="TUNING.json", help="the output of headdesign tune --json")
+    ex.add_argument("--design", required=True, metavar="DESIGN.toml")
+    ex.add_argument("-o", "--output", metavar="firmware.json")
+    ex.add_argument("--ids", help="bus IDs, e.g. left_pan=1,tilt=2,right_pan=3 (the default)")
+    ex.add_argument("--baud", type=int, default=1_000_000)
+    ex.add_argument("--port", help="also write the configuration to the servos on this port (pyserial URL: /dev/ttyUSB0, a pty, loop://)")
+    common(ex)
+    ex.set_defaults(func=cmd_export)
 
     r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.")
     r.add_argument("--studies", default="studies")

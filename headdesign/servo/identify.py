@@ -35,7 +35,7 @@ class LogError(InputError):
 
 
 LOG_HEADER = "# headdesign servo step log v1"
-META_KEYS = ("kp", "ki", "kd", "load_inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad", "joint", "servo_model", "t_step_s")
+META_KEYS = ("kp", "ki", "kd", "load_inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad", "joint", "servo_model", "t_step_s", "servo_id")
 
 
 @dataclass
@@ -68,7 +68,7 @@ def save_log(log: StepLog, path: str | Path) -> Path:
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         f.write(LOG_HEADER + "\n")
         for k in META_KEYS:
-            if k in log.meta:
+            if log.meta.get(k) is not None:
                 f.write(f"# {k} = {log.meta[k]}\n")
         cols = ["t_s", "command_deg", "position_deg"] + (["current_A"] if log.current_A is not None else []) + (["duty"] if log.duty is not None else [])
         w = csv.writer(f)
@@ -229,27 +229,35 @@ class IdentificationResult:
         }
 
 
+def _command_on_grid(lg: StepLog, t_sim: np.ndarray) -> np.ndarray:
+    """The log's command held between its samples (zero-order), on the firmware grid."""
+    idx = np.searchsorted(lg.t_s - lg.t_s[0], t_sim + 1e-12, side="right") - 1
+    return lg.command_rad[np.clip(idx, 0, len(lg.t_s) - 1)]
+
+
 def _simulate_logs(params_batch: dict, logs: list[StepLog], dead_time_s):
-    """Simulate every log with a batch of parameter sets; returns positions and currents
-    interpolated at the log times, shifted by the dead time. Shapes (n_sets, n_logs, K)."""
-    Ts = logs[0].t_s[1] - logs[0].t_s[0]
+    """Simulate every log with a batch of parameter sets on the firmware grid, then read the
+    positions, currents and duties at the log's own times, shifted by the dead time (logs
+    polled over a bus are not sampled at the firmware period). Shapes (n_sets, n_logs, K)."""
+    Ts = float(np.atleast_1d(params_batch["sample_period_s"])[0])
+    n_sim = max(int(math.ceil((lg.t_s[-1] - lg.t_s[0]) / Ts)) + 1 for lg in logs)
     K = max(len(lg.t_s) for lg in logs)
+    t_sim = np.arange(n_sim) * Ts
     n_sets = len(np.atleast_1d(dead_time_s))
-    cmds = np.zeros((K, n_sets * len(logs)))
+    cmds = np.zeros((n_sim, n_sets * len(logs)))
     kp, ki, kd, Jl, gA, gphi, theta0 = (np.zeros(n_sets * len(logs)) for _ in range(7))
     for j, lg in enumerate(logs):
-        c = np.concatenate([lg.command_rad, np.full(K - len(lg.command_rad), lg.command_rad[-1])])
+        c = _command_on_grid(lg, t_sim)
         for s in range(n_sets):
             col = s * len(logs) + j
             cmds[:, col] = c
             kp[col], ki[col], kd[col] = lg.gains
             L = lg.load
             Jl[col], gA[col], gphi[col] = L.inertia_kgm2, L.gravity_amplitude_Nm, L.gravity_phase_rad
-            theta0[col] = lg.position_rad[0]
+            theta0[col] = lg.command_rad[0]
     P = {k: np.repeat(np.atleast_1d(v), len(logs)) for k, v in params_batch.items()}
     P["latency_s"] = np.zeros(n_sets * len(logs))
     r = simulate(P, {"inertia_kgm2": Jl, "gravity_amplitude_Nm": gA, "gravity_phase_rad": gphi}, (kp, ki, kd), cmds, theta0_rad=theta0)
-    t_sim = np.arange(K) * Ts
     pos = np.empty((n_sets, len(logs), K))
     cur = np.empty((n_sets, len(logs), K))
     duty = np.empty((n_sets, len(logs), K))
@@ -281,9 +289,8 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
         raise LogError(None, "logs", "give at least one step log")
     Ts = nominal.parameters.sample_period_s
     for lg in logs + list(holdout or []):
-        dt = np.diff(lg.t_s)
-        if not np.allclose(dt, Ts, rtol=1e-3, atol=1e-9):
-            raise LogError(lg.path, "t_s", f"samples every {np.median(dt):.6g} s; the model's firmware period is {Ts} s (resample the log)")
+        if np.median(np.diff(lg.t_s)) > 0.02:
+            raise LogError(lg.path, "t_s", f"samples every {np.median(np.diff(lg.t_s)):.3g} s: too sparse to identify a servo (20 ms at most)")
     has_current = all(lg.current_A is not None for lg in logs)
     free = tuple(free or (CURRENT_FREE if has_current else POSITION_FREE))
     p0 = nominal.parameters

@@ -152,6 +152,8 @@ class ServoModel:
     firmware: FirmwareScale
     provenance: dict = field(default_factory=dict)
     path: str | None = None
+    register_map: str | None = None
+    """The bus register map file of this servo model (absolute path), if it has one."""
 
     def with_parameters(self, **values) -> "ServoModel":
         return replace(self, parameters=replace(self.parameters, **values))
@@ -162,7 +164,7 @@ def load_servo_model(path: str | Path) -> ServoModel:
     path = Path(path)
     doc = read_toml(path, ServoModelError)
     r = Reader(path, doc, "", ServoModelError)
-    r.allow({"schema_version", "model", "parameters", "firmware", "provenance"})
+    r.allow({"schema_version", "model", "parameters", "firmware", "provenance", "register_map"})
     if r.int("schema_version") != 1:
         raise ServoModelError(path, "schema_version", "unsupported version; this headdesign reads 1")
     pt = r.table("parameters")
@@ -199,7 +201,13 @@ def load_servo_model(path: str | Path) -> ServoModel:
         raise ServoModelError(path, "firmware.register_bits", f"must be 1..32, got {bits}")
     fw = FirmwareScale(scale["kp_unit"], scale["ki_unit"], scale["kd_unit"], bits, scale["register_scale"], ft.str("source", ""))
     prov = r.table("provenance", default={})
-    return ServoModel(r.str("model"), params, sources, fw, dict(prov), str(path))
+    rmap = r.str("register_map", default=None)
+    if rmap is not None:
+        rp = (path.parent / rmap).resolve()
+        if not rp.is_file():
+            raise ServoModelError(path, "register_map", f"register map file {rmap!r} not found (looked for {rp})")
+        rmap = str(rp)
+    return ServoModel(r.str("model"), params, sources, fw, dict(prov), str(path), rmap)
 
 
 def save_servo_model(model: ServoModel, path: str | Path) -> Path:
@@ -209,7 +217,13 @@ def save_servo_model(model: ServoModel, path: str | Path) -> Path:
     def q(s):
         return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
-    lines = ["# Servo model written by headdesign. SI units (see headdesign/servo/model.py).", "schema_version = 1", f"model = {q(model.model)}", "", "[parameters]"]
+    lines = ["# Servo model written by headdesign. SI units (see headdesign/servo/model.py).", "schema_version = 1", f"model = {q(model.model)}"]
+    if model.register_map:
+        import os
+
+        rel = os.path.relpath(Path(model.register_map).resolve(), Path(path).resolve().parent)
+        lines.append(f"register_map = {q(Path(rel).as_posix())}")
+    lines += ["", "[parameters]"]
     for f in fields(ServoParameters):
         v = getattr(model.parameters, f.name)
         val = str(int(v)) if f.name == "encoder_counts" else repr(float(v))

@@ -317,8 +317,10 @@ def tune_paper(model: ServoModel, load: ServoLoad, spec: StepSpec, kp_range=(1e-
 
 
 ROBUSTNESS_CASES = (
-    ("coulomb_friction_Nm", 0.8), ("coulomb_friction_Nm", 1.2),
-    ("rotor_inertia_kgm2", 0.9), ("rotor_inertia_kgm2", 1.1),
+    # Friction is only weakly determined by position logs (see identify.py): allow -40/+60 %.
+    ("coulomb_friction_Nm", 0.6), ("coulomb_friction_Nm", 1.6),
+    # The time constant from bus-polled logs is good to a few percent: the armature to ~30 %.
+    ("rotor_inertia_kgm2", 0.7), ("rotor_inertia_kgm2", 1.3),
     ("current_limit_A", 0.9),
 )
 """Model perturbations the selected gains are re-checked against (static friction scales with

@@ -1,0 +1,252 @@
+"""The RS485 bus driver: register-map-driven transactions over pyserial, with retries.
+
+Transport: ``serial.serial_for_url`` — a real port (``/dev/ttyUSB0``), a pty from the emulator,
+or ``loop://``. Every request that expects a reply waits ``timeout_s`` and is retried
+``retries`` times on a timeout or a bad packet; then :class:`BusError` names the servo and the
+register.
+
+Writing a configuration is a transaction (:func:`write_configuration`): snapshot the current
+values, write them to RAM with the EEPROM locked, read every register back and compare, and only
+then unlock, write the EEPROM-area registers again and lock (the family's EEPROM save). On any
+failure the snapshot is restored (RAM and, if the save had started, EEPROM) and the error says
+which servo and register failed. Nothing is written when any value is out of range.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from ..errors import HeadDesignError
+from . import protocol as P
+
+
+class BusError(HeadDesignError):
+    """A bus transaction failed: the servo, the register and why."""
+
+    def __init__(self, servo_id, register: str, reason: str):
+        self.servo_id, self.register, self.reason = servo_id, register, reason
+        super().__init__(f"servo {servo_id}: {register}: {reason}")
+
+
+class Bus:
+    """A half-duplex bus of servos that share one register map."""
+
+    def __init__(self, url: str, rmap: "P.RegisterMap", baudrate: int = 1_000_000, timeout_s: float = 0.05, retries: int = 3):
+        import serial
+
+        try:
+            self.port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s)
+        except (serial.SerialException, ValueError) as e:
+            raise BusError("-", "port", f"cannot open {url!r}: {e}") from None
+        self.rmap = rmap
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.parser = P.PacketParser()
+        self.stats = {"requests": 0, "retries": 0, "timeouts": 0}
+        self.guard_s = 3 * timeout_s
+        """After a timeout, how long the line must stay quiet before a retry, s."""
+
+    def close(self):
+        self.port.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # transport ------------------------------------------------------------------------
+    def _request(self, sid: int, packet: bytes, what: str, reply: bool = True) -> "P.Packet | None":
+        self.stats["requests"] += 1
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats["retries"] += 1
+            self.port.reset_input_buffer()
+            self.parser = P.PacketParser()
+            self.port.write(packet)
+            self.port.flush()
+            if not reply:
+                return None
+            deadline = time.monotonic() + self.timeout_s
+            while time.monotonic() < deadline:
+                data = self.port.read(max(1, self.port.in_waiting or 1))
+                for pkt in self.parser.feed(data):
+                    if pkt.id == sid:
+                        return pkt
+            self.stats["timeouts"] += 1
+            # A late reply must not be taken for the next request's: let the line go quiet.
+            time.sleep(self.guard_s)
+        raise BusError(sid, what, f"no valid reply after {self.retries + 1} tries ({self.timeout_s * 1e3:.0f} ms each)")
+
+    # operations -----------------------------------------------------------------------
+    def ping(self, sid: int) -> bool:
+        try:
+            self._request(sid, P.build_ping(sid), "ping")
+            return True
+        except BusError:
+            return False
+
+    def read(self, sid: int, name: str) -> int:
+        reg = self._reg(sid, name)
+        pkt = self._request(sid, P.build_read(sid, (reg.address, reg.size)), name)
+        if pkt.instruction_or_error:
+            raise BusError(sid, name, f"servo error 0x{pkt.instruction_or_error:02x}")
+        if len(pkt.params) != reg.size:
+            raise BusError(sid, name, f"reply has {len(pkt.params)} bytes, expected {reg.size}")
+        return reg.decode(bytes(pkt.params))
+
+    def write(self, sid: int, name: str, raw: int) -> None:
+        reg = self._reg(sid, name)
+        if not reg.min <= raw <= reg.max:
+            raise BusError(sid, name, f"{raw} outside {reg.min}..{reg.max}")
+        pkt = self._request(sid, P.build_write(sid, reg.address, reg.encode(raw)), name)
+        if pkt.instruction_or_error:
+            raise BusError(sid, name, f"servo error 0x{pkt.instruction_or_error:02x}")
+
+    def sync_write(self, name: str, values: dict[int, int]) -> None:
+        reg = self.rmap.registers[name]
+        for sid, raw in values.items():
+            if not reg.min <= raw <= reg.max:
+                raise BusError(sid, name, f"{raw} outside {reg.min}..{reg.max}")
+        self._request(P.BROADCAST_ID, P.build_sync_write(reg.address, reg.size, {sid: reg.encode(v) for sid, v in values.items()}), name, reply=False)
+
+    def _reg(self, sid, name):
+        if name not in self.rmap.registers:
+            raise BusError(sid, name, f"not in the {self.rmap.family} register map")
+        return self.rmap.registers[name]
+
+
+# --------------------------------------------------------------------------------------------
+READ_ONLY_IN_CONFIG = ("id", "baud_rate")
+"""Registers the configuration checks but does not write: changing them mid-transaction would
+cut the servo off the bus. Set them first, one servo on the bus at a time."""
+
+
+@dataclass
+class Outcome:
+    """What a configuration write did to one servo."""
+
+    servo_id: int
+    joint: str
+    status: str  # "configured", "unchanged" (rolled back), "failed-rollback"
+    error: str | None = None
+    written: list[str] = field(default_factory=list)
+
+
+def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
+    """Configure one servo transactionally (see the module docstring)."""
+    sid, joint = servo_cfg["id"], servo_cfg["joint"]
+    regs = servo_cfg["registers"]
+    rmap = bus.rmap
+    for name, raw in regs.items():
+        reg = rmap.registers.get(name)
+        if reg is None:
+            return Outcome(sid, joint, "unchanged", f"servo {sid}: {name}: not in the register map")
+        if not reg.min <= raw <= reg.max:
+            return Outcome(sid, joint, "unchanged", f"servo {sid}: {name}: {raw} outside {reg.min}..{reg.max}")
+    names = [n for n in regs if n not in READ_ONLY_IN_CONFIG]
+    try:
+        for n in READ_ONLY_IN_CONFIG:
+            if n in regs and bus.read(sid, n) != regs[n]:
+                return Outcome(sid, joint, "unchanged", f"servo {sid}: {n}: differs on the servo; set it first")
+        snapshot = {n: bus.read(sid, n) for n in names}
+    except BusError as e:
+        return Outcome(sid, joint, "unchanged", str(e))
+    saving = False
+    try:
+        bus.write(sid, "lock", 1)  # RAM first: the EEPROM stays as it is
+        for n in names:
+            bus.write(sid, n, regs[n])
+        _verify(bus, sid, regs, names)
+        saving = True
+        _save_eeprom(bus, sid, {n: regs[n] for n in names if rmap.registers[n].area == "eeprom"})
+        _verify(bus, sid, regs, names)
+        return Outcome(sid, joint, "configured", None, names)
+    except BusError as e:
+        try:
+            _restore(bus, sid, snapshot, names, eeprom=saving)
+        except BusError as e2:
+            if not saving:  # the EEPROM was never unlocked: a power cycle brings the old values back
+                return Outcome(sid, joint, "unchanged", f"{e}; RAM restore failed ({e2}): power-cycle the servo")
+            return Outcome(sid, joint, "failed-rollback", f"{e}; rollback: {e2}")
+        return Outcome(sid, joint, "unchanged", str(e))
+
+
+def _save_eeprom(bus: Bus, sid: int, values: dict) -> None:
+    """Unlock, write, lock. A servo that resets meanwhile comes back locked with part of the
+    values saved: check that it is still unlocked before locking, else fail (and roll back)."""
+    bus.write(sid, "lock", 0)
+    for n, v in values.items():
+        bus.write(sid, n, v)
+    if bus.read(sid, "lock") != 0:
+        raise BusError(sid, "lock", "the servo reset during the EEPROM save")
+    bus.write(sid, "lock", 1)
+
+
+def _verify(bus: Bus, sid: int, regs: dict, names) -> None:
+    for n in names:
+        got = bus.read(sid, n)
+        if got != regs[n]:
+            raise BusError(sid, n, f"read back {got}, wrote {regs[n]}")
+
+
+def _restore(bus: Bus, sid: int, snapshot: dict, names, eeprom: bool, attempts: int = 10) -> None:
+    """Put the snapshot back (RAM; EEPROM too if the save had started), verifying it."""
+    last = None
+    for _ in range(attempts):
+        try:
+            bus.write(sid, "lock", 1)
+            for n in names:
+                bus.write(sid, n, snapshot[n])
+            if eeprom:
+                _save_eeprom(bus, sid, {n: snapshot[n] for n in names if bus.rmap.registers[n].area == "eeprom"})
+            _verify(bus, sid, snapshot, names)
+            return
+        except BusError as e:
+            last = e
+    raise last
+
+
+def write_firmware(bus: Bus, doc: dict) -> list[Outcome]:
+    """Configure every servo of a firmware file; each one is its own transaction."""
+    return [write_configuration(bus, s) for s in doc["servos"]]
+
+
+def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, load=None, settle_s: float = 0.3):
+    """Run a step test through the driver and log it in the format identification reads.
+
+    Enables torque, waits ``settle_s`` at the present position, commands ``step_rad`` more and
+    polls the present position as fast as the bus allows for ``duration_s``. The gains of the
+    run are read from the servo's registers (SI); ``load`` (a ServoLoad) goes into the
+    metadata, as identification needs it.
+    """
+    import numpy as np
+
+    from .identify import StepLog
+
+    rmap = bus.rmap
+    pos_reg = rmap.registers["present_position"]
+    gains = tuple(rmap.registers[n].from_raw(bus.read(sid, n)) for n in ("p_gain", "i_gain", "d_gain"))
+    start = bus.read(sid, "present_position")
+    bus.write(sid, "goal_position", start)
+    bus.write(sid, "torque_enable", 1)
+    time.sleep(settle_s)
+    goal = start + int(round(step_rad / pos_reg.scale))
+    t, cmd, pos = [], [], []
+    t0 = time.monotonic()
+    t.append(0.0), cmd.append(start), pos.append(bus.read(sid, "present_position"))
+    bus.write(sid, "goal_position", goal)
+    t_cmd = time.monotonic() - t0
+    while time.monotonic() - t0 < duration_s:
+        p = bus.read(sid, "present_position")
+        t.append(time.monotonic() - t0), cmd.append(goal), pos.append(p)
+    t = np.array(t) - t_cmd  # time from the command
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    scale = pos_reg.scale
+    meta = {"kp": gains[0], "ki": gains[1], "kd": gains[2], "servo_id": sid, "t_step_s": 0.0,
+            "load_inertia_kgm2": load.inertia_kgm2 if load else None,
+            "gravity_amplitude_Nm": load.gravity_amplitude_Nm if load else 0.0,
+            "gravity_phase_rad": load.gravity_phase_rad if load else 0.0, "joint": load.joint if load else ""}
+    t = t[keep] - t[keep][0]
+    return StepLog(t, (np.array(cmd)[keep] - start) * scale, (np.array(pos)[keep] - start) * scale, None, None, meta)

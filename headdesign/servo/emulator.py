@@ -1,0 +1,266 @@
+"""A bus-servo emulator that speaks the register-map protocol on a pseudo-terminal.
+
+Each emulated servo holds a register file with EEPROM semantics: EEPROM-area registers written
+while the ``lock`` register is 0 persist across :meth:`EmulatedServo.power_cycle`; RAM does
+not. When torque is enabled it moves: the servo model of :mod:`headdesign.servo.model` (the same
+firmware loop the tuning uses) runs with the gains in its registers, advanced by wall-clock time
+in firmware samples. Faults are injected on request (:class:`Faults`), seeded.
+
+``headdesign servo emulate --pty`` prints the pty path; tests talk to it through pyserial.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import protocol as P
+from .model import Gains, ServoLoad, ServoModel, _loop_step, _make_loop
+
+
+@dataclass
+class Faults:
+    """Probabilities per request (0..1) and switches for injected faults."""
+
+    drop: float = 0.0            # the reply is lost
+    corrupt: float = 0.0         # one reply byte is flipped
+    bad_checksum: float = 0.0    # the reply's checksum is wrong
+    late: float = 0.0            # the reply comes after ``late_s``
+    late_s: float = 0.2
+    reset_mid_write: float = 0.0  # a write is half applied, then the servo resets (RAM lost)
+    collision: float = 0.0       # garbage from another talker precedes the reply
+    missing_ids: tuple[int, ...] = ()
+    seed: int = 0
+
+
+class EmulatedServo:
+    """One servo: register file, EEPROM store, and the moving model."""
+
+    def __init__(self, servo_id: int, rmap: "P.RegisterMap", model: ServoModel, load: ServoLoad, defaults: dict[str, int] | None = None):
+        self.rmap = rmap
+        self.model = model
+        self.load = load
+        self.memory = bytearray(256)
+        self.eeprom = bytearray(256)  # what survives a power cycle
+        regs = rmap.registers
+        from .firmware import encoder_center
+
+        self.center = encoder_center(model.parameters)
+        init = {"id": servo_id, "lock": 1, "torque_enable": 0, "present_position": self.center, "goal_position": self.center}
+        for name, v in {**init, **(defaults or {})}.items():
+            if name in regs:
+                self._poke(regs[name], v)
+        # The servo's hidden truth: it starts at rest at its encoder centre.
+        self.eeprom[:] = self.memory
+        self.resets = 0
+        self._theta = 0.0
+        self._omega = 0.0
+        self._integ = 0.0
+        self._e_prev = 0.0
+        self._t_last = None
+
+    # register file -------------------------------------------------------------------
+    def _poke(self, reg, raw: int):
+        self.memory[reg.address:reg.address + reg.size] = reg.encode(int(raw))
+
+    def peek(self, name: str) -> int:
+        reg = self.rmap.registers[name]
+        return reg.decode(bytes(self.memory[reg.address:reg.address + reg.size]))
+
+    @property
+    def servo_id(self) -> int:
+        return self.peek("id")
+
+    def read(self, address: int, length: int) -> bytes:
+        self.advance()
+        return bytes(self.memory[address:address + length])
+
+    def write(self, address: int, data: bytes, partial: bool = False) -> None:
+        """Write bytes; EEPROM-area bytes persist when unlocked. ``partial`` applies only the
+        first half and then resets the servo (an injected fault)."""
+        self.advance()
+        n = len(data)
+        if partial:
+            n = max(1, n // 2)
+        self.memory[address:address + n] = data[:n]
+        unlocked = self.peek("lock") == 0
+        for reg in self.rmap.registers.values():
+            if reg.area == "eeprom" and address <= reg.address < address + n and unlocked:
+                self.eeprom[reg.address:reg.address + reg.size] = self.memory[reg.address:reg.address + reg.size]
+        if partial:
+            self.power_cycle()
+
+    def power_cycle(self) -> None:
+        """RAM is lost; EEPROM-area registers come back from the EEPROM store."""
+        ram_defaults = bytearray(256)
+        for reg in self.rmap.registers.values():
+            if reg.area == "eeprom":
+                ram_defaults[reg.address:reg.address + reg.size] = self.eeprom[reg.address:reg.address + reg.size]
+        self.memory[:] = ram_defaults
+        self._poke(self.rmap.registers["lock"], 1)
+        if "present_position" in self.rmap.registers:
+            self._sync_position()
+        self.resets += 1
+        self._t_last = None
+
+    # motion ---------------------------------------------------------------------------
+    def _gains_si(self) -> Gains:
+        """The gains in the registers, in SI (the map's gain registers count SI units)."""
+        regs = self.rmap.registers
+        return Gains(*(regs[n].from_raw(self.peek(n)) for n in ("p_gain", "i_gain", "d_gain")))
+
+    def _angle_of(self, raw: int) -> float:
+        """The servo's own output angle of an encoder count, rad."""
+        return (raw - self.center) * self.model.parameters.resolution_rad
+
+    def _sync_position(self):
+        reg = self.rmap.registers["present_position"]
+        raw = int(np.clip(self.center + round(self._theta / self.model.parameters.resolution_rad), reg.min, reg.max))
+        self._poke(reg, raw)
+
+    def advance(self, now: float | None = None) -> None:
+        """Run the firmware loop up to wall-clock ``now`` (in whole samples)."""
+        now = time.monotonic() if now is None else now
+        if self._t_last is None:
+            self._t_last = now
+            return
+        Ts = self.model.parameters.sample_period_s
+        n = int((now - self._t_last) / Ts)
+        if n <= 0:
+            return
+        self._t_last += n * Ts
+        if self.peek("torque_enable") == 0:
+            return
+        g = self._gains_si()
+        c = _make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
+        goal = self._angle_of(self.peek("goal_position"))
+        th, om, integ, e = (np.array([v]) for v in (self._theta, self._omega, self._integ, self._e_prev))
+        r = np.array([goal])
+        for _ in range(min(n, 5000)):
+            th, om, integ, e, *_ = _loop_step(c, th, om, integ, e, r)
+        self._theta, self._omega, self._integ, self._e_prev = float(th[0]), float(om[0]), float(integ[0]), float(e[0])
+        self._sync_position()
+        if "moving" in self.rmap.registers:
+            self._poke(self.rmap.registers["moving"], int(abs(self._omega) > 1e-6))
+
+
+class Emulator:
+    """A bus of emulated servos; :meth:`handle` answers one request packet."""
+
+    def __init__(self, servos: list[EmulatedServo], faults: Faults | None = None):
+        self.servos = {s.servo_id: s for s in servos}
+        self.faults = faults or Faults()
+        self.rng = random.Random(self.faults.seed)
+        self.log: list[str] = []
+
+    def _servo(self, sid):
+        if sid in self.faults.missing_ids:
+            return None
+        for s in self.servos.values():
+            if s.servo_id == sid:
+                return s
+        return None
+
+    def handle(self, pkt: "P.Packet") -> bytes | None:
+        """The reply bytes to a request (None: no reply), with faults applied."""
+        f, rng = self.faults, self.rng
+        ins, sid = pkt.instruction_or_error, pkt.id
+        if ins == P.SYNC_WRITE:
+            addr, length = pkt.params[0], pkt.params[1]
+            body = pkt.params[2:]
+            for k in range(0, len(body), length + 1):
+                s = self._servo(body[k])
+                if s is not None:
+                    s.write(addr, bytes(body[k + 1:k + 1 + length]), partial=rng.random() < f.reset_mid_write)
+            return None
+        targets = list(self.servos.values()) if sid == P.BROADCAST_ID else [self._servo(sid)]
+        if targets == [None]:
+            return None
+        reply_params = b""
+        error = 0
+        for s in targets:
+            if ins == P.PING:
+                pass
+            elif ins == P.READ:
+                reply_params = s.read(pkt.params[0], pkt.params[1])
+            elif ins == P.WRITE:
+                partial = rng.random() < f.reset_mid_write
+                s.write(pkt.params[0], bytes(pkt.params[1:]), partial=partial)
+                if partial:
+                    self.log.append(f"servo {sid} reset during a write")
+                    return None
+            else:
+                error = 0x08  # instruction error
+        if sid == P.BROADCAST_ID:
+            return None
+        if rng.random() < f.drop:
+            self.log.append(f"dropped reply to {sid}")
+            return None
+        out = bytearray(P.build_status(sid, error, reply_params))
+        if rng.random() < f.bad_checksum:
+            out[-1] ^= 0x5A
+        if rng.random() < f.corrupt:
+            k = rng.randrange(2, len(out))
+            out[k] ^= 1 << rng.randrange(8)
+        if rng.random() < f.collision:
+            out = bytearray(rng.randbytes(rng.randrange(1, 6))) + out
+        if rng.random() < f.late:
+            time.sleep(f.late_s)
+        return bytes(out)
+
+
+class PtyServer:
+    """Serve an :class:`Emulator` on a pseudo-terminal in a background thread."""
+
+    def __init__(self, emulator: Emulator):
+        import tty
+
+        self.emulator = emulator
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.path = os.ttyname(self.slave)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> "PtyServer":
+        self._thread.start()
+        return self
+
+    def _run(self):
+        import select
+
+        parser = P.PacketParser()
+        while not self._stop.is_set():
+            r, _, _ = select.select([self.master], [], [], 0.02)
+            for s in self.emulator.servos.values():
+                s.advance()
+            if not r:
+                continue
+            try:
+                data = os.read(self.master, 1024)
+            except OSError:
+                break
+            for pkt in parser.feed(data):
+                reply = self.emulator.handle(pkt)
+                if reply:
+                    os.write(self.master, reply)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()

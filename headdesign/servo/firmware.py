@@ -1,0 +1,184 @@
+"""Firmware configuration export: everything each servo needs, per bus ID, in one checked file.
+
+Built from a tuning result (``headdesign tune --json``), the design (joint limits, drive
+directions) and each servo's model file (speed, acceleration and torque limits, firmware gain
+units, register map). Every register value is range-checked against the map before anything is
+written; the file is validated against ``headdesign/schemas/firmware.schema.json``.
+
+Positions: the encoder's mid-range count is the joint's zero (0 until the zero-position
+calibration of Sec. 4.2 sets ``zero_offset_rad``); a servo mounted reversed
+(``drive_direction = -1``, the BBCPD's upside-down right pan servo) counts the other way.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+from ..errors import InputError
+
+FORMAT = "headdesign-firmware"
+SCHEMA_VERSION = 1
+DEFAULT_IDS = {"left_pan": 1, "tilt": 2, "right_pan": 3}
+"""Bus IDs by joint: left, upper, right, the order the paper names the servos (Sec. 6.2.2)."""
+
+
+class ExportError(InputError):
+    """A configuration cannot be built: out-of-range values, bad IDs, an inconsistent tuning."""
+
+
+def load_schema() -> dict:
+    """The JSON Schema of the firmware file."""
+    return json.loads(resources.files("headdesign").joinpath("schemas/firmware.schema.json").read_text(encoding="utf-8"))
+
+
+def validate_firmware(doc: dict, file=None) -> None:
+    """Raise :class:`ExportError` unless ``doc`` validates against the schema."""
+    import jsonschema
+
+    try:
+        jsonschema.validate(doc, load_schema())
+    except jsonschema.ValidationError as e:
+        where = ".".join(str(p) for p in e.absolute_path) or "(root)"
+        raise ExportError(file, where, f"does not match the firmware schema: {e.message}") from None
+
+
+def encoder_center(params) -> int:
+    """The encoder count of the servo's own zero: mid-range (8192 of 16384)."""
+    return int(params.encoder_counts) // 2
+
+
+def joint_to_count(angle_rad: float, params, direction: int = 1, offset_rad: float = 0.0) -> int:
+    """Encoder count of a joint angle: centre + direction·(angle + zero offset)/count."""
+    return encoder_center(params) + direction * int(round((angle_rad + offset_rad) / params.resolution_rad))
+
+
+def count_to_joint(count: int, params, direction: int = 1, offset_rad: float = 0.0) -> float:
+    """Inverse of :func:`joint_to_count`, in rad."""
+    return direction * (count - encoder_center(params)) * params.resolution_rad - offset_rad
+
+
+def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | None = None, baud_rate: int = 1_000_000,
+                          zero_offsets_rad: dict | None = None) -> dict:
+    """The firmware configuration of every servo of ``design`` from a tuning result.
+
+    Raises:
+        ExportError: naming the tuning file and the servo/field for anything out of range.
+    """
+    from ..assembly import build_assembly
+    from .model import load_servo_model
+    from .protocol import load_register_map
+
+    ids = dict(DEFAULT_IDS if ids is None else ids)
+    zero = dict(zero_offsets_rad or {})
+    if tuning.get("design") != design.name:
+        raise ExportError(tuning_file, "design", f"the tuning is for design {tuning.get('design')!r}, not {design.name!r}")
+    servos_in = tuning.get("servos")
+    if not isinstance(servos_in, dict) or not servos_in:
+        raise ExportError(tuning_file, "servos", "no servos in the tuning file")
+    asm = build_assembly(design)
+    seen = {}
+    for j, i in ids.items():
+        if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i <= 253:
+            raise ExportError(tuning_file, f"ids.{j}", f"bus IDs are 0..253 (254 is broadcast), got {i!r}")
+        if i in seen:
+            raise ExportError(tuning_file, f"ids.{j}", f"ID {i} is also {seen[i]}'s")
+        seen[i] = j
+    out = []
+    for joint in ("left_pan", "tilt", "right_pan"):
+        if joint not in servos_in:
+            raise ExportError(tuning_file, f"servos.{joint}", "missing from the tuning file")
+        if joint not in ids:
+            raise ExportError(tuning_file, f"ids.{joint}", "no bus ID for this servo")
+        t = servos_in[joint]
+        field = f"servos.{joint}"
+        try:
+            model = load_servo_model(t["servo_model"])
+        except KeyError:
+            raise ExportError(tuning_file, f"{field}.servo_model", "missing: the tuning file must name the servo model") from None
+        if model.register_map is None:
+            raise ExportError(model.path, "register_map", "the servo model names no register map file")
+        rmap = load_register_map(model.register_map)
+        js = asm.joint(joint)
+        p = model.parameters
+        pos_reg = rmap.registers.get("present_position")
+        if pos_reg is not None and abs(pos_reg.scale - p.resolution_rad) > 1e-12 * p.resolution_rad:
+            raise ExportError(rmap.path, "registers.present_position.scale",
+                              f"{pos_reg.scale} rad per count, but the {model.model} model has {p.resolution_rad} ({p.encoder_counts} counts)")
+        try:
+            fw = {k: float(t["firmware"][k]) for k in ("Kp", "Ki", "Kd")}
+        except (KeyError, TypeError, ValueError):
+            raise ExportError(tuning_file, f"{field}.firmware", "needs numeric Kp, Ki, Kd") from None
+        offset = float(zero.get(joint, 0.0))
+        lo_raw = joint_to_count(js.lower_rad, p, js.drive_direction, offset)
+        hi_raw = joint_to_count(js.upper_rad, p, js.drive_direction, offset)
+        lo_raw, hi_raw = min(lo_raw, hi_raw), max(lo_raw, hi_raw)
+        load_J = t.get("load", {}).get("inertia_kgm2")
+        accel = p.max_torque_Nm / (float(load_J) + p.armature_kgm2) if load_J else None
+        values = {
+            "id": ids[joint],
+            "baud_rate": baud_rate,
+            # gain registers count in SI (duty/rad ... per count, see the map)
+            "p_gain": float(t["Kp"]),
+            "i_gain": float(t["Ki"]),
+            "d_gain": float(t["Kd"]),
+            "min_angle_limit": lo_raw,
+            "max_angle_limit": hi_raw,
+            "position_offset": offset,
+            "max_torque": p.max_torque_Nm / p.stall_torque_Nm,
+            "torque_limit": p.max_torque_Nm / p.stall_torque_Nm,
+        }
+        registers = {}
+        for name, v in values.items():
+            reg = rmap.registers.get(name)
+            if reg is None:
+                raise ExportError(rmap.path, f"registers.{name}", f"the {rmap.family} map has no {name} register, which the export needs")
+            try:
+                raw = int(v) if name in ("id", "min_angle_limit", "max_angle_limit") else (
+                    rmap.encode_baud(v) if name == "baud_rate" else reg.to_raw(v))
+                if not reg.min <= raw <= reg.max:
+                    raise ValueError(f"register {name} holds {reg.min}..{reg.max}, got {raw}")
+            except ValueError as e:
+                raise ExportError(tuning_file, f"{field}.{name}", str(e)) from None
+            registers[name] = raw
+        out.append({
+            "joint": joint,
+            "id": ids[joint],
+            "model": model.model,
+            "servo_model_file": str(model.path),
+            "drive_direction": js.drive_direction,
+            "gains_firmware": fw,
+            "gains_si": {k: float(t[k]) for k in ("Kp", "Ki", "Kd")},
+            "zero_offset_rad": offset,
+            "angle_limits_rad": [js.lower_rad, js.upper_rad],
+            "max_speed_rad_s": p.no_load_speed_rad_s,
+            "max_acceleration_rad_s2": accel,
+            "torque_limit_Nm": p.max_torque_Nm,
+            "registers": registers,
+        })
+    doc = {
+        "schema_version": SCHEMA_VERSION,
+        "format": FORMAT,
+        "design": design.name,
+        "tuning_file": str(tuning_file) if tuning_file else None,
+        "units": "SI (rad, rad/s, rad/s^2, N·m); gains_firmware in the servo model's firmware units; registers raw",
+        "bus": {"baud_rate": baud_rate, "register_map": str(rmap.path), "family": rmap.family},
+        "servos": out,
+    }
+    validate_firmware(doc, tuning_file)
+    return doc
+
+
+def load_firmware(path) -> dict:
+    """Read and validate a firmware file."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ExportError(path, "", "file not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ExportError(path, "", f"not JSON: {e}") from None
+    validate_firmware(doc, path)
+    return doc
+

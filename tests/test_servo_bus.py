@@ -1,0 +1,196 @@
+"""Driver, transactions and the emulator, through a real pty with pyserial (no mock of the driver)."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+
+import numpy as np
+import pytest
+
+from headdesign.servo.bus import Bus, BusError, record_step, write_configuration, write_firmware
+from headdesign.servo.emulator import EmulatedServo, Emulator, Faults, PtyServer
+from headdesign.servo.model import ServoLoad, load_servo_model
+from headdesign.servo.protocol import load_register_map
+
+
+@pytest.fixture(scope="module")
+def servo_model(root):
+    return load_servo_model(root / "studies" / "servos" / "ht_s_4315.toml")
+
+
+@pytest.fixture(scope="module")
+def rmap(servo_model):
+    return load_register_map(servo_model.register_map)
+
+
+def make_servo(sid, rmap, model, load=None, gains=(40.0, 5.0, 0.5)):
+    s = EmulatedServo(sid, rmap, model, load or ServoLoad("tilt", 0.0224, 0.049, 0.0))
+    for n, v in zip(("p_gain", "i_gain", "d_gain"), gains):
+        s._poke(rmap.registers[n], rmap.registers[n].to_raw(v))
+    s.eeprom[:] = s.memory
+    return s
+
+
+def test_ping_read_write_over_a_pty(rmap, servo_model):
+    s = make_servo(1, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap, timeout_s=0.05, retries=1) as bus:
+        assert bus.ping(1) and not bus.ping(9)
+        assert bus.read(1, "present_position") == 8192
+        bus.write(1, "goal_speed", 100)
+        assert bus.read(1, "goal_speed") == 100
+        with pytest.raises(BusError, match="outside"):
+            bus.write(1, "id", 254)
+        with pytest.raises(BusError) as info:
+            bus.read(9, "present_position")
+        assert info.value.servo_id == 9 and info.value.register == "present_position"
+
+
+def test_eeprom_survives_a_power_cycle_ram_does_not(rmap, servo_model):
+    s = make_servo(1, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        bus.write(1, "p_gain", 1234)        # locked: RAM only
+        bus.write(1, "lock", 0)
+        bus.write(1, "i_gain", 77)          # unlocked: saved
+        bus.write(1, "lock", 1)
+        bus.write(1, "goal_speed", 300)     # RAM register
+        s.power_cycle()
+        assert bus.read(1, "i_gain") == 77
+        assert bus.read(1, "p_gain") != 1234
+        assert bus.read(1, "goal_speed") == 0
+
+
+def test_sync_write_reaches_every_servo(rmap, servo_model):
+    servos = [make_servo(i, rmap, servo_model) for i in (1, 2, 3)]
+    with PtyServer(Emulator(servos)) as srv, Bus(srv.path, rmap) as bus:
+        bus.sync_write("goal_speed", {1: 10, 2: 20, 3: 30})
+        assert [bus.read(i, "goal_speed") for i in (1, 2, 3)] == [10, 20, 30]
+
+
+def test_the_emulated_servo_moves_with_its_gains(rmap, servo_model):
+    s = make_servo(2, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        log = record_step(bus, 2, math.radians(10), 0.4, s.load, settle_s=0.05)
+    assert math.degrees(log.position_rad[-1]) == pytest.approx(10.0, abs=0.05)
+    assert np.all(np.diff(log.t_s) > 0) and log.meta["kp"] == pytest.approx(40.0, rel=0.01)
+
+
+def test_bad_port_is_a_bus_error(rmap):
+    with pytest.raises(BusError, match="cannot open"):
+        Bus("/dev/does-not-exist", rmap)
+
+
+CONFIG = {"id": 2, "joint": "tilt", "registers": {"p_gain": 7000, "i_gain": 10, "d_gain": 120, "min_angle_limit": 5000,
+                                                  "max_angle_limit": 11000, "position_offset": 0}}
+
+
+def _state(s, rmap, names):
+    return {n: (s.peek(n), rmap.registers[n].decode(bytes(s.eeprom[rmap.registers[n].address:rmap.registers[n].address + rmap.registers[n].size])))
+            for n in names}
+
+
+def test_configuration_transaction_configures_and_saves(rmap, servo_model):
+    s = make_servo(2, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        o = write_configuration(bus, CONFIG)
+    assert o.status == "configured"
+    st = _state(s, rmap, CONFIG["registers"])
+    assert all(ram == eep == CONFIG["registers"][n] for n, (ram, eep) in st.items())
+
+
+def test_out_of_range_writes_nothing(rmap, servo_model):
+    s = make_servo(2, rmap, servo_model)
+    before = bytes(s.memory), bytes(s.eeprom)
+    cfg = {"id": 2, "joint": "tilt", "registers": {**CONFIG["registers"], "p_gain": 70000}}
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        o = write_configuration(bus, cfg)
+    assert o.status == "unchanged" and "p_gain" in o.error
+    assert (bytes(s.memory), bytes(s.eeprom)) == before
+
+
+def test_missing_register_in_the_map_writes_nothing(rmap, servo_model):
+    s = make_servo(2, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        o = write_configuration(bus, {"id": 2, "joint": "tilt", "registers": {"p_gain": 7000, "gearbox": 1}})
+    assert o.status == "unchanged" and "gearbox" in o.error and s.peek("p_gain") != 7000
+
+
+@pytest.mark.slow
+def test_fault_injection_never_leaves_a_servo_half_configured(rmap, servo_model):
+    """200 seeded runs with random faults: every servo ends configured and verified, or
+    unchanged — zero corrupted configurations."""
+    names = list(CONFIG["registers"])
+    tally = {"configured": 0, "unchanged": 0, "corrupted": 0}
+    rng = random.Random(42)
+    for run in range(200):
+        faults = Faults(drop=rng.uniform(0, 0.2), corrupt=rng.uniform(0, 0.1), bad_checksum=rng.uniform(0, 0.1),
+                        late=rng.uniform(0, 0.05), late_s=0.02, reset_mid_write=rng.uniform(0, 0.05), collision=rng.uniform(0, 0.1),
+                        missing_ids=(2,) if rng.random() < 0.05 else (), seed=run)
+        s = make_servo(2, rmap, servo_model)
+        original = _state(s, rmap, names)
+        with PtyServer(Emulator([s], faults)) as srv, Bus(srv.path, rmap, timeout_s=0.01, retries=3) as bus:
+            o = write_configuration(bus, CONFIG)
+        s.power_cycle()  # what survives is what counts
+        after = {n: v[1] for n, v in _state(s, rmap, names).items()}
+        if o.status == "configured" and all(after[n] == CONFIG["registers"][n] for n in names):
+            tally["configured"] += 1
+        elif o.status == "unchanged" and all(after[n] == original[n][1] for n in names):
+            tally["unchanged"] += 1
+        else:
+            tally["corrupted"] += 1
+    print("fault-injection tally:", json.dumps(tally))
+    assert tally["corrupted"] == 0
+    assert tally["configured"] > 100 and tally["unchanged"] > 0
+
+
+@pytest.mark.slow
+def test_identify_tune_export_write_closes_the_loop(root, tmp_path, servo_model, rmap, bbcpd):
+    """Record steps from an emulated servo with hidden parameters, identify them, tune, export,
+    write through the pty — and the emulated servo then meets the 20 deg ±0.022 deg spec."""
+    from dataclasses import replace
+
+    from headdesign.model import build_head_model
+    from headdesign.servo.firmware import build_firmware_config
+    from headdesign.servo.identify import fit_servo_model, lumped
+    from headdesign.servo.model import compute_servo_load, save_servo_model
+    from headdesign.servo.tune import StepSpec, tune_optimizer, verify
+
+    p = servo_model.parameters
+    hidden = replace(servo_model, parameters=replace(p, torque_constant_Nm_A=p.torque_constant_Nm_A * 1.08,
+                                                     rotor_inertia_kgm2=p.rotor_inertia_kgm2 * 0.8, current_limit_A=p.current_limit_A * 0.88,
+                                                     coulomb_friction_Nm=p.coulomb_friction_Nm * 1.25, static_friction_Nm=p.static_friction_Nm * 1.25))
+    head = build_head_model(bbcpd)
+    loads = {j: compute_servo_load(head, j) for j in ("left_pan", "tilt", "right_pan")}
+    ids = {"left_pan": 1, "tilt": 2, "right_pan": 3}
+    servos = {j: make_servo(i, rmap, hidden, loads[j]) for j, i in ids.items()}
+    with PtyServer(Emulator(list(servos.values()))) as srv, Bus(srv.path, rmap) as bus:
+        logs = [record_step(bus, 2, math.radians(a), 0.6, loads["tilt"], settle_s=0.1) for a in (0.5, 2, 5, 10, 20, 30)]
+        res = fit_servo_model(logs, servo_model)
+        truth = lumped(hidden.parameters, loads["tilt"].inertia_kgm2)
+        # Offline logs recover these within 5 % (test_servo_identify). Polled in real time from
+        # Python over a pty, the logs carry timing jitter (fit RMS 1-2 counts instead of 0.6):
+        # the speed per duty, which timing does not touch, stays within 5 %; the time constant
+        # and the current-limited acceleration trade against each other by up to ~15 % between
+        # runs, so they are held to 25 % here and the tuner's robustness set covers the rest.
+        assert res.lumped["speed_per_duty_rad_s"] == pytest.approx(truth["speed_per_duty_rad_s"], rel=0.05)
+        for k in ("time_constant_s", "max_acceleration_rad_s2"):
+            assert res.lumped[k] == pytest.approx(truth[k], rel=0.25), k
+        model_file = save_servo_model(replace(res.model, register_map=servo_model.register_map), tmp_path / "identified.toml")
+        spec = StepSpec(duration_s=1.0)
+        tuned = tune_optimizer(res.model, loads["tilt"], spec, maxiter=15)
+        assert tuned.meets_spec
+        g = tuned.gains
+        tuning = {"design": bbcpd.name, "servos": {j: {"Kp": g.kp, "Ki": g.ki, "Kd": g.kd, "firmware": res.model.firmware.to_firmware(g.kp, g.ki, g.kd),
+                                                        "servo_model": str(model_file), "load": {"inertia_kgm2": loads[j].inertia_kgm2}}
+                                                    for j in ids}}
+        doc = build_firmware_config(tuning, bbcpd, "loop", ids=ids)
+        outcomes = write_firmware(bus, doc)
+        assert [o.status for o in outcomes] == ["configured"] * 3
+    tilt = servos["tilt"]
+    tilt.power_cycle()
+    written = tilt._gains_si()
+    assert written.kp == pytest.approx(g.kp, rel=0.01)
+    # The emulated servo (its hidden model) with the gains it now holds:
+    final = verify(hidden, loads["tilt"], written, spec, "written")
+    assert final.meets_spec, (final.shortfall(), res.lumped, tuned.gains)
