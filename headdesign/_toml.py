@@ -95,3 +95,14 @@ class Reader:
         if not isinstance(v, dict):
             raise self.err(key, "must be a table")
         return v
+
+
+def open_versioned(path, cls: type[InputError], allowed: set[str], version: int = 1):
+    """Read a TOML file whose ``schema_version`` must be ``version`` and whose top-level keys
+    must be in ``allowed``; returns (document, Reader)."""
+    doc = read_toml(path, cls)
+    r = Reader(path, doc, "", cls)
+    r.allow(allowed | {"schema_version"})
+    if r.int("schema_version") != version:
+        raise cls(path, "schema_version", f"unsupported version; this headdesign reads {version}")
+    return doc, r

@@ -358,6 +358,11 @@ def _write_to_port(doc, port, quiet) -> int:
 
         raise StudyError("command line", "--port", e.reason) from None
     with bus:
+        missing = [s["id"] for s in doc["servos"] if not bus.ping(s["id"])]
+        if missing:
+            from .errors import StudyError
+
+            raise StudyError("command line", "--port", f"no servo answers at ID(s) {', '.join(map(str, missing))} on {port}; nothing written")
         outcomes = write_firmware(bus, doc)
     for o in outcomes:
         _say(f"servo {o.servo_id} ({o.joint}): {o.status}" + (f" — {o.error}" if o.error else ""), quiet and o.status == "configured")
@@ -404,10 +409,12 @@ def cmd_servo_record(args) -> int:
     load = compute_servo_load(build_head_model(load_design(args.design)), args.joint)
     try:
         with Bus(args.port, rmap, baudrate=args.baud) as bus:
+            if not bus.ping(args.id):
+                raise BusError(args.id, "id", f"no servo answers at ID {args.id} on {args.port}")
             log = record_step(bus, args.id, math.radians(args.step), args.duration_s, load)
     except BusError as e:
         print(f"headdesign: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT if e.register == "port" else EXIT_FAILED
+        return EXIT_BAD_INPUT if e.register in ("port", "id") else EXIT_FAILED
     _say(f"wrote {save_log(log, args.output)}", args.quiet)
     return EXIT_OK
 

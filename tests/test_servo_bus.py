@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,11 +27,7 @@ def rmap(servo_model):
 
 
 def make_servo(sid, rmap, model, load=None, gains=(40.0, 5.0, 0.5)):
-    s = EmulatedServo(sid, rmap, model, load or ServoLoad("tilt", 0.0224, 0.049, 0.0))
-    for n, v in zip(("p_gain", "i_gain", "d_gain"), gains):
-        s._poke(rmap.registers[n], rmap.registers[n].to_raw(v))
-    s.eeprom[:] = s.memory
-    return s
+    return EmulatedServo(sid, rmap, model, load or ServoLoad("tilt", 0.0224, 0.049, 0.0), gains=gains)
 
 
 def test_ping_read_write_over_a_pty(rmap, servo_model):
@@ -132,6 +129,7 @@ def test_fault_injection_never_leaves_a_servo_half_configured(rmap, servo_model)
         with PtyServer(Emulator([s], faults)) as srv, Bus(srv.path, rmap, timeout_s=0.01, retries=3) as bus:
             o = write_configuration(bus, CONFIG)
         s.power_cycle()  # what survives is what counts
+        print(f"run {run:3d}: {o.status}" + (f" ({o.error})" if o.error else ""))
         after = {n: v[1] for n, v in _state(s, rmap, names).items()}
         if o.status == "configured" and all(after[n] == CONFIG["registers"][n] for n in names):
             tally["configured"] += 1
@@ -146,51 +144,100 @@ def test_fault_injection_never_leaves_a_servo_half_configured(rmap, servo_model)
 
 @pytest.mark.slow
 def test_identify_tune_export_write_closes_the_loop(root, tmp_path, servo_model, rmap, bbcpd):
-    """Record steps from an emulated servo with hidden parameters, identify them, tune, export,
-    write through the pty — and the emulated servo then meets the 20 deg ±0.022 deg spec."""
+    """`headdesign servo emulate --pty` (its own process) with hidden parameters: record steps
+    through the driver, identify, tune, export, write — and the emulated servo then meets the
+    20 deg ±0.022 deg spec."""
+    import subprocess
+    import sys
     from dataclasses import replace
 
     from headdesign.model import build_head_model
     from headdesign.servo.firmware import build_firmware_config
     from headdesign.servo.identify import fit_servo_model, lumped
-    from headdesign.servo.model import compute_servo_load, save_servo_model
+    from headdesign.servo.model import Gains, compute_servo_load, save_servo_model
     from headdesign.servo.tune import StepSpec, tune_optimizer, verify
 
+    scale = {"torque_constant_Nm_A": 1.08, "rotor_inertia_kgm2": 0.8, "current_limit_A": 0.88,
+             "coulomb_friction_Nm": 1.25, "static_friction_Nm": 1.25}
     p = servo_model.parameters
-    hidden = replace(servo_model, parameters=replace(p, torque_constant_Nm_A=p.torque_constant_Nm_A * 1.08,
-                                                     rotor_inertia_kgm2=p.rotor_inertia_kgm2 * 0.8, current_limit_A=p.current_limit_A * 0.88,
-                                                     coulomb_friction_Nm=p.coulomb_friction_Nm * 1.25, static_friction_Nm=p.static_friction_Nm * 1.25))
-    head = build_head_model(bbcpd)
-    loads = {j: compute_servo_load(head, j) for j in ("left_pan", "tilt", "right_pan")}
-    ids = {"left_pan": 1, "tilt": 2, "right_pan": 3}
-    servos = {j: make_servo(i, rmap, hidden, loads[j]) for j, i in ids.items()}
-    with PtyServer(Emulator(list(servos.values()))) as srv, Bus(srv.path, rmap) as bus:
-        logs = [record_step(bus, 2, math.radians(a), 0.6, loads["tilt"], settle_s=0.1) for a in (0.5, 2, 5, 10, 20, 30)]
-        res = fit_servo_model(logs, servo_model)
-        truth = lumped(hidden.parameters, loads["tilt"].inertia_kgm2)
-        # Offline logs recover these within 5 % (test_servo_identify). Polled in real time from
-        # Python over a pty, the logs carry timing jitter (fit RMS 1-2 counts instead of 0.6):
-        # the speed per duty, which timing does not touch, stays within 5 %; the time constant
-        # and the current-limited acceleration trade against each other by up to ~15 % between
-        # runs, so they are held to 25 % here and the tuner's robustness set covers the rest.
-        assert res.lumped["speed_per_duty_rad_s"] == pytest.approx(truth["speed_per_duty_rad_s"], rel=0.05)
-        for k in ("time_constant_s", "max_acceleration_rad_s2"):
-            assert res.lumped[k] == pytest.approx(truth[k], rel=0.25), k
-        model_file = save_servo_model(replace(res.model, register_map=servo_model.register_map), tmp_path / "identified.toml")
-        spec = StepSpec(duration_s=1.0)
-        tuned = tune_optimizer(res.model, loads["tilt"], spec, maxiter=15)
-        assert tuned.meets_spec
-        g = tuned.gains
-        tuning = {"design": bbcpd.name, "servos": {j: {"Kp": g.kp, "Ki": g.ki, "Kd": g.kd, "firmware": res.model.firmware.to_firmware(g.kp, g.ki, g.kd),
-                                                        "servo_model": str(model_file), "load": {"inertia_kgm2": loads[j].inertia_kgm2}}
-                                                    for j in ids}}
-        doc = build_firmware_config(tuning, bbcpd, "loop", ids=ids)
-        outcomes = write_firmware(bus, doc)
-        assert [o.status for o in outcomes] == ["configured"] * 3
-    tilt = servos["tilt"]
-    tilt.power_cycle()
-    written = tilt._gains_si()
+    hidden = replace(servo_model, parameters=replace(p, **{k: getattr(p, k) * v for k, v in scale.items()}))
+    proc = subprocess.Popen([sys.executable, "-m", "headdesign", "servo", "emulate", "--pty", "--model", servo_model.path,
+                             "--design", str(root / "studies/designs/bbcpd.toml"), "--duration-s", "300",
+                             "--truth-scale", ",".join(f"{k}={v}" for k, v in scale.items())], stdout=subprocess.PIPE, text=True)
+    try:
+        path = proc.stdout.readline().strip()
+        assert path.startswith("/dev/")
+        head = build_head_model(bbcpd)
+        loads = {j: compute_servo_load(head, j) for j in ("left_pan", "tilt", "right_pan")}
+        ids = {"left_pan": 1, "tilt": 2, "right_pan": 3}
+        with Bus(path, rmap) as bus:
+            logs = [record_step(bus, 2, math.radians(a), 0.6, loads["tilt"], settle_s=0.1) for a in (0.5, 2, 5, 10, 20, 30)]
+            res = fit_servo_model(logs, servo_model)
+            truth = lumped(hidden.parameters, loads["tilt"].inertia_kgm2)
+            for k in ("speed_per_duty_rad_s", "time_constant_s", "max_acceleration_rad_s2"):
+                assert res.lumped[k] == pytest.approx(truth[k], rel=0.05), (k, res.lumped, truth)
+            model_file = save_servo_model(replace(res.model, register_map=servo_model.register_map), tmp_path / "identified.toml")
+            spec = StepSpec(duration_s=1.0)
+            tuned = tune_optimizer(res.model, loads["tilt"], spec, maxiter=15)
+            assert tuned.meets_spec
+            g = tuned.gains
+            tuning = {"design": bbcpd.name, "servos": {j: {"Kp": g.kp, "Ki": g.ki, "Kd": g.kd, "firmware": res.model.firmware.to_firmware(g.kp, g.ki, g.kd),
+                                                            "servo_model": str(model_file), "load": {"inertia_kgm2": loads[j].inertia_kgm2}}
+                                                        for j in ids}}
+            doc = build_firmware_config(tuning, bbcpd, "loop", ids=ids)
+            outcomes = write_firmware(bus, doc)
+            assert [o.status for o in outcomes] == ["configured"] * 3
+            written = Gains(*(rmap.registers[n].from_raw(bus.read(2, n)) for n in ("p_gain", "i_gain", "d_gain")))
+    finally:
+        proc.terminate()
+        proc.wait(timeout=5)
     assert written.kp == pytest.approx(g.kp, rel=0.01)
-    # The emulated servo (its hidden model) with the gains it now holds:
+    # The emulated servo's hidden model with the gains it now holds:
     final = verify(hidden, loads["tilt"], written, spec, "written")
     assert final.meets_spec, (final.shortfall(), res.lumped, tuned.gains)
+
+
+def test_record_cli_and_unknown_id(root, tmp_path, rmap, servo_model, capsys):
+    from headdesign.cli import main
+    from headdesign.servo.identify import load_log
+
+    s = make_servo(2, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv:
+        out = tmp_path / "log.csv"
+        assert main(["servo", "record", "--port", srv.path, "--id", "2", "--step", "5", "--duration-s", "0.3", "-o", str(out),
+                     "--design", str(root / "studies/designs/bbcpd.toml"), "--register-map", str(servo_model.register_map), "-q"]) == 0
+        log = load_log(out)
+        assert math.degrees(log.position_rad[-1]) == pytest.approx(5.0, abs=0.05)
+        bad = tmp_path / "bad.csv"
+        assert main(["servo", "record", "--port", srv.path, "--id", "7", "-o", str(bad),
+                     "--design", str(root / "studies/designs/bbcpd.toml"), "--register-map", str(servo_model.register_map)]) == 2
+        assert "no servo answers at ID 7" in capsys.readouterr().err and not bad.exists()
+
+
+def test_export_to_a_bus_with_a_missing_id_writes_nothing(root, tmp_path, rmap, servo_model, capsys):
+    from headdesign.cli import main
+
+    tuning = {"design": "bbcpd", "servos": {j: {"Kp": 40.0, "Ki": 5.0, "Kd": 0.5, "firmware": {"Kp": 70.0, "Ki": 8.7, "Kd": 0.87},
+                                                 "servo_model": servo_model.path, "load": {"inertia_kgm2": 0.02}}
+                                             for j in ("left_pan", "tilt", "right_pan")}}
+    tf = tmp_path / "t.json"
+    tf.write_text(json.dumps(tuning))
+    servos = [make_servo(i, rmap, servo_model) for i in (1, 2)]  # no servo 3
+    before = [bytes(s.eeprom) for s in servos]
+    with PtyServer(Emulator(servos)) as srv:
+        rc = main(["export", str(tf), "--design", str(root / "studies/designs/bbcpd.toml"), "--port", srv.path])
+    assert rc == 2 and "no servo answers at ID(s) 3" in capsys.readouterr().err
+    assert [bytes(s.eeprom) for s in servos] == before
+
+
+def test_map_without_a_required_register(root, tmp_path, servo_model):
+    from headdesign.servo.protocol import RegisterMapError, load_register_map
+
+    text = Path(servo_model.register_map).read_text()
+    start = text.index("[registers.p_gain]")
+    end = text.index("[registers.", start + 5)
+    bad = tmp_path / "map.toml"
+    bad.write_text(text[:start] + text[end:])
+    with pytest.raises(RegisterMapError) as info:
+        load_register_map(bad)
+    assert "p_gain" in str(info.value) and info.value.file.endswith("map.toml")

@@ -239,8 +239,10 @@ def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, lo
     bus.write(sid, "goal_position", goal)
     t_cmd = time.monotonic() - t0
     while time.monotonic() - t0 < duration_s:
+        ta = time.monotonic()
         p = bus.read(sid, "present_position")
-        t.append(time.monotonic() - t0), cmd.append(goal), pos.append(p)
+        # The servo sampled somewhere between request and reply: stamp the middle.
+        t.append((ta + time.monotonic()) / 2 - t0), cmd.append(goal), pos.append(p)
     t = np.array(t) - t_cmd  # time from the command
     keep = np.concatenate([[True], np.diff(t) > 0])
     scale = pos_reg.scale

@@ -41,7 +41,11 @@ class Faults:
 class EmulatedServo:
     """One servo: register file, EEPROM store, and the moving model."""
 
-    def __init__(self, servo_id: int, rmap: "P.RegisterMap", model: ServoModel, load: ServoLoad, defaults: dict[str, int] | None = None):
+    FACTORY_GAINS = (40.0, 5.0, 0.5)
+    """Gains in the registers of a new servo, SI (duty/rad, duty/(rad·s), duty·s/rad)."""
+
+    def __init__(self, servo_id: int, rmap: "P.RegisterMap", model: ServoModel, load: ServoLoad, defaults: dict[str, int] | None = None,
+                 gains: tuple[float, float, float] | None = None):
         self.rmap = rmap
         self.model = model
         self.load = load
@@ -52,6 +56,8 @@ class EmulatedServo:
 
         self.center = encoder_center(model.parameters)
         init = {"id": servo_id, "lock": 1, "torque_enable": 0, "present_position": self.center, "goal_position": self.center}
+        for name, g in zip(("p_gain", "i_gain", "d_gain"), gains or self.FACTORY_GAINS):
+            init[name] = regs[name].to_raw(g)
         for name, v in {**init, **(defaults or {})}.items():
             if name in regs:
                 self._poke(regs[name], v)

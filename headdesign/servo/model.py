@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._toml import Reader, read_toml
+from .._toml import Reader, open_versioned
 from ..errors import InputError
 
 
@@ -162,11 +162,7 @@ class ServoModel:
 def load_servo_model(path: str | Path) -> ServoModel:
     """Load a servo model TOML; every parameter is ``{value = ..., source = "..."}``."""
     path = Path(path)
-    doc = read_toml(path, ServoModelError)
-    r = Reader(path, doc, "", ServoModelError)
-    r.allow({"schema_version", "model", "parameters", "firmware", "provenance", "register_map"})
-    if r.int("schema_version") != 1:
-        raise ServoModelError(path, "schema_version", "unsupported version; this headdesign reads 1")
+    doc, r = open_versioned(path, ServoModelError, {"model", "parameters", "firmware", "provenance", "register_map"})
     pt = r.table("parameters")
     names = [f.name for f in fields(ServoParameters)]
     Reader(path, pt, "parameters.", ServoModelError).allow(set(names))

@@ -33,7 +33,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._toml import Reader, read_toml
+from .._toml import Reader, open_versioned
 from ..errors import HeadDesignError, InputError
 
 __all__ = [
@@ -529,11 +529,7 @@ def load_register_map(path: str | Path, required: Iterable[str] = ()) -> Registe
     needs) present. Every error is a :class:`RegisterMapError` naming the file and the field.
     """
     path = Path(path)
-    doc = read_toml(path, RegisterMapError)
-    r = Reader(path, doc, "", RegisterMapError)
-    r.allow({"schema_version", "family", "source", "required", "registers", "baud_rates"})
-    if r.int("schema_version") != 1:
-        raise RegisterMapError(path, "schema_version", "unsupported version; this headdesign reads 1")
+    doc, r = open_versioned(path, RegisterMapError, {"family", "source", "required", "registers", "baud_rates"})
     family, source = r.str("family"), r.str("source")
     for key, v in (("family", family), ("source", source)):
         if not v.strip():
