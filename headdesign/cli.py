@@ -388,7 +388,7 @@ def cmd_servo_emulate(args) -> int:
     ids = _parse_pairs(args.ids, "--ids", int) or {"left_pan": 1, "tilt": 2, "right_pan": 3}
     servos = [EmulatedServo(i, rmap, model, compute_servo_load(head, j)) for j, i in ids.items()]
     faults = Faults(**_parse_pairs(args.faults, "--faults"), seed=args.seed)
-    with PtyServer(Emulator(servos, faults)) as srv:
+    with PtyServer(Emulator(servos, faults, virtual_dt_s=args.virtual_dt_s or None)) as srv:
         print(srv.path, flush=True)
         try:
             time.sleep(args.duration_s) if args.duration_s else threading.Event().wait()
@@ -408,7 +408,7 @@ def cmd_servo_record(args) -> int:
     rmap = load_register_map(args.register_map)
     load = compute_servo_load(build_head_model(load_design(args.design)), args.joint)
     try:
-        with Bus(args.port, rmap, baudrate=args.baud) as bus:
+        with Bus(args.port, rmap, baudrate=args.baud, virtual_dt_s=args.virtual_dt_s or None) as bus:
             if not bus.ping(args.id):
                 raise BusError(args.id, "id", f"no servo answers at ID {args.id} on {args.port}")
             log = record_step(bus, args.id, math.radians(args.step), args.duration_s, load)
@@ -422,7 +422,8 @@ def cmd_servo_record(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="headdesign",
-        description="Design studies for biomimetic binocular camera heads: parametric URDFs, Pinocchio torque studies.",
+        description="Design studies for biomimetic binocular camera heads: parametric URDFs, Pinocchio torque studies, "
+                    "servo models, identification and PID tuning, firmware export over an RS485 bus.",
         epilog="Exit codes: 0 ok, 1 a requirement not met, 2 bad input. SI units inside; degrees and N·mm only at the edges.",
     )
     p.add_argument("--version", action="version", version=f"headdesign {__version__}")
@@ -472,7 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     common(tu)
     tu.set_defaults(func=cmd_tune)
 
-    sv = sub.add_parser("servo", help="servo models: identify from step logs, make synthetic logs")
+    sv = sub.add_parser("servo", help="servo models and the bus: identify, synthetic logs, emulator, step recording")
     ssub = sv.add_subparsers(dest="servo_command", required=True, metavar="SERVO_COMMAND")
     si = ssub.add_parser("identify", help="fit a servo model to step-response logs",
                          description="Fit the servo model to closed-loop step logs (CSV: t_s, command_deg, position_deg[, current_A][, duty]; "
@@ -493,6 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--faults", help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
+    se.add_argument("--virtual-dt-s", type=float, default=0.0,
+                    help="run the servos on a virtual clock advancing this much per request (record with the same value)")
     common(se)
     se.set_defaults(func=cmd_servo_emulate)
     sr = ssub.add_parser("record", help="a step test through the driver, logged for identification")
@@ -504,6 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--joint", default="tilt", help="the joint the servo drives (its load goes into the log)")
     sr.add_argument("--register-map", default="studies/servos/registers_sms_sts.toml")
     sr.add_argument("--baud", type=int, default=1_000_000)
+    sr.add_argument("--virtual-dt-s", type=float, default=0.0, help="the emulator's virtual clock step (emulate --virtual-dt-s)")
     sr.add_argument("-o", "--output", required=True)
     common(sr)
     sr.set_defaults(func=cmd_servo_record)

@@ -73,6 +73,14 @@ def test_the_emulated_servo_moves_with_its_gains(rmap, servo_model):
     assert np.all(np.diff(log.t_s) > 0) and log.meta["kp"] == pytest.approx(40.0, rel=0.01)
 
 
+def test_loop_url_echo_is_not_a_reply(rmap):
+    """pyserial's loop:// (like a half-duplex adapter) echoes the request: no servo answers."""
+    with Bus("loop://", rmap, timeout_s=0.01, retries=1) as bus:
+        assert not bus.ping(1)
+        with pytest.raises(BusError, match="no valid reply"):
+            bus.read(1, "present_position")
+
+
 def test_bad_port_is_a_bus_error(rmap):
     with pytest.raises(BusError, match="cannot open"):
         Bus("/dev/does-not-exist", rmap)
@@ -162,7 +170,7 @@ def test_identify_tune_export_write_closes_the_loop(root, tmp_path, servo_model,
     p = servo_model.parameters
     hidden = replace(servo_model, parameters=replace(p, **{k: getattr(p, k) * v for k, v in scale.items()}))
     proc = subprocess.Popen([sys.executable, "-m", "headdesign", "servo", "emulate", "--pty", "--model", servo_model.path,
-                             "--design", str(root / "studies/designs/bbcpd.toml"), "--duration-s", "300",
+                             "--design", str(root / "studies/designs/bbcpd.toml"), "--duration-s", "300", "--virtual-dt-s", "0.00025",
                              "--truth-scale", ",".join(f"{k}={v}" for k, v in scale.items())], stdout=subprocess.PIPE, text=True)
     try:
         path = proc.stdout.readline().strip()
@@ -170,7 +178,9 @@ def test_identify_tune_export_write_closes_the_loop(root, tmp_path, servo_model,
         head = build_head_model(bbcpd)
         loads = {j: compute_servo_load(head, j) for j in ("left_pan", "tilt", "right_pan")}
         ids = {"left_pan": 1, "tilt": 2, "right_pan": 3}
-        with Bus(path, rmap) as bus:
+        # The emulator runs on a virtual bus clock shared with the driver (0.25 ms a transaction):
+        # the logs do not depend on how loaded the machine running the test is.
+        with Bus(path, rmap, virtual_dt_s=0.00025) as bus:
             logs = [record_step(bus, 2, math.radians(a), 0.6, loads["tilt"], settle_s=0.1) for a in (0.5, 2, 5, 10, 20, 30)]
             res = fit_servo_model(logs, servo_model)
             truth = lumped(hidden.parameters, loads["tilt"].inertia_kgm2)

@@ -32,7 +32,8 @@ class BusError(HeadDesignError):
 class Bus:
     """A half-duplex bus of servos that share one register map."""
 
-    def __init__(self, url: str, rmap: "P.RegisterMap", baudrate: int = 1_000_000, timeout_s: float = 0.05, retries: int = 3):
+    def __init__(self, url: str, rmap: "P.RegisterMap", baudrate: int = 1_000_000, timeout_s: float = 0.05, retries: int = 3,
+                 virtual_dt_s: float | None = None):
         import serial
 
         try:
@@ -44,11 +45,18 @@ class Bus:
         self.retries = retries
         self.parser = P.PacketParser()
         self.stats = {"requests": 0, "retries": 0, "timeouts": 0}
+        self.virtual_dt_s = virtual_dt_s
+        """With an emulator on a virtual clock: the same bus time per request (see Emulator)."""
+        self.vclock = 0.0
         self.guard_s = 3 * timeout_s
         """After a timeout, how long the line must stay quiet before a retry, s."""
 
     def close(self):
         self.port.close()
+
+    def now(self) -> float:
+        """Bus time, s: the wall clock, or the virtual clock shared with an emulator."""
+        return self.vclock if self.virtual_dt_s else time.monotonic()
 
     def __enter__(self):
         return self
@@ -64,6 +72,8 @@ class Bus:
                 self.stats["retries"] += 1
             self.port.reset_input_buffer()
             self.parser = P.PacketParser()
+            if self.virtual_dt_s:
+                self.vclock += self.virtual_dt_s
             self.port.write(packet)
             self.port.flush()
             if not reply:
@@ -72,7 +82,8 @@ class Bus:
             while time.monotonic() < deadline:
                 data = self.port.read(max(1, self.port.in_waiting or 1))
                 for pkt in self.parser.feed(data):
-                    if pkt.id == sid:
+                    # A half-duplex adapter (or loop://) echoes our own request: not a reply.
+                    if pkt.id == sid and bytes(pkt.raw) != packet:
                         return pkt
             self.stats["timeouts"] += 1
             # A late reply must not be taken for the next request's: let the line go quiet.
@@ -213,11 +224,13 @@ def write_firmware(bus: Bus, doc: dict) -> list[Outcome]:
     return [write_configuration(bus, s) for s in doc["servos"]]
 
 
-def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, load=None, settle_s: float = 0.3):
+def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, load=None, settle_s: float = 0.3,
+                poll_interval_s: float = 0.0):
     """Run a step test through the driver and log it in the format identification reads.
 
     Enables torque, waits ``settle_s`` at the present position, commands ``step_rad`` more and
-    polls the present position as fast as the bus allows for ``duration_s``. The gains of the
+    polls the present position every ``poll_interval_s`` (0: as fast as the bus allows) for
+    ``duration_s``. The gains of the
     run are read from the servo's registers (SI); ``load`` (a ServoLoad) goes into the
     metadata, as identification needs it.
     """
@@ -231,24 +244,33 @@ def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, lo
     start = bus.read(sid, "present_position")
     bus.write(sid, "goal_position", start)
     bus.write(sid, "torque_enable", 1)
-    time.sleep(settle_s)
+    t_settle = bus.now()
+    while bus.now() - t_settle < settle_s:  # poll while it settles (this also runs a virtual clock)
+        bus.read(sid, "present_position")
+        if not bus.virtual_dt_s:
+            time.sleep(0.001)
     goal = start + int(round(step_rad / pos_reg.scale))
-    t, cmd, pos = [], [], []
-    t0 = time.monotonic()
-    t.append(0.0), cmd.append(start), pos.append(bus.read(sid, "present_position"))
+    p0 = bus.read(sid, "present_position")
+    # t = 0 is the instant the goal is sent: the first sample is the position just before.
+    t, cmd, pos = [0.0], [start], [p0]
+    t_cmd = bus.now()
     bus.write(sid, "goal_position", goal)
-    t_cmd = time.monotonic() - t0
-    while time.monotonic() - t0 < duration_s:
-        ta = time.monotonic()
+    next_t = bus.now()
+    while bus.now() - t_cmd < duration_s:
+        next_t += poll_interval_s
+        pause = next_t - bus.now()
+        if pause > 0 and not bus.virtual_dt_s:
+            time.sleep(pause)
+        ta = bus.now()
         p = bus.read(sid, "present_position")
-        # The servo sampled somewhere between request and reply: stamp the middle.
-        t.append((ta + time.monotonic()) / 2 - t0), cmd.append(goal), pos.append(p)
-    t = np.array(t) - t_cmd  # time from the command
+        # The servo sampled somewhere between request and reply: stamp the middle (on a
+        # virtual clock the request itself is the instant).
+        t.append(((ta + bus.now()) / 2 if not bus.virtual_dt_s else bus.now()) - t_cmd), cmd.append(goal), pos.append(p)
+    t = np.array(t)
     keep = np.concatenate([[True], np.diff(t) > 0])
     scale = pos_reg.scale
     meta = {"kp": gains[0], "ki": gains[1], "kd": gains[2], "servo_id": sid, "t_step_s": 0.0,
             "load_inertia_kgm2": load.inertia_kgm2 if load else None,
             "gravity_amplitude_Nm": load.gravity_amplitude_Nm if load else 0.0,
             "gravity_phase_rad": load.gravity_phase_rad if load else 0.0, "joint": load.joint if load else ""}
-    t = t[keep] - t[keep][0]
-    return StepLog(t, (np.array(cmd)[keep] - start) * scale, (np.array(pos)[keep] - start) * scale, None, None, meta)
+    return StepLog(t[keep], (np.array(cmd)[keep] - start) * scale, (np.array(pos)[keep] - start) * scale, None, None, meta)

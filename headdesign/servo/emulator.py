@@ -64,6 +64,8 @@ class EmulatedServo:
         # The servo's hidden truth: it starts at rest at its encoder centre.
         self.eeprom[:] = self.memory
         self.resets = 0
+        self.clock = time.monotonic
+        """Where the servo's time comes from: wall clock, or an emulator's virtual bus clock."""
         self._theta = 0.0
         self._omega = 0.0
         self._integ = 0.0
@@ -131,7 +133,7 @@ class EmulatedServo:
 
     def advance(self, now: float | None = None) -> None:
         """Run the firmware loop up to wall-clock ``now`` (in whole samples)."""
-        now = time.monotonic() if now is None else now
+        now = self.clock() if now is None else now
         if self._t_last is None:
             self._t_last = now
             return
@@ -158,11 +160,19 @@ class EmulatedServo:
 class Emulator:
     """A bus of emulated servos; :meth:`handle` answers one request packet."""
 
-    def __init__(self, servos: list[EmulatedServo], faults: Faults | None = None):
+    def __init__(self, servos: list[EmulatedServo], faults: Faults | None = None, virtual_dt_s: float | None = None):
+        """``virtual_dt_s``: run the servos on a virtual clock that advances by this much per
+        request received (a model of the bus time per transaction), so that a host using the
+        same clock (``Bus(virtual_dt_s=...)``) records logs independent of CPU load."""
         self.servos = {s.servo_id: s for s in servos}
         self.faults = faults or Faults()
         self.rng = random.Random(self.faults.seed)
         self.log: list[str] = []
+        self.virtual_dt_s = virtual_dt_s
+        self.vclock = 0.0
+        if virtual_dt_s:
+            for s in servos:
+                s.clock = lambda: self.vclock
 
     def _servo(self, sid):
         if sid in self.faults.missing_ids:
@@ -175,6 +185,8 @@ class Emulator:
     def handle(self, pkt: "P.Packet") -> bytes | None:
         """The reply bytes to a request (None: no reply), with faults applied."""
         f, rng = self.faults, self.rng
+        if self.virtual_dt_s:
+            self.vclock += self.virtual_dt_s
         ins, sid = pkt.instruction_or_error, pkt.id
         if ins == P.SYNC_WRITE:
             addr, length = pkt.params[0], pkt.params[1]
