@@ -100,27 +100,34 @@ class Bus:
 
     def read(self, sid: int, name: str) -> int:
         reg = self._reg(sid, name)
-        pkt = self._request(sid, P.build_read(sid, (reg.address, reg.size)), name)
-        if pkt.instruction_or_error:
-            raise BusError(sid, name, f"servo error 0x{pkt.instruction_or_error:02x}")
+        pkt = self._checked(sid, name, self._request(sid, P.build_read(sid, (reg.address, reg.size)), name))
         if len(pkt.params) != reg.size:
             raise BusError(sid, name, f"reply has {len(pkt.params)} bytes, expected {reg.size}")
         return reg.decode(bytes(pkt.params))
 
     def write(self, sid: int, name: str, raw: int) -> None:
         reg = self._reg(sid, name)
-        if not reg.min <= raw <= reg.max:
-            raise BusError(sid, name, f"{raw} outside {reg.min}..{reg.max}")
-        pkt = self._request(sid, P.build_write(sid, reg.address, reg.encode(raw)), name)
-        if pkt.instruction_or_error:
-            raise BusError(sid, name, f"servo error 0x{pkt.instruction_or_error:02x}")
+        data = self._encode(sid, reg, raw)
+        self._checked(sid, name, self._request(sid, P.build_write(sid, reg.address, data), name))
 
     def sync_write(self, name: str, values: dict[int, int]) -> None:
-        reg = self.rmap.registers[name]
-        for sid, raw in values.items():
-            if not reg.min <= raw <= reg.max:
-                raise BusError(sid, name, f"{raw} outside {reg.min}..{reg.max}")
-        self._request(P.BROADCAST_ID, P.build_sync_write(reg.address, reg.size, {sid: reg.encode(v) for sid, v in values.items()}), name, reply=False)
+        reg = self._reg(P.BROADCAST_ID, name)
+        data = {sid: self._encode(sid, reg, raw) for sid, raw in values.items()}  # all checked before sending
+        self._request(P.BROADCAST_ID, P.build_sync_write(reg.address, reg.size, data), name, reply=False)
+
+    @staticmethod
+    def _encode(sid, reg, raw: int) -> bytes:
+        """The register's bytes; its own range check, as a BusError naming servo and register."""
+        try:
+            return reg.encode(raw)
+        except ValueError as e:
+            raise BusError(sid, reg.name, str(e)) from None
+
+    @staticmethod
+    def _checked(sid, name, pkt):
+        if pkt.instruction_or_error:
+            raise BusError(sid, name, f"servo error 0x{pkt.instruction_or_error:02x}")
+        return pkt
 
     def _reg(self, sid, name):
         if name not in self.rmap.registers:
@@ -154,8 +161,10 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
         reg = rmap.registers.get(name)
         if reg is None:
             return Outcome(sid, joint, "unchanged", f"servo {sid}: {name}: not in the register map")
-        if not reg.min <= raw <= reg.max:
-            return Outcome(sid, joint, "unchanged", f"servo {sid}: {name}: {raw} outside {reg.min}..{reg.max}")
+        try:
+            Bus._encode(sid, reg, raw)  # every value checked before anything is written
+        except BusError as e:
+            return Outcome(sid, joint, "unchanged", str(e))
     names = [n for n in regs if n not in READ_ONLY_IN_CONFIG]
     try:
         for n in READ_ONLY_IN_CONFIG:

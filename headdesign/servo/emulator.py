@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import protocol as P
+from .firmware import count_to_joint, encoder_center, joint_to_count
 from .model import Gains, ServoLoad, ServoModel, _loop_step, _make_loop
 
 
@@ -52,8 +53,6 @@ class EmulatedServo:
         self.memory = bytearray(256)
         self.eeprom = bytearray(256)  # what survives a power cycle
         regs = rmap.registers
-        from .firmware import encoder_center
-
         self.center = encoder_center(model.parameters)
         init = {"id": servo_id, "lock": 1, "torque_enable": 0, "present_position": self.center, "goal_position": self.center}
         for name, g in zip(("p_gain", "i_gain", "d_gain"), gains or self.FACTORY_GAINS):
@@ -122,13 +121,9 @@ class EmulatedServo:
         regs = self.rmap.registers
         return Gains(*(regs[n].from_raw(self.peek(n)) for n in ("p_gain", "i_gain", "d_gain")))
 
-    def _angle_of(self, raw: int) -> float:
-        """The servo's own output angle of an encoder count, rad."""
-        return (raw - self.center) * self.model.parameters.resolution_rad
-
     def _sync_position(self):
         reg = self.rmap.registers["present_position"]
-        raw = int(np.clip(self.center + round(self._theta / self.model.parameters.resolution_rad), reg.min, reg.max))
+        raw = int(np.clip(joint_to_count(self._theta, self.model.parameters), reg.min, reg.max))
         self._poke(reg, raw)
 
     def advance(self, now: float | None = None) -> None:
@@ -146,7 +141,7 @@ class EmulatedServo:
             return
         g = self._gains_si()
         c = _make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
-        goal = self._angle_of(self.peek("goal_position"))
+        goal = count_to_joint(self.peek("goal_position"), self.model.parameters)
         th, om, integ, e = (np.array([v]) for v in (self._theta, self._omega, self._integ, self._e_prev))
         r = np.array([goal])
         for _ in range(min(n, 5000)):
