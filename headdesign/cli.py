@@ -246,6 +246,58 @@ def cmd_tune(args) -> int:
     return EXIT_OK
 
 
+def cmd_envelope(args) -> int:
+    from ._io import write_json, write_text
+    from .envelope import load_envelope, run_envelope
+
+    study = load_envelope(args.envelope)
+    if args.samples is not None and args.samples < 0:
+        raise InputError(None, "--samples", f"must be >= 0, got {args.samples}")
+    res = run_envelope(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet, samples=args.samples)
+    if not args.quiet:
+        print(res.table())
+    if args.json:
+        write_json(args.json, res.to_dict())
+        _say(f"wrote {args.json}", args.quiet)
+    if args.junit:
+        write_text(args.junit, res.junit())
+        _say(f"wrote {args.junit}", args.quiet)
+    for r in res.failures():
+        print(f"{study.path}: design {r.design}: requirement {r.id} not met: worst {r.worst * r.scale:.4g} {r.unit} > limit "
+              f"{r.limit * r.scale:.4g} {r.unit} ({r.pass_fraction:.1%} of {r.samples} samples pass)", file=sys.stderr)
+    return EXIT_OK if res.passed else EXIT_FAILED
+
+
+def cmd_sweep(args) -> int:
+    import matplotlib.pyplot as plt
+
+    from ._io import save_figure, write_json, write_text
+    from .sweep import load_sweep, run_sweep
+
+    study = load_sweep(args.sweep)
+    if args.output and not args.output.endswith(".csv"):
+        raise InputError(None, "--output", f"the table is written as CSV; give a .csv path, got {args.output!r}")
+    res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    table = Path(args.output) if args.output else Path(args.report) / "data" / study.table
+    figure = Path(args.figure) if args.figure else Path(args.report) / "figures" / study.figure
+    text = res.to_csv()
+    fig = res.plot()
+    write_text(table, text)
+    save_figure(fig, figure)
+    plt.close(fig)
+    sm = res.summary()
+    if not args.quiet:
+        print(f"{res.title}: {sm['points']} design points in {sm['kinematic_variants']} kinematic variants, "
+              f"{sm['skipped_points']} not physical (skipped, reason in the table's status column)")
+        for s, f in sm["feasible_fraction"].items():
+            print(f"  feasible under {s}: {f:.1%}")
+        print(f"wrote {table}\nwrote {figure}")
+    if args.json:
+        write_json(args.json, {"schema_version": 1, "title": res.title, "file": res.path, **sm})
+        _say(f"wrote {args.json}", args.quiet)
+    return EXIT_OK
+
+
 def Gains_units() -> str:
     from .servo.model import Gains
 
@@ -537,6 +589,35 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--port", help="also write the configuration to the servos on this port (pyserial URL: /dev/ttyUSB0, a pty, loop://)")
     common(ex)
     ex.set_defaults(func=cmd_export)
+
+    def scale_out(sp):
+        sp.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU; 1 runs in this process)")
+        sp.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the chunks on this Dask scheduler instead (needs headdesign[dask])")
+
+    from .envelope import REQUIREMENTS
+
+    ev = sub.add_parser("envelope", help="check designs against their requirements (Monte Carlo over tolerances); exit 1 on a failure",
+                        description="Evaluate every design of an envelope file against its named requirements, over its motion set and "
+                                    "Monte Carlo manufacturing tolerances. Prints a table; exit 0 when all pass, 1 when any fails, 2 on bad input.",
+                        epilog="Requirements: " + "; ".join(f"{k}: {v.description}" for k, v in REQUIREMENTS.items()) + ".")
+    ev.add_argument("envelope", metavar="ENVELOPE.toml")
+    ev.add_argument("--junit", metavar="OUT.xml", help="write JUnit XML: a test case per requirement")
+    ev.add_argument("--json", metavar="OUT.json", help="write the results as JSON (SI)")
+    ev.add_argument("--samples", type=int, help="Monte Carlo samples (default: the file's tolerances.samples)")
+    scale_out(ev)
+    common(ev)
+    ev.set_defaults(func=cmd_envelope)
+
+    sw = sub.add_parser("sweep", help="sweep design parameters: torques and servo feasibility per point (regressor-batched)",
+                        description="Sweep design parameters over a grid; write a CSV table (one row per point and servo choice) and a figure.")
+    sw.add_argument("sweep", metavar="SWEEP.toml")
+    sw.add_argument("-o", "--output", metavar="OUT.csv", help="table path (default: REPORT/data/<table of the file>)")
+    sw.add_argument("--figure", metavar="OUT.png", help="figure path (default: REPORT/figures/<figure of the file>)")
+    sw.add_argument("--report", default="report", help="folder for the default outputs (default: report)")
+    sw.add_argument("--json", metavar="OUT.json", help="write a summary as JSON")
+    scale_out(sw)
+    common(sw)
+    sw.set_defaults(func=cmd_sweep)
 
     r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.")
     r.add_argument("--studies", default="studies")

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from ._toml import Reader, read_toml
 from .errors import StudyError
-from .trajectory import Trajectory, build_ramp_cruise, build_s_curve, build_spline, build_trapezoid, load_csv
+from .trajectory import Trajectory, build_ramp_cruise, build_s_curve, build_saccade, build_spline, build_trapezoid, load_csv
 
-STUDY_KINDS = ("fig12", "torque", "pid", "identify")
-PROFILE_KINDS = ("ramp_cruise", "trapezoid", "s_curve", "csv", "waypoints")
+STUDY_KINDS = ("fig12", "torque", "pid", "identify", "envelope", "sweep")
+PROFILE_KINDS = ("ramp_cruise", "trapezoid", "s_curve", "saccade", "csv", "waypoints")
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,9 @@ class ProfileSpec:
                 return build_trapezoid(j, p["start_rad"], p["end_rad"], p["speed_rad_s"], p["accel_rad_s2"], joints, hold)
             if self.kind == "s_curve":
                 return build_s_curve(j, p["start_rad"], p["end_rad"], p["speed_rad_s"], p["accel_rad_s2"], p["jerk_rad_s3"], joints, hold)
+            if self.kind == "saccade":
+                return build_saccade(p["moves"], p["speed_rad_s"], p["accel_rad_s2"], p.get("jerk_rad_s3"), joints, hold,
+                                     name=p.get("name", "saccade"))
             if self.kind == "csv":
                 return load_csv(p["path"], joints, hold)
             # waypoints: t_s and q_deg per joint
@@ -83,6 +86,17 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
                       start_rad=rad(r.float("start_deg", 0.0)), end_rad=rad(r.float("end_deg")))
         if kind == "s_curve":
             params["jerk_rad_s3"] = rad(r.float("jerk_deg_s3"))
+    elif kind == "saccade":
+        r.allow(common | {"speed_deg_s", "accel_deg_s2", "jerk_deg_s3", "start_deg", "end_deg"})
+        params = dict(speed_rad_s=rad(r.float("speed_deg_s")), accel_rad_s2=rad(r.float("accel_deg_s2")))
+        if "jerk_deg_s3" in r.t:
+            params["jerk_rad_s3"] = rad(r.float("jerk_deg_s3"))
+        st, en = r.table("start_deg"), r.table("end_deg")
+        if set(st) != set(en):
+            raise StudyError(file, f"{prefix}end_deg", f"must name the same joints as start_deg ({', '.join(sorted(st))})")
+        sr = Reader(file, st, f"{prefix}start_deg.", StudyError)
+        er = Reader(file, en, f"{prefix}end_deg.", StudyError)
+        params["moves"] = {j: (rad(sr.float(j)), rad(er.float(j))) for j in st}
     elif kind == "csv":
         r.allow(common | {"path"})
         params = dict(path=(Path(file).parent / r.str("path")) if file else Path(r.str("path")))
@@ -175,6 +189,14 @@ def load_study(path: str | Path):
         from .servo.identify import load_identify_study
 
         return load_identify_study(path, doc)
+    if kind == "envelope":
+        from .envelope import load_envelope
+
+        return load_envelope(path)
+    if kind == "sweep":
+        from .sweep import load_sweep
+
+        return load_sweep(path)
     title = r.str("title", default=path.stem)
     figure = r.str("figure", default=f"{path.stem}.png")
     profile = read_profile(path, r.table("profile"))
@@ -298,4 +320,11 @@ def run_study(study, progress=None):
         return run_fig12(study)
     if isinstance(study, PidStudy):
         return run_pid_study(study, progress)
+    from .envelope import EnvelopeStudy, run_envelope
+    from .sweep import SweepStudy, run_sweep
+
+    if isinstance(study, EnvelopeStudy):
+        return run_envelope(study)
+    if isinstance(study, SweepStudy):
+        return run_sweep(study)
     return run_torque_study(study)

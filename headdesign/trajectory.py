@@ -9,6 +9,8 @@ Profiles:
   linearly from rest to ``speed`` in ``accel_time``, then cruises (no deceleration).
 - :func:`build_trapezoid` — rest to rest, acceleration-limited, with a cruise if it fits.
 - :func:`build_s_curve` — rest to rest, jerk-limited (7 segments).
+- :func:`build_saccade` — several joints rest to rest along a straight line in joint space
+  (conjugate pans plus tilt, vergence), all on the time scale of the longest move.
 - :func:`build_spline` / :func:`load_csv` — any joint trajectory through samples.
 """
 
@@ -187,6 +189,40 @@ def build_s_curve(joint: str, start_rad: float, end_rad: float, speed_rad_s: flo
     durations = [tj, tc, tj, tv, tj, tc, tj]
     values = [s * J, 0.0, -s * J, 0.0, -s * J, 0.0, s * J]
     return _combine(joint, _integrate(_piecewise_constant(durations, values), 3, start_rad), joints, hold_rad, "s_curve")
+
+
+def build_saccade(moves: dict[str, tuple[float, float]], speed_rad_s: float, accel_rad_s2: float,
+                  jerk_rad_s3: float | None = None, joints=None, hold_rad=None, name: str = "saccade") -> Trajectory:
+    """Several joints rest to rest at once: ``moves`` maps a joint to (start, end) in rad.
+
+    The joint with the largest span follows a trapezoid (or, with ``jerk_rad_s3``, an S-curve)
+    at the limits; every other joint follows the same normalised profile scaled to its own
+    span, so all arrive together along a straight line in joint space (how a gaze controller
+    moves conjugate pans and tilt). No joint exceeds the limits: each one's speed is its span
+    over the largest span times the leader's."""
+    if not moves:
+        raise StudyError(None, "profile.start_deg", "a saccade moves at least one joint")
+    joints = tuple(joints) if joints else tuple(moves)
+    hold_rad = hold_rad or {}
+    for j in list(moves) + list(hold_rad):
+        if j not in joints:
+            raise StudyError(None, "profile", f"{j!r} is not one of the model's joints ({', '.join(joints)})")
+    spans = {j: e - s for j, (s, e) in moves.items()}
+    lead = max(spans, key=lambda j: abs(spans[j]))
+    big = abs(spans[lead])
+    if big == 0:
+        raise StudyError(None, "profile.end_deg", "every end equals its start: the saccade would not move")
+    unit = (build_trapezoid(lead, 0.0, big, speed_rad_s, accel_rad_s2) if jerk_rad_s3 is None
+            else build_s_curve(lead, 0.0, big, speed_rad_s, accel_rad_s2, jerk_rad_s3))
+    c0 = unit.q_pp.c[..., 0]
+    c = np.zeros(c0.shape + (len(joints),))
+    for i, j in enumerate(joints):
+        if j in moves:
+            c[..., i] = c0 * (spans[j] / big)
+            c[-1, :, i] += moves[j][0]
+        else:
+            c[-1, :, i] = hold_rad.get(j, 0.0)
+    return Trajectory(joints, PPoly(c, unit.q_pp.x), name)
 
 
 def _piecewise_constant(durations, values) -> PPoly:

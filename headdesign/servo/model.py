@@ -154,6 +154,15 @@ class ServoModel:
     path: str | None = None
     register_map: str | None = None
     """The bus register map file of this servo model (absolute path), if it has one."""
+    ratings: dict = field(default_factory=dict)
+    """Optional ratings ``{name: (value, source)}``: ``rated_torque_Nm``, ``continuous_torque_Nm``,
+    ``rated_speed_rad_s`` (SI), what the envelope checks hold the motion to."""
+
+    def rating(self, name: str, file=None, field_name: str = "") -> float:
+        """A rating's value; :class:`ServoModelError` naming the servo file when it has none."""
+        if name not in self.ratings:
+            raise ServoModelError(self.path, f"ratings.{name}", f"missing: {field_name or 'a requirement'} needs it")
+        return self.ratings[name][0]
 
     def with_parameters(self, **values) -> "ServoModel":
         return replace(self, parameters=replace(self.parameters, **values))
@@ -162,7 +171,7 @@ class ServoModel:
 def load_servo_model(path: str | Path) -> ServoModel:
     """Load a servo model TOML; every parameter is ``{value = ..., source = "..."}``."""
     path = Path(path)
-    doc, r = open_versioned(path, ServoModelError, {"model", "parameters", "firmware", "provenance", "register_map"})
+    doc, r = open_versioned(path, ServoModelError, {"model", "parameters", "firmware", "provenance", "register_map", "ratings"})
     pt = r.table("parameters")
     names = [f.name for f in fields(ServoParameters)]
     Reader(path, pt, "parameters.", ServoModelError).allow(set(names))
@@ -203,7 +212,26 @@ def load_servo_model(path: str | Path) -> ServoModel:
         if not rp.is_file():
             raise ServoModelError(path, "register_map", f"register map file {rmap!r} not found (looked for {rp})")
         rmap = str(rp)
-    return ServoModel(r.str("model"), params, sources, fw, dict(prov), str(path), rmap)
+    ratings = {}
+    rt = Reader(path, r.table("ratings", default={}), "ratings.", ServoModelError)
+    rt.allow(set(RATINGS))
+    for n in rt.t:
+        if not isinstance(rt.t[n], dict):
+            raise ServoModelError(path, f"ratings.{n}", "must be { value = ..., source = \"...\" }")
+        er = Reader(path, rt.t[n], f"ratings.{n}.", ServoModelError)
+        er.allow({"value", "source"})
+        v = er.float("value")
+        if v <= 0:
+            raise ServoModelError(path, f"ratings.{n}.value", f"must be > 0, got {v}")
+        src = er.str("source")
+        if not src.strip():
+            raise ServoModelError(path, f"ratings.{n}.source", "say where the value comes from")
+        ratings[n] = (v, src)
+    return ServoModel(r.str("model"), params, sources, fw, dict(prov), str(path), rmap, ratings)
+
+
+RATINGS = ("rated_torque_Nm", "continuous_torque_Nm", "rated_speed_rad_s")
+"""Ratings a servo model file may carry (``[ratings]``), SI."""
 
 
 def save_servo_model(model: ServoModel, path: str | Path) -> Path:
@@ -226,7 +254,10 @@ def save_servo_model(model: ServoModel, path: str | Path) -> Path:
         lines.append(f"{f.name} = {{ value = {val}, source = {q(model.sources.get(f.name, 'unknown'))} }}")
     fw = model.firmware
     lines += ["", "[firmware]", f"kp_unit = {fw.kp_unit!r}", f"ki_unit = {fw.ki_unit!r}", f"kd_unit = {fw.kd_unit!r}",
-              f"register_bits = {fw.register_bits}", f"register_scale = {fw.register_scale!r}", f"source = {q(fw.source)}", "", "[provenance]"]
+              f"register_bits = {fw.register_bits}", f"register_scale = {fw.register_scale!r}", f"source = {q(fw.source)}"]
+    if model.ratings:
+        lines += ["", "[ratings]"] + [f"{k} = {{ value = {v!r}, source = {q(src)} }}" for k, (v, src) in model.ratings.items()]
+    lines += ["", "[provenance]"]
     for k, v in model.provenance.items():
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             lines.append(f"{k} = {v!r}")

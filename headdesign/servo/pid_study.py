@@ -251,3 +251,22 @@ def run_pid_study(study: PidStudy, progress=None) -> PidResult:
 def load_pid(path) -> PidStudy:
     path = Path(path)
     return load_pid_study(path, read_toml(path, StudyError))
+
+
+def tuned_gains(study: PidStudy) -> dict:
+    """The gains a PID study selects, without its report extras (paper gains, robustness).
+
+    Returns ``{joint: (Gains, StepSpec, servo model path)}``; the tuning is cached per process,
+    so a run that also produces the study's report tunes once."""
+    from ..design import load_design
+    from ..model import build_head_model
+
+    design = load_design(study.design)
+    head = build_head_model(design)
+    out = {}
+    for j in JOINTS:
+        model = load_servo_model(study.servos[j])
+        load = compute_servo_load(head, j, source=f"design {design.name}")
+        paper, opt = _tune_cached(model, load, study.spec[j], study.optimizer)
+        out[j] = (ServoTuning(j, model, load, paper, opt).selected.gains, study.spec[j], Path(study.servos[j]).resolve())
+    return out

@@ -1,0 +1,117 @@
+"""Running chunks of vectorised work: in this process, on a local process pool, or on an
+existing Dask cluster (``dask.distributed``). No scheduler of our own.
+
+Every task is ``fn(shared, chunk)``: ``shared`` is sent to each worker once (a process pool's
+initializer; Dask's ``scatter(broadcast=True)``), ``chunk`` is small, and so is what the task
+returns. Results come back in chunk order whatever order the tasks finish in, so a run gives
+the same numbers on any executor.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from .errors import InputError
+
+_SHARED = None
+
+
+def _init(shared):
+    global _SHARED
+    _SHARED = shared
+
+
+def _call(fn, chunk):
+    return fn(_SHARED, chunk)
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only on a terminal and only once the work has
+    taken longer than ``after_s`` (a short run prints nothing)."""
+
+    def __init__(self, total: int, label: str, stream=None, after_s: float = 1.0, enabled: bool = True):
+        self.total, self.label, self.done = total, label, 0
+        self.stream = stream or sys.stderr
+        self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.t0, self.after_s, self.shown = time.perf_counter(), after_s, False
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        dt = time.perf_counter() - self.t0
+        if dt < self.after_s and self.done < self.total:
+            return
+        width = 30
+        k = int(width * self.done / max(self.total, 1))
+        eta = dt / self.done * (self.total - self.done) if self.done else float("nan")
+        self.stream.write(f"\r{self.label} [{'#' * k}{'.' * (width - k)}] {self.done}/{self.total}  {dt:.1f} s, ~{eta:.0f} s left ")
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: int | None = None,
+               label: str = "working", progress: bool = True) -> list:
+    """``[fn(shared, c) for c in chunks]``, in order, on the chosen executor.
+
+    Args:
+        scheduler: ``tcp://HOST:PORT`` of a running Dask scheduler, or None for local.
+        workers: Local processes (default: the CPUs this process may use); 1 runs in-process.
+    """
+    bar = Progress(len(chunks), label, enabled=progress)
+    try:
+        if scheduler:
+            return _map_dask(fn, shared, chunks, scheduler, bar)
+        workers = default_workers() if workers is None else workers
+        if workers <= 1 or len(chunks) <= 1:
+            out = []
+            for c in chunks:
+                out.append(fn(shared, c))
+                bar.update()
+            return out
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), initializer=_init, initargs=(shared,)) as pool:
+            futures = {pool.submit(_call, fn, c): i for i, c in enumerate(chunks)}
+            out = [None] * len(chunks)
+            for f in as_completed(futures):
+                out[futures[f]] = f.result()
+                bar.update()
+            return out
+    finally:
+        bar.close()
+
+
+def _map_dask(fn, shared, chunks, scheduler, bar):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError(None, "--scheduler", "needs dask.distributed: pip install 'headdesign[dask]'") from None
+    if not scheduler.startswith("tcp://"):
+        raise InputError(None, "--scheduler", f"expected tcp://HOST:PORT, got {scheduler!r}")
+    try:
+        client = Client(scheduler, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError) as e:
+        raise InputError(None, "--scheduler", f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+    try:
+        handle = client.scatter(shared, broadcast=True)
+        futures = [client.submit(fn, handle, c, pure=False) for c in chunks]
+        index = {f.key: i for i, f in enumerate(futures)}
+        out = [None] * len(chunks)
+        for f in as_completed(futures):
+            out[index[f.key]] = f.result()
+            bar.update()
+        return out
+    finally:
+        client.close()

@@ -1,0 +1,351 @@
+"""Design-space sweeps (``kind = "sweep"``): a grid of design parameters, each point's servo
+torques along a motion set, and which servo choices can carry it.
+
+Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads them). Two sorts:
+
+- *inertial* axes (``catalogue.<component>.mass_kg`` of a uniform-solid component, its
+  ``com_m[i]``) change the bodies' inertial parameters only: every point of them is a column
+  of the one regressor product of its kinematic variant (:mod:`headdesign.batch`);
+- every other axis (``layout.tilt_axis_height_m`` moves the tilt joint and with it the CoM
+  offset D, ``layout.pan_offset_m`` is the baseline, component sizes ...) makes a kinematic
+  variant: the design is rebuilt and validated, its regressor built once.
+
+The servo choice (``[servos]``) costs nothing more: the same torques are held to each servo's
+torque-speed line and ratings. A point that is not physical (a part heavier than solid
+material, a CoM outside its part, a layout that does not fit) is reported with its reason and
+skipped; an axis none of whose values is physical is bad input.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._toml import Reader, read_toml
+from .design import JOINTS
+from .errors import DesignError, StudyError
+
+
+@dataclass(frozen=True)
+class Axis:
+    path: str
+    values: tuple[float, ...]
+    component: str | None = None
+    """For an inertial axis, the catalogue component it varies."""
+    com_index: int | None = None
+
+    @property
+    def inertial(self) -> bool:
+        return self.component is not None
+
+
+@dataclass(frozen=True)
+class SweepStudy:
+    path: Path
+    title: str
+    design: Path
+    servos: dict
+    motions: dict
+    axes: tuple[Axis, ...]
+    requirements: tuple
+    figure: str
+    table: str
+    dt_s: float = 1e-3
+
+
+def load_sweep(path: str | Path) -> SweepStudy:
+    """Load and check a sweep file. Raises :class:`StudyError` (or DesignError) on bad input."""
+    from .design import load_design
+    from .envelope import DesignEntry, _read_requirements, load_envelope_tables
+    from .inertia import component_solids  # noqa: F401  (import check of the catalogue types)
+
+    path = Path(path)
+    doc = read_toml(path, StudyError)
+    r = Reader(path, doc, "", StudyError)
+    r.allow({"schema_version", "kind", "title", "figure", "table", "design", "servos", "motions", "axes", "requirements", "dt_s"})
+    if r.int("schema_version") != 1:
+        raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
+    if r.str("kind") != "sweep":
+        raise StudyError(path, "kind", 'must be "sweep"')
+    dfile = path.parent / r.str("design")
+    if not dfile.is_file():
+        raise StudyError(path, "design", f"design file {dfile} not found")
+    design = load_design(dfile)
+    servos, motions = load_envelope_tables(path, r)
+    raw_axes = doc.get("axes")
+    if not isinstance(raw_axes, list) or not raw_axes:
+        raise StudyError(path, "axes", "give at least one [[axes]] table: path and values, or start, stop, num")
+    axes = []
+    for i, a in enumerate(raw_axes):
+        pre = f"axes[{i}]"
+        if not isinstance(a, dict):
+            raise StudyError(path, pre, "must be a table")
+        ar = Reader(path, a, pre + ".", StudyError)
+        ar.allow({"path", "values", "start", "stop", "num"})
+        p = ar.str("path")
+        try:
+            design.get(p)
+        except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+            raise StudyError(path, f"{pre}.path", f"{p!r} is not a numeric field of the design") from None
+        if "values" in a:
+            if any(k in a for k in ("start", "stop", "num")):
+                raise StudyError(path, pre, "give values, or start, stop and num, not both")
+            vals = ar.vector("values", None)
+        else:
+            lo, hi, n = ar.float("start"), ar.float("stop"), ar.int("num")
+            if n < 1:
+                raise StudyError(path, f"{pre}.num", f"the range is empty: num = {n}")
+            vals = tuple(np.linspace(lo, hi, n)) if n > 1 else (lo,)
+        if not vals:
+            raise StudyError(path, f"{pre}.values", "the range is empty")
+        axes.append(_classify(design, p, tuple(float(v) for v in vals)))
+    if len({a.path for a in axes}) != len(axes):
+        raise StudyError(path, "axes", "an axis path is given twice")
+    pseudo = {f"with {s}": DesignEntry(f"with {s}", dfile, {j: s for j in JOINTS}, None) for s in servos}
+    reqs = _read_requirements(path, r.table("requirements"), pseudo, servos, sweep=True)
+    dt = r.float("dt_s", 1e-3)
+    if dt <= 0:
+        raise StudyError(path, "dt_s", f"must be > 0, got {dt}")
+    return SweepStudy(path, r.str("title", default=path.stem), dfile, servos, motions, tuple(axes), reqs,
+                      r.str("figure", default=f"{path.stem}.png"), r.str("table", default=f"{path.stem}.csv"), dt)
+
+
+def _classify(design, p: str, values) -> Axis:
+    parts = p.split(".")
+    if len(parts) == 3 and parts[0] == "catalogue":
+        comp = getattr(design.catalogue, parts[1])
+        if comp.density_kg_m3 is not None:
+            if parts[2] == "mass_kg":
+                return Axis(p, values, parts[1])
+            if parts[2].startswith("com_m[") and parts[2].endswith("]"):
+                return Axis(p, values, parts[1], int(parts[2][6:-1]))
+    return Axis(p, values)
+
+
+def inertial_validity(design, axes, grid: np.ndarray) -> list[str]:
+    """Per point of the inertial grid, "" or why it is not physical (as the design's own
+    checks would say)."""
+    reasons = [""] * grid.shape[0]
+    for k, a in enumerate(axes):
+        comp = getattr(design.catalogue, a.component)
+        for n, v in enumerate(grid[:, k]):
+            if reasons[n]:
+                continue
+            if a.com_index is None:
+                solid = comp.density_kg_m3 * comp.solid_volume_m3()
+                if v <= 0:
+                    reasons[n] = f"{a.path} = {v:.6g}: a mass must be > 0"
+                elif v > solid * (1 + 1e-9):
+                    reasons[n] = f"{a.path} = {v:.6g} kg is more than solid material of its shape ({solid:.6g} kg)"
+            elif abs(v) > comp.size_m[a.com_index] / 2 + 1e-12:
+                reasons[n] = f"{a.path} = {v:.6g} m puts the CoM outside the part (half-size {comp.size_m[a.com_index] / 2} m)"
+    return reasons
+
+
+@dataclass(frozen=True)
+class _Task:
+    variant: int
+    rows: np.ndarray
+    mass_scale: np.ndarray
+    com_offset_m: np.ndarray
+
+
+def _evaluate_task(evaluators: dict, task: _Task) -> dict:
+    return evaluators[task.variant](task.mass_scale, task.com_offset_m, None)
+
+
+@dataclass
+class SweepResult:
+    """One row per (design point, servo choice). ``columns`` hold arrays of equal length."""
+
+    title: str
+    path: str
+    axes: tuple[str, ...]
+    servos: tuple[str, ...]
+    columns: dict = field(default_factory=dict)
+    skipped: list = field(default_factory=list)
+    n_points: int = 0
+    variants: int = 0
+    regressor_shape: tuple = ()
+
+    def to_csv(self) -> str:
+        import csv
+        import io
+
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        keys = list(self.columns)
+        w.writerow(keys)
+        cols = [self.columns[k] for k in keys]
+        for i in range(len(cols[0])):
+            w.writerow([_cell(c[i]) for c in cols])
+        return buf.getvalue()
+
+    def summary(self) -> dict:
+        ok = self.columns["status"] == "ok"
+        out = {"points": self.n_points, "kinematic_variants": self.variants, "skipped_points": len(self.skipped),
+               "feasible_fraction": {}}
+        for s in self.servos:
+            sel = ok & (self.columns["servo"] == s)
+            out["feasible_fraction"][s] = float(np.mean(self.columns["feasible"][sel])) if sel.any() else math.nan
+        return out
+
+    def plot(self):
+        """Top: peak and RMS tilt servo torque against D, coloured by the load mass. Bottom: the
+        feasible region under each servo choice in the (D, load mass) plane."""
+        import matplotlib.pyplot as plt
+
+        c = self.columns
+        ok = c["status"] == "ok"
+        first = ok & (c["servo"] == self.servos[0])
+        ncol = max(2, len(self.servos))
+        fig, axs = plt.subplots(2, ncol, figsize=(4.6 * ncol, 8), squeeze=False)
+        D = c["com_distance_m.tilt"] * 1e3
+        mass = c["load_mass_kg.tilt"]
+        for ax, key, label in ((axs[0, 0], "peak_torque_Nm.tilt", "peak tilt servo torque (N·m)"),
+                               (axs[0, 1], "rms_torque_Nm.tilt", "RMS tilt servo torque, duty cycle (N·m)")):
+            sc = ax.scatter(D[first], c[key][first], c=mass[first], s=6, cmap="viridis")
+            ax.set_xlabel("tilt-load CoM offset D (mm)")
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+            fig.colorbar(sc, ax=ax, label="tilt load mass (kg)")
+            ax.set_title(f"{self.title}\n(servo torque with {self.servos[0]})", fontsize=9)
+        for ax in axs[0, 2:]:
+            ax.axis("off")
+        for k, s in enumerate(self.servos):
+            ax = axs[1, k]
+            sel = ok & (c["servo"] == s)
+            feas = sel & c["feasible"].astype(bool)
+            ax.scatter(D[sel & ~feas], mass[sel & ~feas], s=7, color="tab:red", label="infeasible")
+            ax.scatter(D[feas], mass[feas], s=7, color="tab:green", label="feasible")
+            ax.set_xlabel("tilt-load CoM offset D (mm)")
+            ax.set_ylabel("tilt load mass (kg)")
+            ax.grid(True, alpha=0.3)
+            ax.set_title(f"feasible under {s}", fontsize=9)
+            ax.legend(fontsize=7, loc="upper right")
+        for ax in axs[1, len(self.servos):]:
+            ax.axis("off")
+        fig.tight_layout()
+        return fig
+
+
+def _cell(v):
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v)) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
+    return str(v)
+
+
+def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True) -> SweepResult:
+    """Evaluate every point of the grid; see the module docstring."""
+    from .batch import build_inertial_basis
+    from .design import load_design
+    from .envelope import build_motions_for, chunk_size, passes, requirement_values
+    from .parallel import map_chunks
+    from .requirements import ServoTerms, build_evaluator, concat_metrics, finish_metrics
+
+    base = load_design(study.design)
+    kin = [a for a in study.axes if not a.inertial]
+    ine = [a for a in study.axes if a.inertial]
+    in_grid = np.array(list(itertools.product(*[a.values for a in ine])), float).reshape(-1, len(ine))
+    in_reason = inertial_validity(base, ine, in_grid)
+    kin_points = list(itertools.product(*[a.values for a in kin]))
+    servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in JOINTS} for s, m in study.servos.items()}
+    evaluators, tasks, variant_info = {}, [], []
+    skipped = []
+    motions = None
+    for v, kp in enumerate(kin_points):
+        values = dict(zip([a.path for a in kin], kp))
+        try:
+            d = base.with_values(values) if values else base
+        except DesignError as e:
+            variant_info.append((kp, None, e.reason))
+            continue
+        basis = build_inertial_basis(d)
+        motions = motions or build_motions_for(study, basis.head)
+        ev = build_evaluator(basis, motions, servo_sets, study.dt_s, posture_steps=41)
+        evaluators[v] = ev
+        variant_info.append((kp, d, ""))
+        M = in_grid.shape[0]
+        P = len(basis.names)
+        scale = np.ones((M, P))
+        co = np.zeros((M, P, 3))
+        for k, a in enumerate(ine):
+            idx = basis.parts_of(a.component)
+            comp = getattr(d.catalogue, a.component)
+            if a.com_index is None:
+                scale[:, idx] = (in_grid[:, k] / comp.mass_kg)[:, None]
+            else:
+                co[:, idx, a.com_index] = (in_grid[:, k] - comp.com_m[a.com_index])[:, None]
+        good = np.array([not r for r in in_reason], bool)
+        rows = np.flatnonzero(good)
+        size = chunk_size(ev)
+        for i in range(0, rows.size, size):
+            rr = rows[i:i + size]
+            tasks.append(_Task(v, rr, scale[rr], co[rr]))
+    if not evaluators:
+        reasons = sorted({r for _, _, r in variant_info if r})
+        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {reasons[0] if reasons else 'empty grid'}")
+    if not any(not r for r in in_reason):
+        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {in_reason[0]}")
+    results = map_chunks(_evaluate_task, evaluators, tasks, scheduler, workers, label="sweep", progress=progress)
+
+    # Assemble rows: (variant, inertial point) x servo.
+    per_variant: dict = {}
+    for task, raw in zip(tasks, results):
+        per_variant.setdefault(task.variant, []).append((task.rows, raw))
+    M = in_grid.shape[0]
+    cols: dict = {}
+    res = SweepResult(study.title, str(study.path), tuple(a.path for a in study.axes), tuple(study.servos), cols)
+    rows_out = []
+    for v, (kp, d, reason) in enumerate(variant_info):
+        finished = {}
+        if v in per_variant:
+            parts = per_variant[v]
+            raw = concat_metrics([p for _, p in parts])
+            idx = np.concatenate([r for r, _ in parts])
+            finished = {req.name: finish_metrics(raw, motions, req.dwell_s) for req in study.requirements}
+            base_metrics = finish_metrics(raw, motions, 0.0)
+            pos = {int(n): i for i, n in enumerate(idx)}
+        for n in range(M):
+            point = dict(zip([a.path for a in kin], kp)) | dict(zip([a.path for a in ine], in_grid[n]))
+            why = reason or in_reason[n]
+            if why:
+                skipped.append((point, why))
+            for s in study.servos:
+                row = {"point": str(v * M + n), "servo": s, "status": "ok" if not why else f"skipped: {why}"}
+                row.update({a.path: point[a.path] for a in study.axes})
+                if not why:
+                    i = pos[n]
+                    row.update({k: float(val[i]) for k, val in base_metrics["design"].items()
+                                if k.startswith(("com_distance_m.", "load_mass_kg.", "total_mass_kg"))})
+                    for k in ("peak_torque_Nm", "rms_torque_Nm", "torque_speed_use"):
+                        for j in JOINTS:
+                            row[f"{k}.{j}"] = float(base_metrics[s][f"{k}.{j}"][i])
+                    row["holding_power_W"] = float(base_metrics[s]["holding_power_W"][i])
+                    row["gaze_shift_energy_J"] = float(base_metrics[s]["gaze_shift_energy_J"][i])
+                    failed = []
+                    for req in study.requirements:
+                        fm = {"design": finished[req.name]["design"], s: finished[req.name][s]}
+                        for j, vals, limit in requirement_values(req, fm, {jj: s for jj in JOINTS}, study.servos):
+                            if not passes(vals[i], limit):
+                                failed.append(f"{req.name}[{j}]" if j else req.name)
+                    row["feasible"] = not failed
+                    row["failed"] = " ".join(failed)
+                rows_out.append(row)
+    keys = list(dict.fromkeys(k for r in rows_out for k in r))
+    for k in keys:
+        vals = [r.get(k, math.nan if k not in ("point", "servo", "status", "failed") else "") for r in rows_out]
+        if k == "feasible":
+            vals = [bool(x) if x == x and x != "" else False for x in vals]
+        cols[k] = np.array(vals, dtype=object if k in ("point", "servo", "status", "failed") else (bool if k == "feasible" else float))
+    res.skipped = skipped
+    res.n_points = len(kin_points) * M
+    res.variants = len(evaluators)
+    res.regressor_shape = next(iter(evaluators.values())).regressor.Y.shape
+    return res
