@@ -109,7 +109,7 @@ def _map_dask(fn, shared, chunks, scheduler, bar):
         futures = [client.submit(fn, handle, c, pure=False) for c in chunks]
         index = {f.key: i for i, f in enumerate(futures)}
         out = [None] * len(chunks)
-        for f in as_completed(futures):
+        for f in as_completed(futures, loop=client.loop):
             out[index[f.key]] = f.result()
             bar.update()
         return out

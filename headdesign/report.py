@@ -51,6 +51,8 @@ class ReportPiece:
 
     markdown: str
     figures: dict
+    files: dict = None
+    """Other outputs (path below the report folder -> text), e.g. a sweep's table."""
 
 
 def design_section(design_paths) -> ReportPiece:
@@ -350,6 +352,85 @@ def identify_section(res, figure_name: str) -> ReportPiece:
     return ReportPiece("\n".join(L), {figure_name: res.plot()})
 
 
+def envelope_section(res, explain: bool = True) -> ReportPiece:
+    """Each design of an envelope check: every requirement's worst case against its limit."""
+    L = [f"## {res.title}", ""]
+    L.append(f"`headdesign envelope {_display_path(res.path)}`: {res.samples} Monte Carlo samples (seed {res.seed}, uniform within "
+             "each ± tolerance, every placed part drawn independently) and the nominal design, over the motion set "
+             + ", ".join(f"`{n}` ({m['kind']}, {_fmt(m['duration_s'], 3)} s{', a gaze shift' if m['gaze_shift'] else ''})"
+                         for n, m in res.motions.items()) + ". A requirement passes when its worst case does.")
+    L.append("")
+    for d in res.design_names():
+        rows = [r for r in res.results if r.design == d]
+        ok = all(r.status != "fail" for r in rows)
+        L.append(f"**{d}: {'all requirements pass' if ok else 'FAILS ' + ', '.join(f'`{r.id}`' for r in rows if r.status == 'fail')}.**")
+        L.append("")
+        table = []
+        for r in rows:
+            if r.status == "skipped":
+                table.append([f"`{r.id}`", "–", "–", f"{_fmt(r.limit * r.scale)} {r.unit}", "–", "–", f"not evaluated ({r.reason.split(': ', 1)[-1]})"])
+                continue
+            table.append([f"`{r.id}`", f"{_fmt(r.nominal * r.scale)} {r.unit}", f"{_fmt(r.worst * r.scale)} {r.unit}",
+                          f"{_fmt(r.limit * r.scale)} {r.unit}", f"{r.margin:.1%}", f"{r.pass_fraction:.1%}", r.status])
+        L.append(_table(["requirement", "nominal", "worst", "limit", "margin", "samples passing", "result"], table))
+        L.append("")
+        wp = res.worst_postures.get(d)
+        if wp:
+            L.append(f"Worst holding posture (nominal): " + ", ".join(f"{j} {_fmt(v, 3)}°" for j, v in wp.items()) + ".")
+            L.append("")
+    if not explain:
+        return ReportPiece("\n".join(L), {})
+    L.append("How the values are computed (decided here, the paper says nothing on it): the servo torque is the load's "
+             "inverse dynamics (Pinocchio, through the joint-torque regressor) plus the servo's own rotor inertia reflected "
+             "through its gear (N²·J_rotor·q̈), viscous and Coulomb friction, from the servo model file. The torque-speed line "
+             "is the motor model's, k_v(1 ∓ |ω|/ω₀) for motoring/braking, capped by the current limit. Holding power is "
+             "I²R with I = τ/(η·N·K_t) at the worst posture of a grid over the joint ranges; static friction, which could "
+             "hold part of the load for free, is ignored (conservative). Electrical energy integrates the positive part of "
+             "I²R + K_t·N·ω·I: the supply takes no braking energy back. Assembly offsets move parts on their links, not "
+             "the joints. Settling time and steady-state error come from the tuned gains (the design's PID study) simulated "
+             "against each sample's load (J from CRBA, gravity A·sin(θ+φ)) for the nominal and the first "
+             "`step_samples` samples.")
+    L.append("")
+    return ReportPiece("\n".join(L), {})
+
+
+def sweep_section(res, study) -> ReportPiece:
+    """A design-space sweep: feasible fractions, the frontier, what was skipped."""
+    c = res.columns
+    L = [f"## {res.title}", ""]
+    axes = ", ".join(f"`{a.path}` ({len(a.values)} values, {_fmt(min(a.values))} to {_fmt(max(a.values))}"
+                     f"{', inertial: batched' if a.inertial else ', kinematic: a variant each'})" for a in study.axes)
+    L.append(f"`headdesign sweep {_display_path(res.path)}`: {res.n_points} design points over {axes}; "
+             f"{res.variants} kinematic variants, each one regressor of {res.regressor_shape[0]} rows × {res.regressor_shape[1]} "
+             f"non-zero parameter columns (rank {res.regressor_shape[2]}: the base parameters this motion can see), multiplied by the "
+             f"inertial parameters of all its points at once. Each point is held "
+             f"to the requirements {', '.join(f'`{r.name}`' for r in study.requirements)} under each servo choice. "
+             f"Table: [`data/{study.table}`](data/{study.table}) (one row per point and servo).")
+    L.append("")
+    L.append(f"![{res.title}](figures/{study.figure})")
+    L.append("")
+    ok = c["status"] == "ok"
+    rows = []
+    for s in res.servos:
+        sel = ok & (c["servo"] == s)
+        feas = sel & c["feasible"].astype(bool)
+        D = c["com_distance_m.tilt"]
+        m = c["load_mass_kg.tilt"]
+        small_D = feas & (D <= 0.01)
+        rows.append([f"`{s}`", f"{np.mean(c['feasible'][sel]):.1%}", f"{_fmt(D[feas].max() * 1e3) if feas.any() else '–'} mm",
+                     f"{_fmt(m[small_D].max()) if small_D.any() else '–'} kg",
+                     f"{_fmt(m[feas & (D >= 0.1)].max()) + ' kg' if (feas & (D >= 0.1)).any() else 'none'}"])
+    L.append(_table(["servo", "feasible points", "largest feasible D", "heaviest feasible load at D ≤ 10 mm",
+                     "heaviest feasible load at D ≥ 100 mm"], rows))
+    L.append("")
+    sk = res.skipped_by_field()
+    if sk:
+        L.append(f"{len(res.skipped)} points are not physical and were skipped (listed in the table's `status` column): "
+                 + "; ".join(f"{n} for `{f}` (e.g. {why.split(': ', 1)[-1]})" for f, (n, why) in sk.items()) + ".")
+        L.append("")
+    return ReportPiece("\n".join(L), {study.figure: res.plot()}, {f"data/{study.table}": res.to_csv()})
+
+
 def run_studies(studies_dir: str | Path = "studies", progress=None):
     """Load every study in ``studies_dir`` (all validated first), then run them.
 
@@ -373,12 +454,15 @@ def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
 
     from .study import Fig12Study
 
+    from .envelope import EnvelopeStudy
     from .servo.identify import IdentifyStudy
     from .servo.pid_study import PidStudy
+    from .sweep import SweepStudy
 
     out_dir = Path(out_dir)
     pieces = [design_section(design_files)]
     pids = [r for s, r in results if isinstance(s, PidStudy)]
+    explained = False
     for s, r in results:
         if isinstance(s, Fig12Study):
             pieces.insert(0, fig12_section(r, s.figure))
@@ -387,6 +471,11 @@ def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
             pieces.append(pid_section(r, s.figure, others[0] if others else None))
         elif isinstance(s, IdentifyStudy):
             pieces.append(identify_section(r, s.figure))
+        elif isinstance(s, EnvelopeStudy):
+            pieces.append(envelope_section(r, explain=not explained))
+            explained = True
+        elif isinstance(s, SweepStudy):
+            pieces.append(sweep_section(r, s))
         else:
             pieces.append(torque_section(r, s.figure))
     head = [
@@ -404,4 +493,6 @@ def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
         for name, fig in p.figures.items():
             save_figure(fig, out_dir / "figures" / name)
             plt.close(fig)
+        for name, body in (p.files or {}).items():
+            write_text(out_dir / name, body)
     return write_text(out_dir / "README.md", text)

@@ -138,11 +138,11 @@ def inertial_validity(design, axes, grid: np.ndarray) -> list[str]:
             if a.com_index is None:
                 solid = comp.density_kg_m3 * comp.solid_volume_m3()
                 if v <= 0:
-                    reasons[n] = f"{a.path} = {v:.6g}: a mass must be > 0"
+                    reasons[n] = f"{a.path}: {v:.6g} kg; a mass must be > 0"
                 elif v > solid * (1 + 1e-9):
-                    reasons[n] = f"{a.path} = {v:.6g} kg is more than solid material of its shape ({solid:.6g} kg)"
+                    reasons[n] = f"{a.path}: {v:.6g} kg is more than solid material of its shape ({solid:.6g} kg)"
             elif abs(v) > comp.size_m[a.com_index] / 2 + 1e-12:
-                reasons[n] = f"{a.path} = {v:.6g} m puts the CoM outside the part (half-size {comp.size_m[a.com_index] / 2} m)"
+                reasons[n] = f"{a.path}: {v:.6g} m puts the CoM outside the part (half-size {comp.size_m[a.com_index] / 2} m)"
     return reasons
 
 
@@ -184,6 +184,15 @@ class SweepResult:
         for i in range(len(cols[0])):
             w.writerow([_cell(c[i]) for c in cols])
         return buf.getvalue()
+
+    def skipped_by_field(self) -> dict:
+        """``{field: (count, first reason)}`` of the skipped points."""
+        out = {}
+        for _point, why in self.skipped:
+            f = why.split(":", 1)[0]
+            n, first = out.get(f, (0, why))
+            out[f] = (n + 1, first)
+        return out
 
     def summary(self) -> dict:
         ok = self.columns["status"] == "ok"
@@ -235,7 +244,7 @@ class SweepResult:
 
 def _cell(v):
     if isinstance(v, (float, np.floating)):
-        return repr(float(v)) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+        return f"{float(v):.7g}" if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
     if isinstance(v, (bool, np.bool_)):
         return "1" if v else "0"
     return str(v)
@@ -264,7 +273,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
         try:
             d = base.with_values(values) if values else base
         except DesignError as e:
-            variant_info.append((kp, None, e.reason))
+            variant_info.append((kp, None, f"{e.field}: {e.reason}"))
             continue
         basis = build_inertial_basis(d)
         motions = motions or build_motions_for(study, basis.head)
@@ -310,7 +319,9 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             raw = concat_metrics([p for _, p in parts])
             idx = np.concatenate([r for r, _ in parts])
             finished = {req.name: finish_metrics(raw, motions, req.dwell_s) for req in study.requirements}
-            base_metrics = finish_metrics(raw, motions, 0.0)
+            # The table's RMS is over the rms_torque requirement's duty cycle (its dwell), if any.
+            dwell = next((r.dwell_s for r in study.requirements if r.name == "rms_torque"), 0.0)
+            base_metrics = finish_metrics(raw, motions, dwell)
             pos = {int(n): i for i, n in enumerate(idx)}
         for n in range(M):
             point = dict(zip([a.path for a in kin], kp)) | dict(zip([a.path for a in ine], in_grid[n]))
@@ -347,5 +358,6 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     res.skipped = skipped
     res.n_points = len(kin_points) * M
     res.variants = len(evaluators)
-    res.regressor_shape = next(iter(evaluators.values())).regressor.Y.shape
+    reg = next(iter(evaluators.values())).regressor
+    res.regressor_shape = (reg.U.shape[0], int(reg.columns.size), reg.rank)
     return res
