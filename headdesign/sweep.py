@@ -322,6 +322,12 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             # The table's RMS is over the rms_torque requirement's duty cycle (its dwell), if any.
             dwell = next((r.dwell_s for r in study.requirements if r.name == "rms_torque"), 0.0)
             base_metrics = finish_metrics(raw, motions, dwell)
+            # Pass/fail of every requirement instance over all of the variant's points at once.
+            verdicts = {s: [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
+                            for req in study.requirements
+                            for j, vals, limit in requirement_values(req, {"design": finished[req.name]["design"], s: finished[req.name][s]},
+                                                                     {jj: s for jj in JOINTS}, study.servos)]
+                        for s in study.servos}
             pos = {int(n): i for i, n in enumerate(idx)}
         for n in range(M):
             point = dict(zip([a.path for a in kin], kp)) | dict(zip([a.path for a in ine], in_grid[n]))
@@ -340,12 +346,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
                             row[f"{k}.{j}"] = float(base_metrics[s][f"{k}.{j}"][i])
                     row["holding_power_W"] = float(base_metrics[s]["holding_power_W"][i])
                     row["gaze_shift_energy_J"] = float(base_metrics[s]["gaze_shift_energy_J"][i])
-                    failed = []
-                    for req in study.requirements:
-                        fm = {"design": finished[req.name]["design"], s: finished[req.name][s]}
-                        for j, vals, limit in requirement_values(req, fm, {jj: s for jj in JOINTS}, study.servos):
-                            if not passes(vals[i], limit):
-                                failed.append(f"{req.name}[{j}]" if j else req.name)
+                    failed = [name for name, ok in verdicts[s] if not ok[i]]
                     row["feasible"] = not failed
                     row["failed"] = " ".join(failed)
                 rows_out.append(row)
