@@ -35,7 +35,8 @@ def test_sweep_cli_writes_table_and_figure(studies_copy, tmp_path, capsys):
     rc = main(["sweep", str(p), "-o", str(out), "--figure", str(fig), "--workers", "1"])
     text = capsys.readouterr().out
     assert rc == 0 and fig.is_file()
-    rows = list(csv.DictReader(out.open()))
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
     assert len(rows) == 3 * 3 * 2  # points x servo choices
     skipped = [r for r in rows if r["status"] != "ok"]
     # 1.17 kg is heavier than a solid aluminium pose module; 0.31 m lets the load hit the base.
