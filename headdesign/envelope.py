@@ -124,8 +124,6 @@ class EnvelopeStudy:
     tolerances: Tolerances
     requirements: tuple[Requirement, ...]
     dt_s: float = 1e-3
-    workers: int | None = None
-    scheduler: str | None = None
 
 
 def _merged_doc(path: Path, seen=()) -> dict:
@@ -497,7 +495,7 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
     from .batch import build_inertial_basis
     from .design import load_design
     from .parallel import map_chunks
-    from .requirements import ServoTerms, build_evaluator, concat_metrics, finish_metrics
+    from .requirements import ServoTerms, build_evaluator, concat_metrics
 
     tol = study.tolerances
     n = tol.samples if samples is None else samples

@@ -61,7 +61,6 @@ def load_sweep(path: str | Path) -> SweepStudy:
     """Load and check a sweep file. Raises :class:`StudyError` (or DesignError) on bad input."""
     from .design import load_design
     from .envelope import DesignEntry, _read_requirements, load_envelope_tables
-    from .inertia import component_solids  # noqa: F401  (import check of the catalogue types)
 
     path = Path(path)
     doc = read_toml(path, StudyError)
