@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from numpy.polynomial.legendre import leggauss
 
 from .batch import InertialBasis, Regressor, build_regressor
 from .model import HeadModel
@@ -85,15 +84,20 @@ class SampleSet:
     postures: np.ndarray | None = None
     posture_q: np.ndarray | None = None
     load_rows: dict = field(default_factory=dict)
+    _states: tuple | None = None
 
     def add(self, q, v, a) -> np.ndarray:
         q, v, a = (np.atleast_2d(x) for x in (q, v, a))
         start = sum(len(x) for x in self.q)
         self.q.append(q), self.v.append(v), self.a.append(a)
+        self._states = None
         return np.arange(start, start + len(q))
 
     def arrays(self):
-        return tuple(np.concatenate(x) for x in (self.q, self.v, self.a))
+        """(q, v, a) of every row, (K, nv) each (joined once, then kept)."""
+        if self._states is None:
+            self._states = tuple(np.concatenate(x) for x in (self.q, self.v, self.a))
+        return self._states
 
 
 def build_sample_set(head: HeadModel, motions, dt_s: float = 1e-3, posture_steps: int = 41) -> SampleSet:
@@ -103,25 +107,15 @@ def build_sample_set(head: HeadModel, motions, dt_s: float = 1e-3, posture_steps
     from .torque import _order
 
     ss = SampleSet()
-    nodes, weights = leggauss(8)
     for mo in motions:
         traj = mo.trajectory
         perm = _order(head, traj)
-        bps = traj.breakpoints_s[1:-1]
-        t = traj.sample_times(dt_s, extra=np.concatenate([bps - 1e-9, bps]))
+        t = traj.peak_times(dt_s)
         ss.grid.append(ss.add(traj.q(t)[:, perm], traj.v(t)[:, perm], traj.a(t)[:, perm]))
         ss.grid_t.append(t)
-        tn, wn = [], []
-        edges = traj.breakpoints_s
-        for t0, t1 in zip(edges[:-1], edges[1:]):
-            n_sub = max(1, int(math.ceil((t1 - t0) / (20 * dt_s))))
-            sub = np.linspace(t0, t1, n_sub + 1)
-            for s0, s1 in zip(sub[:-1], sub[1:]):
-                tn.append((s1 - s0) / 2 * nodes + (s1 + s0) / 2)
-                wn.append(weights * (s1 - s0) / 2)
-        tn, wn = np.concatenate(tn), np.concatenate(wn)
+        tn, wn = traj.quadrature(dt_s)
         ss.gl.append((ss.add(traj.q(tn)[:, perm], traj.v(tn)[:, perm], traj.a(tn)[:, perm]), wn))
-        qe = traj.q(edges[-1])[:, perm]
+        qe = traj.q(traj.breakpoints_s[-1])[:, perm]
         ss.dwell.append(int(ss.add(qe, np.zeros_like(qe), np.zeros_like(qe))[0]))
         ss.durations_s.append(traj.duration_s)
         ss.motions.append(mo)
@@ -208,7 +202,7 @@ class Evaluator:
 
     def metrics(self, tau: np.ndarray, params: np.ndarray, total_mass: np.ndarray) -> dict:
         ss = self.samples
-        q, v, a = (x for x in (np.concatenate(ss.q), np.concatenate(ss.v), np.concatenate(ss.a)))
+        q, v, a = ss.arrays()
         common = {"total_mass_kg": total_mass}
         for j, (ra, r0, r90) in ss.load_rows.items():
             k = self.joints.index(j)
@@ -228,11 +222,11 @@ class Evaluator:
                 common[f"com_distance_m.{j}"] = np.linalg.norm(perp, axis=1)
         out = {"design": common}
         total_T = sum(ss.durations_s)
+        grid = np.concatenate(ss.grid)
         for set_name, servos in self.servo_sets.items():
             res = {}
             hold_power = 0.0
             energy = np.zeros((len(ss.motions), tau.shape[2]))
-            grid = np.concatenate(ss.grid)
             for j, sv in servos.items():
                 k = self.joints.index(j)
                 tj = tau[:, k, :] + (sv.armature_kgm2 * a[:, k] + sv.viscous_Nms_rad * v[:, k]

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from numpy.polynomial.legendre import leggauss
 
 from .inertia import Solid, split_by_plane
 from .model import HeadModel
@@ -343,28 +342,16 @@ def compute_torque_study(head: HeadModel, traj: Trajectory, readout_joint: str |
     """
     perm = _order(head, traj)
     inv = np.argsort(perm)
-    # Sample on the grid and just before each breakpoint (left limits of jumps in qdd).
-    bps = traj.breakpoints_s[1:-1]
-    t = traj.sample_times(dt_s, extra=np.concatenate([bps - 1e-9, bps]))
+    t = traj.peak_times(dt_s)
     q, v, a = traj.q(t), traj.v(t), traj.a(t)
     tau = compute_torques(head, q[:, perm], v[:, perm], a[:, perm])[:, inv]
 
     # RMS and work: Gauss-Legendre on each polynomial piece (the integrands are smooth there).
-    nodes, weights = leggauss(8)
-    sq = np.zeros(len(traj.joint_names))
-    work = np.zeros(len(traj.joint_names))
-    edges = traj.breakpoints_s
-    for t0, t1 in zip(edges[:-1], edges[1:]):
-        n_sub = max(1, int(math.ceil((t1 - t0) / (20 * dt_s))))
-        sub = np.linspace(t0, t1, n_sub + 1)
-        for s0, s1 in zip(sub[:-1], sub[1:]):
-            tn = (s1 - s0) / 2 * nodes + (s1 + s0) / 2
-            # Stay strictly inside the piece so qdd is that piece's.
-            qq, vv, aa = traj.q(tn), traj.v(tn), traj.a(tn)
-            tt = compute_torques(head, qq[:, perm], vv[:, perm], aa[:, perm])[:, inv]
-            w = weights[:, None] * (s1 - s0) / 2
-            sq += np.sum(w * tt**2, axis=0)
-            work += np.sum(w * tt * vv, axis=0)
+    tn, wn = traj.quadrature(dt_s)
+    qq, vv, aa = traj.q(tn), traj.v(tn), traj.a(tn)
+    tt = compute_torques(head, qq[:, perm], vv[:, perm], aa[:, perm])[:, inv]
+    sq = wn @ tt**2
+    work = wn @ (tt * vv)
     T = traj.duration_s
     names = traj.joint_names
     peak = {j: float(np.max(np.abs(tau[:, i]))) for i, j in enumerate(names)}

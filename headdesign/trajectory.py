@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.polynomial.legendre import leggauss
 from scipy.interpolate import CubicSpline, PPoly
 
 from .errors import StudyError
@@ -64,6 +65,27 @@ class Trajectory:
         n = max(2, int(math.ceil((t1 - t0) / dt_s)) + 1)
         grid = np.concatenate([np.linspace(t0, t1, n), self.breakpoints_s, np.asarray(list(extra), dtype=float)])
         return np.unique(grid[(grid >= t0) & (grid <= t1)])
+
+    def peak_times(self, dt_s: float = 1e-3) -> np.ndarray:
+        """The grid of :meth:`sample_times` plus an instant just before each interior
+        breakpoint: the left limits of the jumps in qdd, where peaks of the torque can sit."""
+        bps = self.breakpoints_s[1:-1]
+        return self.sample_times(dt_s, extra=np.concatenate([bps - 1e-9, bps]))
+
+    def quadrature(self, dt_s: float = 1e-3, order: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        """Gauss-Legendre nodes and weights (t, w) for integrals over the run: ``order`` nodes
+        on sub-intervals of at most ``20 dt_s`` of each polynomial piece, strictly inside it
+        (the integrands are smooth there, and qdd is that piece's)."""
+        nodes, weights = leggauss(order)
+        tn, wn = [], []
+        edges = self.breakpoints_s
+        for t0, t1 in zip(edges[:-1], edges[1:]):
+            n_sub = max(1, int(math.ceil((t1 - t0) / (20 * dt_s))))
+            sub = np.linspace(t0, t1, n_sub + 1)
+            for s0, s1 in zip(sub[:-1], sub[1:]):
+                tn.append((s1 - s0) / 2 * nodes + (s1 + s0) / 2)
+                wn.append(weights * (s1 - s0) / 2)
+        return np.concatenate(tn), np.concatenate(wn)
 
     def column(self, joint: str) -> int:
         if joint not in self.joint_names:
