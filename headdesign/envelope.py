@@ -147,7 +147,7 @@ def _merged_doc(path: Path, seen=()) -> dict:
     return out
 
 
-def load_envelope(path: str | Path, doc: dict | None = None) -> EnvelopeStudy:
+def load_envelope(path: str | Path) -> EnvelopeStudy:
     """Load and check an envelope file (see the module docstring). Raises :class:`StudyError`."""
     path = Path(path)
     doc = _merged_doc(path)
@@ -580,14 +580,12 @@ def _step_metrics(study: EnvelopeStudy, entry: DesignEntry, raw: dict, design) -
     first ``step_samples`` Monte Carlo samples (their loads: J, gravity), worst over the
     tuning spec's postures. ``{joint: {metric: (S,)}}``."""
     from .servo.model import simulate, step_command
-    from .servo.pid_study import load_pid
+    from .servo.pid_study import load_pid, tuned_gains
     from .servo.tune import compute_step_metrics
 
     pid = load_pid(entry.tuning)
     if pid.design.resolve() != entry.file.resolve():
         raise StudyError(study.path, f"designs.{entry.name}.tuning", f"{entry.tuning.name} tunes {pid.design}, not this design's {entry.file}")
-    from .servo.pid_study import tuned_gains
-
     gains = tuned_gains(pid)
     common = raw["design"]
     S = min(1 + study.tolerances.step_samples, common["total_mass_kg"].size)
@@ -611,8 +609,3 @@ def _step_metrics(study: EnvelopeStudy, entry: DesignEntry, raw: dict, design) -
                 sse[b] = max(sse[b], sm.steady_state_error_rad)
         out[j] = {"settling_time_s": ts, "steady_state_error_rad": sse}
     return out
-
-
-def load_envelope_study(path: Path, doc: dict) -> EnvelopeStudy:
-    """For :func:`headdesign.study.load_study`."""
-    return load_envelope(path)

@@ -262,6 +262,10 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     ine = [a for a in study.axes if a.inertial]
     in_grid = np.array(list(itertools.product(*[a.values for a in ine])), float).reshape(-1, len(ine))
     in_reason = inertial_validity(base, ine, in_grid)
+    if not any(not r for r in in_reason):
+        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {in_reason[0]}")
+    rows = np.flatnonzero([not r for r in in_reason])
+    M = in_grid.shape[0]
     kin_points = list(itertools.product(*[a.values for a in kin]))
     servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in JOINTS} for s, m in study.servos.items()}
     evaluators, tasks, variant_info = {}, [], []
@@ -272,14 +276,13 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
         try:
             d = base.with_values(values) if values else base
         except DesignError as e:
-            variant_info.append((kp, None, f"{e.field}: {e.reason}"))
+            variant_info.append((kp, f"{e.field}: {e.reason}"))
             continue
         basis = build_inertial_basis(d)
         motions = motions or build_motions_for(study, basis.head)
         ev = build_evaluator(basis, motions, servo_sets, study.dt_s, posture_steps=41)
         evaluators[v] = ev
-        variant_info.append((kp, d, ""))
-        M = in_grid.shape[0]
+        variant_info.append((kp, ""))
         P = len(basis.names)
         scale = np.ones((M, P))
         co = np.zeros((M, P, 3))
@@ -290,28 +293,23 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
                 scale[:, idx] = (in_grid[:, k] / comp.mass_kg)[:, None]
             else:
                 co[:, idx, a.com_index] = (in_grid[:, k] - comp.com_m[a.com_index])[:, None]
-        good = np.array([not r for r in in_reason], bool)
-        rows = np.flatnonzero(good)
         size = chunk_size(ev)
         for i in range(0, rows.size, size):
             rr = rows[i:i + size]
             tasks.append(_Task(v, rr, scale[rr], co[rr]))
     if not evaluators:
-        reasons = sorted({r for _, _, r in variant_info if r})
+        reasons = sorted({r for _, r in variant_info if r})
         raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {reasons[0] if reasons else 'empty grid'}")
-    if not any(not r for r in in_reason):
-        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {in_reason[0]}")
     results = map_chunks(_evaluate_task, evaluators, tasks, scheduler, workers, label="sweep", progress=progress)
 
     # Assemble rows: (variant, inertial point) x servo.
     per_variant: dict = {}
     for task, raw in zip(tasks, results):
         per_variant.setdefault(task.variant, []).append((task.rows, raw))
-    M = in_grid.shape[0]
     cols: dict = {}
     res = SweepResult(study.title, str(study.path), tuple(a.path for a in study.axes), tuple(study.servos), cols)
     rows_out = []
-    for v, (kp, d, reason) in enumerate(variant_info):
+    for v, (kp, reason) in enumerate(variant_info):
         finished = {}
         if v in per_variant:
             parts = per_variant[v]
@@ -319,8 +317,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             idx = np.concatenate([r for r, _ in parts])
             finished = {req.name: finish_metrics(raw, motions, req.dwell_s) for req in study.requirements}
             # The table's RMS is over the rms_torque requirement's duty cycle (its dwell), if any.
-            dwell = next((r.dwell_s for r in study.requirements if r.name == "rms_torque"), 0.0)
-            base_metrics = finish_metrics(raw, motions, dwell)
+            base_metrics = finished.get("rms_torque") or finish_metrics(raw, motions, 0.0)
             # Pass/fail of every requirement instance over all of the variant's points at once.
             verdicts = {s: [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
                             for req in study.requirements
