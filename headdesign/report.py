@@ -376,7 +376,7 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
         L.append("")
         wp = res.worst_postures.get(d)
         if wp:
-            L.append(f"Worst holding posture (nominal): " + ", ".join(f"{j} {_fmt(v, 3)}°" for j, v in wp.items()) + ".")
+            L.append("Worst holding posture (nominal): " + ", ".join(f"{j} {_fmt(v, 3)}°" for j, v in wp.items()) + ".")
             L.append("")
     if not explain:
         return ReportPiece("\n".join(L), {})

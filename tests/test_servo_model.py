@@ -112,8 +112,6 @@ def test_pans_and_tilt_carry_different_loads(bbcpd, low_cog):
 
 
 def test_linear_loop_has_an_integrator(servo):
-    import control as ct
-
     L = build_loop_tf(servo.parameters, ServoLoad("tilt", 0.02), Gains(10.0, 5.0, 0.1))
     assert L.isdtime()
     assert np.sum(np.isclose(L.poles(), 1.0, atol=1e-9)) == 2  # plant integrator + PID integrator

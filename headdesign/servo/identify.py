@@ -287,7 +287,6 @@ def fit_servo_model(logs: list[StepLog], nominal: ServoModel, holdout: list[Step
     """Fit the servo model to step logs. See the module docstring for what is identifiable."""
     if not logs:
         raise LogError(None, "logs", "give at least one step log")
-    Ts = nominal.parameters.sample_period_s
     for lg in logs + list(holdout or []):
         if np.median(np.diff(lg.t_s)) > 0.02:
             raise LogError(lg.path, "t_s", f"samples every {np.median(np.diff(lg.t_s)):.3g} s: too sparse to identify a servo (20 ms at most)")
