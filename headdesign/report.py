@@ -15,8 +15,9 @@ import numpy as np
 
 from . import __version__
 from ._io import save_figure, write_text
-from .assembly import LINKS, build_assembly
-from .design import load_design
+from .checks import EnvelopeStudy, Fig12Study, SweepStudy, load_study, run_study
+from .design import LINKS, build_assembly, load_design
+from .servo import IdentifyStudy, PidStudy, StepMetrics, verify
 
 
 def _fmt(x: float, digits: int = 4) -> str:
@@ -183,7 +184,7 @@ def fig12_section(res, figure_name: str) -> ReportPiece:
                  + ", ".join(f"{v['max_relative_difference']:.1e} ({n})" for n, v in f["eq3_check"].items())
                  + "; the tests hold this to 1e-9.")
     lay_cs, lay_lc = res.designs[cs].layout, res.designs[lc].layout
-    L.append("8. **Assembly details the text leaves open** (decided, stated in `headdesign/assembly.py`): in the BBCPD the right "
+    L.append("8. **Assembly details the text leaves open** (decided, stated in `headdesign/design/assembly.py`): in the BBCPD the right "
              "camera hangs upside down under the top bar (its image is rotated 180°) and its servo drives reversed; the "
              "low-CoG device of Fig. 11 keeps the same pan stacks upright on the bottom bar and hangs from a shaft "
              f"{(lay_lc.tilt_axis_height_m - lay_lc.optical_center_height_m) * 1e3:.1f} mm above its optical centres (fitted); "
@@ -217,14 +218,10 @@ def torque_section(res, figure_name: str) -> ReportPiece:
 
 def pid_section(res, figure_name: str, other=None) -> ReportPiece:
     """PID tuning of one design's servos; ``other`` is another design's PidResult to compare."""
-    import math as _m
-
-    from .servo.tune import StepMetrics, verify
-
     d = res.to_dict()
     stem = Path(figure_name).stem
     spec = next(iter(res.servos.values())).selected.spec
-    amp, band = _m.degrees(spec.amplitude_rad), _m.degrees(spec.band_rad)
+    amp, band = math.degrees(spec.amplitude_rad), math.degrees(spec.band_rad)
     models = sorted({f"`{_display_path(s.model.path)}`" for s in res.servos.values()})
     L = [f"## {res.title}", ""]
     L.append(f"Design `{res.design}` ({res.principle}). Each servo's plant: its model file ({', '.join(models)}: every "
@@ -287,8 +284,8 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
                         f"{first.model.firmware.register_bits}-bit register at ×{_fmt(first.model.firmware.register_scale)})")
                      for j, v in pg.items()) + ". This says nothing about the paper's servos, only that their units are not "
                  "the ones assumed here. One ratio is unit-free if Kp and Ki share a unit and the firmware integrates over "
-                 "seconds: Ki/Kp = " + ", ".join(f"{_fmt(s.paper_gains.gains.ki / s.paper_gains.gains.kp)} 1/s (`{j}`)"
-                                                for j, s in res.servos.items() if s.paper_gains is not None)
+                 "seconds: Ki/Kp = " + ", ".join(f"{_fmt(s.printed_gains.gains.ki / s.printed_gains.gains.kp)} 1/s (`{j}`)"
+                                                for j, s in res.servos.items() if s.printed_gains is not None)
                  + ", against " + ", ".join(f"{_fmt(s.selected.gains.ki / s.selected.gains.kp, 3)} 1/s" for s in res.servos.values())
                  + " for the selected gains: the paper's loops are integral-dominated.")
         L.append("")
@@ -300,7 +297,7 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
         L.append(f"**The paper's procedure, automated, on `{j}`** (Kp up to the onset of overshoot: {_fmt(pt['Kp'])}; then the "
                  f"largest Ki without a fluctuation beyond the band: {_fmt(pt['Ki'])}; then the smallest Kd that suppresses what "
                  f"remains: {_fmt(pt['Kd'])}) misses the spec: steady error {_fmt(st['steady_state_error_deg'], 3)}°, "
-                 f"{'never settles in the window' if st['settling_time_s'] is None or not _m.isfinite(st['settling_time_s']) else 'settles in ' + _fmt(st['settling_time_s']) + ' s'}. "
+                 f"{'never settles in the window' if st['settling_time_s'] is None or not math.isfinite(st['settling_time_s']) else 'settles in ' + _fmt(st['settling_time_s']) + ' s'}. "
                  "With friction the P-only loop stalls where static friction balances Kp·e·k_v; the Ki it then allows removes "
                  "that error too slowly, and Kd cannot help. Tuning one gain at a time cannot trade them off.")
         L.append("")
@@ -310,8 +307,8 @@ def pid_section(res, figure_name: str, other=None) -> ReportPiece:
         w = cross.worst_step
         L.append(f"**Different tilt gains for different assemblies.** The `{other.design}` tilt gains (Kp {_fmt(theirs.selected.gains.kp)}, "
                  f"Ki {_fmt(theirs.selected.gains.ki)}, Kd {_fmt(theirs.selected.gains.kd)}) on the `{res.design}` tilt servo: "
-                 f"worst step from {_fmt(_m.degrees(w.posture_rad))}° — overshoot {_fmt(_m.degrees(w.overshoot_rad), 3)}°, steady error "
-                 f"{_fmt(_m.degrees(w.steady_state_error_rad), 3)}°, settling {_fmt(w.settling_time_s)} s: "
+                 f"worst step from {_fmt(math.degrees(w.posture_rad))}° — overshoot {_fmt(math.degrees(w.overshoot_rad), 3)}°, steady error "
+                 f"{_fmt(math.degrees(w.steady_state_error_rad), 3)}°, settling {_fmt(w.settling_time_s)} s: "
                  f"{'meets' if cross.meets_spec else 'misses'} the spec. The load inertias differ by "
                  f"{_fmt(mine.load.inertia_kgm2 / theirs.load.inertia_kgm2, 3)}x, the gravity torque by "
                  f"{_fmt(mine.load.gravity_amplitude_Nm / max(theirs.load.gravity_amplitude_Nm, 1e-12), 3)}x; the selected tilt "
@@ -437,8 +434,6 @@ def run_studies(studies_dir: str | Path = "studies", progress=None):
     Returns:
         list of (study, result).
     """
-    from .study import load_study, run_study
-
     studies = [load_study(f) for f in sorted(Path(studies_dir).glob("*.toml"))]
     results = []
     for s in studies:
@@ -451,13 +446,6 @@ def run_studies(studies_dir: str | Path = "studies", progress=None):
 def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
     """Write ``out_dir/README.md`` and its figures from computed results."""
     import matplotlib.pyplot as plt
-
-    from .study import Fig12Study
-
-    from .envelope import EnvelopeStudy
-    from .servo.identify import IdentifyStudy
-    from .servo.pid_study import PidStudy
-    from .sweep import SweepStudy
 
     out_dir = Path(out_dir)
     pieces = [design_section(design_files)]

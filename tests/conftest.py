@@ -41,8 +41,8 @@ def design(request, bbcpd, low_cog):
 
 @pytest.fixture(scope="session")
 def fig12_result():
-    from headdesign.fig12 import run_fig12
-    from headdesign.study import load_study
+    from headdesign.checks import run_fig12
+    from headdesign.checks import load_study
 
     return run_fig12(load_study(STUDIES / "fig12.toml"))
 

@@ -1,4 +1,4 @@
-"""The regressor-batched torques (headdesign.batch) against Pinocchio's own algebra and RNEA."""
+"""The regressor-batched torques (headdesign.dynamics.inertial_basis, headdesign.dynamics.regressor) against Pinocchio's own algebra and RNEA."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from headdesign.batch import build_inertial_basis, build_regressor, set_dynamic_parameters
-from headdesign.model import build_head_model
+from headdesign.dynamics import build_inertial_basis, build_regressor, set_dynamic_parameters
+from headdesign.dynamics import build_head_model
 
 
 @pytest.fixture(scope="module")
@@ -66,9 +66,9 @@ def test_batched_torques_match_rnea(bases, name, bbcpd, low_cog):
 def test_inertial_sweep_axis_equals_rebuilding_the_design(bbcpd, bases, path, value):
     """What the sweep does for an inertial axis (scale or shift the component's parts) gives
     the parameters of the design rebuilt with that value."""
-    from headdesign.sweep import _classify
+    from headdesign.checks import classify_axis
 
-    axis = _classify(bbcpd, path, (value,))
+    axis = classify_axis(bbcpd, path, (value,))
     assert axis.inertial
     b = bases["bbcpd"]
     P = len(b.names)
@@ -84,8 +84,8 @@ def test_inertial_sweep_axis_equals_rebuilding_the_design(bbcpd, bases, path, va
 
 
 def test_geometry_axes_are_kinematic(bbcpd):
-    from headdesign.sweep import _classify
+    from headdesign.checks import classify_axis
 
-    assert not _classify(bbcpd, "layout.tilt_axis_height_m", (0.2,)).inertial
-    assert not _classify(bbcpd, "layout.pan_offset_m", (0.07,)).inertial
-    assert not _classify(bbcpd, "catalogue.servo.size_m[2]", (0.04,)).inertial
+    assert not classify_axis(bbcpd, "layout.tilt_axis_height_m", (0.2,)).inertial
+    assert not classify_axis(bbcpd, "layout.pan_offset_m", (0.07,)).inertial
+    assert not classify_axis(bbcpd, "catalogue.servo.size_m[2]", (0.04,)).inertial

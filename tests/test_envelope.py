@@ -76,7 +76,7 @@ def test_shipped_low_cog_fails_naming_the_tilt(tmp_path, capsys):
 
 
 def _nominal(study_path, design="bbcpd"):
-    from headdesign.envelope import load_envelope, run_envelope
+    from headdesign.checks import load_envelope, run_envelope
 
     res = run_envelope(load_envelope(study_path), workers=1, samples=0)
     return {r.id: r for r in res.results if r.design == design}, res
@@ -85,10 +85,10 @@ def _nominal(study_path, design="bbcpd"):
 def test_nominal_values_agree_with_independent_pinocchio_calls(studies_copy, tmp_path, low_cog):
     """Holding power from computeGeneralizedGravity at the worst posture, peak torque along the
     Fig. 12 run from the torque study plus the servo's own terms."""
-    from headdesign.model import build_head_model
-    from headdesign.servo.model import load_servo_model
-    from headdesign.study import load_study
-    from headdesign.torque import compute_torque_study
+    from headdesign.dynamics import build_head_model
+    from headdesign.servo import load_servo_model
+    from headdesign.checks import load_study
+    from headdesign.dynamics import compute_torque_study
 
     p = _fast_envelope(studies_copy, design="low_cog")
     res, whole = _nominal(p, "low_cog")
@@ -129,13 +129,13 @@ def test_rms_over_the_duty_cycle(studies_copy, tmp_path, bbcpd):
     r0, _ = _nominal(p)
     p.write_text(text.replace("dwell_s = 1.0", "dwell_s = 2.0"))
     r2, _ = _nominal(p)
-    from headdesign.model import build_head_model
+    from headdesign.dynamics import build_head_model
 
     head = build_head_model(bbcpd)
     q_end = np.zeros(3)
     q_end[head.q_index("tilt")] = 0.0
     # End posture of the run: where the tilt is at its last sample.
-    from headdesign.study import load_study
+    from headdesign.checks import load_study
 
     traj = load_study(STUDIES / "fig12.toml").profile.build(head.joint_names)
     q_end = traj.q(traj.duration_s)[0]
@@ -146,7 +146,7 @@ def test_rms_over_the_duty_cycle(studies_copy, tmp_path, bbcpd):
 
 
 def test_monte_carlo_is_seeded_and_reports_worst_and_fraction(studies_copy, tmp_path):
-    from headdesign.envelope import load_envelope, run_envelope
+    from headdesign.checks import load_envelope, run_envelope
 
     p = _fast_envelope(studies_copy, samples=150)
     st = load_envelope(p)
@@ -215,7 +215,7 @@ def test_tuning_of_another_design_is_bad_input(tmp_path, studies_copy, capsys):
 
 
 def test_saccade_moves_joints_together_within_limits():
-    from headdesign.trajectory import build_saccade
+    from headdesign.dynamics import build_saccade
 
     tr = build_saccade({"left_pan": (-1.0, 1.0), "tilt": (0.5, -0.5)}, 3.0, 40.0, 800.0, joints=("tilt", "left_pan", "right_pan"),
                        hold_rad={"right_pan": 0.2})

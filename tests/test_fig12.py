@@ -7,11 +7,11 @@ import math
 import pytest
 
 from headdesign.design import load_design
-from headdesign.fig12 import run_fig12
-from headdesign.model import build_head_model
-from headdesign.study import load_study
-from headdesign.torque import compute_readouts
-from headdesign.trajectory import build_ramp_cruise
+from headdesign.checks import run_fig12
+from headdesign.dynamics import build_head_model
+from headdesign.checks import load_study
+from headdesign.dynamics import compute_readouts
+from headdesign.dynamics import build_ramp_cruise
 
 PAPER_NMM = {"bbcpd": {"0": 46.9, "90": 49.5}, "low_cog": {"0": 129.8, "90": 3565.8}}
 

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from headdesign.errors import InertiaError
-from headdesign.inertia import Solid, check_inertia_tensor, component_solids, compose, split_by_plane
+from headdesign.design import Solid, check_inertia_tensor, compose, split_by_plane
 
 
 def test_valid_tensor_passes():
@@ -34,7 +34,7 @@ def test_invalid_tensors_are_refused(I, reason):
 def test_frame_ring_equals_outer_box_minus_opening(bbcpd):
     """The transmission frame's four bars compose to a full box minus its opening."""
     f = bbcpd.catalogue.transmission_frame
-    Y = compose(component_solids(f))
+    Y = compose(f.solids())
     x, y, z = f.size_m
     rho = f.mass_kg / f.solid_volume_m3()
     outer = pin.Inertia.FromBox(rho * x * y * z, x, y, z)
@@ -49,7 +49,7 @@ def test_explicit_tensor_is_one_lump(bbcpd):
     from dataclasses import replace
 
     c2 = replace(cam, density_kg_m3=None, inertia_kgm2=(1e-4, 1.2e-4, 1.5e-4, 0.0, 0.0, 0.0), com_m=(0.001, 0.0, 0.0))
-    (s,) = component_solids(c2)
+    (s,) = c2.solids()
     assert s.lump_inertia is not None
     Y = compose([s])
     np.testing.assert_allclose(Y.lever, [0.001, 0, 0], atol=1e-15)

@@ -9,9 +9,9 @@ import pinocchio as pin
 import pytest
 
 from headdesign.errors import StudyError
-from headdesign.model import example_robot_urdf, load_urdf
-from headdesign.torque import compute_torque_study
-from headdesign.trajectory import build_trapezoid
+from headdesign.dynamics import example_robot_urdf, load_urdf
+from headdesign.dynamics import compute_torque_study
+from headdesign.dynamics import build_trapezoid
 
 ROMEO = "romeo_description/urdf/romeo.urdf"
 NECK = ["NeckYaw", "NeckPitch", "HeadPitch", "HeadRoll"]

@@ -12,7 +12,7 @@ import pytest
 
 from headdesign.servo.bus import Bus, BusError, record_step, write_configuration, write_firmware
 from headdesign.servo.emulator import EmulatedServo, Emulator, Faults, PtyServer
-from headdesign.servo.model import ServoLoad, load_servo_model
+from headdesign.servo import ServoLoad, load_servo_model
 from headdesign.servo.protocol import load_register_map
 
 
@@ -159,11 +159,11 @@ def test_identify_tune_export_write_closes_the_loop(root, tmp_path, servo_model,
     import sys
     from dataclasses import replace
 
-    from headdesign.model import build_head_model
+    from headdesign.dynamics import build_head_model
     from headdesign.servo.firmware import build_firmware_config
-    from headdesign.servo.identify import fit_servo_model, lumped
-    from headdesign.servo.model import Gains, compute_servo_load, save_servo_model
-    from headdesign.servo.tune import StepSpec, tune_optimizer, verify
+    from headdesign.servo import fit_servo_model, lumped
+    from headdesign.servo import Gains, compute_servo_load, save_servo_model
+    from headdesign.servo import StepSpec, tune_optimizer, verify
 
     scale = {"torque_constant_Nm_A": 1.08, "rotor_inertia_kgm2": 0.8, "current_limit_A": 0.88,
              "coulomb_friction_Nm": 1.25, "static_friction_Nm": 1.25}
@@ -209,7 +209,7 @@ def test_identify_tune_export_write_closes_the_loop(root, tmp_path, servo_model,
 
 def test_record_cli_and_unknown_id(root, tmp_path, rmap, servo_model, capsys):
     from headdesign.cli import main
-    from headdesign.servo.identify import load_log
+    from headdesign.servo import load_log
 
     s = make_servo(2, rmap, servo_model)
     with PtyServer(Emulator([s])) as srv:

@@ -41,7 +41,7 @@ def test_angle_counts_round_trip(servo_params):
 
 @pytest.fixture(scope="module")
 def servo_params(root):
-    from headdesign.servo.model import load_servo_model
+    from headdesign.servo import load_servo_model
 
     return load_servo_model(root / "studies/servos/ht_s_4315.toml").parameters
 

@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from headdesign.servo.identify import LogError, fit_servo_model, generate_logs, load_log, lumped, save_log
-from headdesign.servo.model import ServoLoad, load_servo_model
+from headdesign.servo import LogError, fit_servo_model, generate_logs, load_log, lumped, save_log
+from headdesign.servo import ServoLoad, load_servo_model
 
 
 @pytest.fixture(scope="module")

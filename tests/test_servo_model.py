@@ -9,8 +9,8 @@ import pinocchio as pin
 import pytest
 from scipy.signal import cont2discrete
 
-from headdesign.model import build_head_model
-from headdesign.servo.model import (
+from headdesign.dynamics import build_head_model
+from headdesign.servo import (
     delay_command, Gains, ServoLoad, ServoModelError, build_closed_loop_nlsys, build_loop_tf, compute_servo_load, initial_state,
     load_servo_model, simulate, step_command, zoh_step,
 )
@@ -146,7 +146,7 @@ def test_missing_parameter_and_source(root, tmp_path):
 
 
 def test_model_file_round_trip(servo, tmp_path):
-    from headdesign.servo.model import save_servo_model
+    from headdesign.servo import save_servo_model
 
     p = save_servo_model(servo, tmp_path / "copy.toml")
     again = load_servo_model(p)

@@ -249,7 +249,7 @@ def test_to_raw_and_from_raw_in_si(regmap):
 
 
 def test_gain_scale_matches_the_servo_model_firmware_units(root, regmap):
-    from headdesign.servo.model import load_servo_model
+    from headdesign.servo import load_servo_model
 
     fw = load_servo_model(root / "studies" / "servos" / "ht_s_4315.toml").firmware
     kp, ki, kd = 2.0, 0.5, 0.01  # SI gains

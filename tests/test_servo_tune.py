@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from headdesign.servo.model import Gains, ServoLoad, load_servo_model, simulate, step_command
-from headdesign.servo.tune import StepSpec, compute_margins, compute_step_metrics, verify
-from headdesign.study import load_study, run_study
+from headdesign.servo import Gains, ServoLoad, load_servo_model, simulate, step_command
+from headdesign.servo import StepSpec, compute_margins, compute_step_metrics, verify
+from headdesign.checks import load_study, run_study
 
 
 @pytest.fixture(scope="session")
@@ -81,7 +81,7 @@ def test_paper_gains_verdict_matches_an_independent_simulation(pid_bbcpd):
     """The paper's tilt gains under the scale table: the reported verdict equals a batch
     re-simulation's, and the linear loop's stability agrees with the closed-loop poles."""
     s = pid_bbcpd.servos["tilt"]
-    o = s.paper_gains
+    o = s.printed_gains
     spec = o.spec
     for st in o.steps:
         cmd = step_command(spec.amplitude_rad, spec.duration_s, s.model.parameters.sample_period_s, st.posture_rad, spec.t_step_s)

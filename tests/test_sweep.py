@@ -52,10 +52,10 @@ def test_sweep_cli_writes_table_and_figure(studies_copy, tmp_path, capsys):
 
 def test_each_point_equals_evaluating_that_design_directly(studies_copy, bbcpd):
     """A sweep row == the same metrics from the design rebuilt with the point's values."""
-    from headdesign.batch import build_inertial_basis
-    from headdesign.envelope import build_motions_for
-    from headdesign.requirements import ServoTerms, build_evaluator, finish_metrics
-    from headdesign.sweep import load_sweep, run_sweep
+    from headdesign.dynamics import build_inertial_basis
+    from headdesign.checks import build_motions
+    from headdesign.checks import ServoTerms, build_evaluator, finish_metrics
+    from headdesign.checks import load_sweep, run_sweep
 
     st = load_sweep(_small_sweep(studies_copy))
     res = run_sweep(st, workers=1, progress=False)
@@ -66,13 +66,14 @@ def test_each_point_equals_evaluating_that_design_directly(studies_copy, bbcpd):
     d = bbcpd.with_values(point)
     basis = build_inertial_basis(d)
     terms = {j: ServoTerms.from_model("x", st.servos["ht_s_4315_7v4"]) for j in ("tilt", "left_pan", "right_pan")}
-    motions = build_motions_for(st, basis.head)
+    motions = build_motions(st, basis.head)
     m = finish_metrics(build_evaluator(basis, motions, {"x": terms})(), motions, 1.0)
-    for key in ("peak_torque_Nm.tilt", "rms_torque_Nm.tilt", "torque_speed_use.tilt", "holding_power_W"):
-        assert c[key][i] == pytest.approx(float(m["x"][key][0]), rel=1e-9), key
-    assert c["com_distance_m.tilt"][i] == pytest.approx(float(m["design"]["com_distance_m.tilt"][0]), rel=1e-9)
+    for name, joint in (("peak_torque_Nm", "tilt"), ("rms_torque_Nm", "tilt"), ("torque_speed_use", "tilt"), ("holding_power_W", None)):
+        key = f"{name}.{joint}" if joint else name
+        assert c[key][i] == pytest.approx(float(m["x"].value(name, joint)[0]), rel=1e-9), key
+    assert c["com_distance_m.tilt"][i] == pytest.approx(float(m["design"].value("com_distance_m", "tilt")[0]), rel=1e-9)
     # D from the parameters == Pinocchio's subtree CoM distance (the torque study's D).
-    from headdesign.torque import compute_load_properties
+    from headdesign.dynamics import compute_load_properties
 
     assert c["com_distance_m.tilt"][i] == pytest.approx(compute_load_properties(basis.head, "tilt").D_m, rel=1e-9)
 
@@ -130,8 +131,8 @@ def cluster():
 def test_process_pool_and_dask_equal_the_local_run(studies_copy, cluster):
     """Same chunks, same seed: the in-process run, a local process pool and a Dask cluster on
     loopback give the same sweep table and the same Monte Carlo envelope."""
-    from headdesign.envelope import load_envelope, run_envelope
-    from headdesign.sweep import load_sweep, run_sweep
+    from headdesign.checks import load_envelope, run_envelope
+    from headdesign.checks import load_sweep, run_sweep
 
     assert cluster.startswith("tcp://127.0.0.1:")
     st = load_sweep(_small_sweep(studies_copy))

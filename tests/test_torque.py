@@ -8,11 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from headdesign.assembly import build_assembly
-from headdesign.fig12 import compute_eq3_check
-from headdesign.model import build_head_model
-from headdesign.torque import compute_load_properties, compute_torque_study, design_load_solids
-from headdesign.trajectory import build_ramp_cruise, build_s_curve
+from headdesign.design import build_assembly
+from headdesign.checks import compute_eq3_check
+from headdesign.dynamics import build_head_model
+from headdesign.dynamics import compute_load_properties, compute_torque_study, design_load_solids
+from headdesign.dynamics import build_ramp_cruise, build_s_curve
 
 
 def _paper_run(head):
@@ -37,7 +37,7 @@ def test_pinocchio_matches_eq3_to_1e9(design):
 def test_eq3_closed_form_at_the_readouts(design):
     head, _, res = _study(design)
     L = res.load["tilt"]
-    g = np.linalg.norm(head.gravity_m_s2)
+    g = np.linalg.norm(head.gravity_vector_m_s2)
     alpha = (math.pi / 3) / 0.5
     # At 0 deg only inertia; at 90 deg only gravity (cruise): T = J alpha and T = m g D.
     assert res.readouts["tilt"]["0"] == pytest.approx(L.J_kgm2 * alpha, rel=1e-9)
@@ -105,7 +105,7 @@ def test_finite_difference_of_the_readout(bbcpd):
     """d tau / d theta at 90 deg during cruise is m g D cos(90) = 0, at 45 deg it is m g D cos 45."""
     head, _, res = _study(bbcpd)
     L = res.load["tilt"]
-    g = np.linalg.norm(head.gravity_m_s2)
+    g = np.linalg.norm(head.gravity_vector_m_s2)
     q = head.neutral()
     v = np.zeros(3)
     v[0] = math.pi / 3

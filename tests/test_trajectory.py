@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from headdesign.errors import StudyError
-from headdesign.trajectory import build_ramp_cruise, build_s_curve, build_trapezoid, load_csv
+from headdesign.dynamics import build_ramp_cruise, build_s_curve, build_trapezoid, load_csv
 
 JOINTS = ("tilt", "left_pan", "right_pan")
 

@@ -9,15 +9,15 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from headdesign.assembly import LINKS, build_assembly
+from headdesign.design import LINKS, build_assembly
 from headdesign.design import load_design
-from headdesign.inertia import check_spatial_inertia
-from headdesign.model import build_model_from_xml
-from headdesign.urdf import build_urdf, check_urdf_dir, check_urdf_round_trip, write_urdf
+from headdesign.design import check_spatial_inertia
+from headdesign.dynamics import build_model_from_xml
+from headdesign.design import build_urdf, check_urdf_dir, check_urdf_round_trip, write_urdf
 
 
 def test_committed_urdfs_are_what_the_generator_writes(root):
-    from headdesign.cli import find_design_files
+    from headdesign.design import find_design_files
 
     designs = [load_design(p) for p in find_design_files(root / "studies" / "designs")]
     assert {d.name for d in designs} == {"bbcpd", "low_cog"}

@@ -17,8 +17,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from ..errors import HeadDesignError
 from . import protocol as P
+from .step_log import StepLog
 
 
 class BusError(HeadDesignError):
@@ -243,10 +246,6 @@ def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, lo
     run are read from the servo's registers (SI); ``load`` (a ServoLoad) goes into the
     metadata, as identification needs it.
     """
-    import numpy as np
-
-    from .identify import StepLog
-
     rmap = bus.rmap
     pos_reg = rmap.registers["present_position"]
     gains = tuple(rmap.registers[n].from_raw(bus.read(sid, n)) for n in ("p_gain", "i_gain", "d_gain"))

@@ -2,7 +2,7 @@
 
 Each emulated servo holds a register file with EEPROM semantics: EEPROM-area registers written
 while the ``lock`` register is 0 persist across :meth:`EmulatedServo.power_cycle`; RAM does
-not. When torque is enabled it moves: the servo model of :mod:`headdesign.servo.model` (the same
+not. When torque is enabled it moves: the servo model of :mod:`headdesign.servo.simulate` (the same
 firmware loop the tuning uses) runs with the gains in its registers, advanced by wall-clock time
 in firmware samples. Faults are injected on request (:class:`Faults`), seeded.
 
@@ -21,7 +21,10 @@ import numpy as np
 
 from . import protocol as P
 from .firmware import count_to_joint, encoder_center, joint_to_count
-from .model import Gains, ServoLoad, ServoModel, _loop_step, _make_loop
+from ._loop import loop_step, make_loop
+from .parameters import ServoModel
+from .servo_load import ServoLoad
+from .simulate import Gains
 
 
 @dataclass
@@ -140,12 +143,12 @@ class EmulatedServo:
         if self.peek("torque_enable") == 0:
             return
         g = self._gains_si()
-        c = _make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
+        c = make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
         goal = count_to_joint(self.peek("goal_position"), self.model.parameters)
         th, om, integ, e = (np.array([v]) for v in (self._theta, self._omega, self._integ, self._e_prev))
         r = np.array([goal])
         for _ in range(min(n, 5000)):
-            th, om, integ, e, *_ = _loop_step(c, th, om, integ, e, r)
+            th, om, integ, e, *_ = loop_step(c, th, om, integ, e, r)
         self._theta, self._omega, self._integ, self._e_prev = float(th[0]), float(om[0]), float(integ[0]), float(e[0])
         self._sync_position()
         if "moving" in self.rmap.registers:

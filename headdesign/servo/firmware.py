@@ -16,7 +16,10 @@ import json
 from importlib import resources
 from pathlib import Path
 
+from ..design import build_assembly
 from ..errors import InputError
+from .model_file import load_servo_model
+from .protocol import load_register_map
 
 FORMAT = "headdesign-firmware"
 SCHEMA_VERSION = 1
@@ -66,10 +69,6 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
     Raises:
         ExportError: naming the tuning file and the servo/field for anything out of range.
     """
-    from ..assembly import build_assembly
-    from .model import load_servo_model
-    from .protocol import load_register_map
-
     ids = dict(DEFAULT_IDS if ids is None else ids)
     zero = dict(zero_offsets_rad or {})
     if tuning.get("design") != design.name:

@@ -16,9 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from .._toml import Reader, read_toml
+from ..design import load_design
+from ..dynamics import build_head_model
 from ..errors import StudyError
-from .model import Gains, ServoLoad, ServoModel, compute_servo_load, load_servo_model
-from .tune import StepSpec, TuneOutcome, check_robustness, step_response, tune_optimizer, tune_paper, verify
+from .linear import build_loop_tf
+from .model_file import load_servo_model
+from .parameters import ServoModel
+from .servo_load import ServoLoad, compute_servo_load
+from .simulate import Gains
+from .step_metrics import StepSpec
+from .tune import TuneOutcome, check_robustness, step_response, tune_optimizer, tune_paper_procedure, verify
 
 JOINTS = ("left_pan", "right_pan", "tilt")
 
@@ -30,7 +37,8 @@ class PidStudy:
     design: Path
     servos: dict[str, Path]
     spec: dict[str, StepSpec]
-    paper_gains_fw: dict[str, tuple[float, float, float]]
+    printed_gains_firmware: dict[str, tuple[float, float, float]]
+    """The gains the paper prints, per joint, in the firmware's units (``[paper_gains]``)."""
     optimizer: dict
     figure: str
 
@@ -65,17 +73,17 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
         spec[j] = StepSpec(**base, postures_rad=tuple(math.radians(a) for a in post))
     pg = r.table("paper_gains", default={})
     Reader(path, pg, "paper_gains.", StudyError).allow(set(JOINTS))
-    paper = {}
+    printed = {}
     for j, g in pg.items():
         gr = Reader(path, g, f"paper_gains.{j}.", StudyError)
         gr.allow({"Kp", "Ki", "Kd"})
-        paper[j] = (gr.float("Kp"), gr.float("Ki"), gr.float("Kd"))
+        printed[j] = (gr.float("Kp"), gr.float("Ki"), gr.float("Kd"))
     opt = Reader(path, r.table("optimizer", default={}), "optimizer.", StudyError)
     opt.allow({"seed", "maxiter", "popsize"})
     for k, lo in (("seed", 0), ("maxiter", 1), ("popsize", 1)):
         if k in opt.t and (not isinstance(opt.t[k], int) or isinstance(opt.t[k], bool) or opt.t[k] < lo):
             raise StudyError(path, f"optimizer.{k}", f"must be an integer >= {lo}, got {opt.t[k]!r}")
-    return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, paper,
+    return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, printed,
                     {"seed": opt.int("seed", 0), "maxiter": opt.int("maxiter", 25), "popsize": opt.int("popsize", 10)},
                     r.str("figure", default=f"{path.stem}.png"))
 
@@ -93,23 +101,25 @@ class ServoTuning:
     joint: str
     model: ServoModel
     load: ServoLoad
-    paper: TuneOutcome
+    procedure: TuneOutcome
+    """The paper's tuning procedure (Sec. 6.2.1), automated on the model."""
     optimizer: TuneOutcome
-    paper_gains: TuneOutcome | None = None
+    printed_gains: TuneOutcome | None = None
+    """The gains the paper prints, run through the model (for comparison only)."""
     robustness: dict = field(default_factory=dict)
 
     @property
     def selected(self) -> TuneOutcome:
         if self.optimizer.meets_spec:
             return self.optimizer
-        if self.paper.meets_spec:
-            return self.paper
-        return min((self.optimizer, self.paper), key=_miss_score)
+        if self.procedure.meets_spec:
+            return self.procedure
+        return min((self.optimizer, self.procedure), key=_miss_score)
 
 
 @dataclass
 class PidResult:
-    """Gains for the three servos of one design, both tuners, the paper's gains."""
+    """Gains for the three servos of one design, both tuners, the paper's printed gains."""
 
     title: str
     design: str
@@ -144,9 +154,9 @@ class PidResult:
                          "gravity_amplitude_Nm": s.load.gravity_amplitude_Nm, "gravity_phase_rad": s.load.gravity_phase_rad}
             d["servo_model"] = s.model.path
             d["robustness"] = s.robustness
-            d["tuners"] = {"paper": self._outcome_dict(s.paper, s.model), "optimizer": self._outcome_dict(s.optimizer, s.model)}
-            if s.paper_gains is not None:
-                d["paper_gains_in_model"] = self._outcome_dict(s.paper_gains, s.model)
+            d["tuners"] = {"paper": self._outcome_dict(s.procedure, s.model), "optimizer": self._outcome_dict(s.optimizer, s.model)}
+            if s.printed_gains is not None:
+                d["paper_gains_in_model"] = self._outcome_dict(s.printed_gains, s.model)
                 d["paper_gains_in_model"]["firmware_scale_assumed"] = s.model.firmware.source
             out["servos"][j] = d
         return out
@@ -157,7 +167,7 @@ class PidResult:
 
         fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex="col")
         for c, (j, s) in enumerate(self.servos.items()):
-            for o, style in ((s.optimizer, "-"), (s.paper, "--")):
+            for o, style in ((s.optimizer, "-"), (s.procedure, "--")):
                 for posture in o.spec.postures_rad:
                     t, th = step_response(s.model, s.load, o.gains, o.spec, posture)
                     rel = np.degrees(th - posture)
@@ -182,8 +192,6 @@ class PidResult:
         """Open-loop Bode plots of the linearised loops with the selected gains."""
         import control as ct
         import matplotlib.pyplot as plt
-
-        from .model import build_loop_tf
 
         fig, (am, ph) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
         w = np.logspace(0, math.log10(math.pi / 0.001) - 0.01, 400)
@@ -214,14 +222,11 @@ def _tune_cached(model: ServoModel, load: ServoLoad, spec: StepSpec, optimizer: 
     key = (model.parameters, model.firmware, load.inertia_kgm2, load.gravity_amplitude_Nm, load.gravity_phase_rad, spec,
            tuple(sorted(optimizer.items())))
     if key not in _TUNING_CACHE:
-        _TUNING_CACHE[key] = (tune_paper(model, load, spec), tune_optimizer(model, load, spec, **optimizer))
+        _TUNING_CACHE[key] = (tune_paper_procedure(model, load, spec), tune_optimizer(model, load, spec, **optimizer))
     return _TUNING_CACHE[key]
 
 
 def run_pid_study(study: PidStudy, progress=None) -> PidResult:
-    from ..design import load_design
-    from ..model import build_head_model
-
     design = load_design(study.design)
     head = build_head_model(design)
     res = PidResult(study.title, design.name, design.principle)
@@ -237,12 +242,12 @@ def run_pid_study(study: PidStudy, progress=None) -> PidResult:
                 raise StudyError(study.path, f"spec.postures_deg.{j}", f"a step from {math.degrees(post):g} deg leaves the joint range")
         if progress:
             progress(f"tuning {design.name}/{j}")
-        paper, opt = _tune_cached(model, load, spec, study.optimizer)
+        procedure, opt = _tune_cached(model, load, spec, study.optimizer)
         pg = None
-        if j in study.paper_gains_fw:
-            kp, ki, kd = model.firmware.from_firmware(*study.paper_gains_fw[j])
+        if j in study.printed_gains_firmware:
+            kp, ki, kd = model.firmware.from_firmware(*study.printed_gains_firmware[j])
             pg = verify(model, load, Gains(kp, ki, kd), spec, "paper's printed gains")
-        st = ServoTuning(j, model, load, paper, opt, pg)
+        st = ServoTuning(j, model, load, procedure, opt, pg)
         st.robustness = check_robustness(model, load, st.selected.gains, spec)
         res.servos[j] = st
     return res
@@ -254,19 +259,16 @@ def load_pid(path) -> PidStudy:
 
 
 def tuned_gains(study: PidStudy) -> dict:
-    """The gains a PID study selects, without its report extras (paper gains, robustness).
+    """The gains a PID study selects, without its report extras (printed gains, robustness).
 
     Returns ``{joint: (Gains, StepSpec, servo model path)}``; the tuning is cached per process,
     so a run that also produces the study's report tunes once."""
-    from ..design import load_design
-    from ..model import build_head_model
-
     design = load_design(study.design)
     head = build_head_model(design)
     out = {}
     for j in JOINTS:
         model = load_servo_model(study.servos[j])
         load = compute_servo_load(head, j, source=f"design {design.name}")
-        paper, opt = _tune_cached(model, load, study.spec[j], study.optimizer)
-        out[j] = (ServoTuning(j, model, load, paper, opt).selected.gains, study.spec[j], Path(study.servos[j]).resolve())
+        procedure, opt = _tune_cached(model, load, study.spec[j], study.optimizer)
+        out[j] = (ServoTuning(j, model, load, procedure, opt).selected.gains, study.spec[j], Path(study.servos[j]).resolve())
     return out

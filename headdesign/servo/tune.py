@@ -1,14 +1,12 @@
 """PID tuning of each servo against its model and its load (python-control + scipy.optimize).
 
-The spec (Sec. 6.2.1 of the paper, made explicit): a step of ``amplitude`` (20 deg) enters and
-stays within ±``band`` (0.022 deg, one encoder count) of the target; no overshoot beyond the
-band; no oscillation (the response over the final hold window fluctuates by at most the band);
-as fast as possible; the actuator limits are in the simulation (duty ±1, current limit); and
-the linearised loop has a phase margin >= 45 deg and a gain margin >= 6 dB. A margin target
+The spec is :class:`~headdesign.servo.step_metrics.StepSpec`: time-domain constraints (no
+overshoot or oscillation beyond the band, settled by a deadline) with the actuator limits in
+the simulation (duty ±1, current limit), and margins of the linearised loop. A margin target
 alone does not prevent overshoot, so the time-domain constraints are explicit.
 
 Two tuners:
-- :func:`tune_paper` — the paper's procedure automated on the model: raise Kp from 0 until
+- :func:`tune_paper_procedure` — the paper's procedure automated on the model: raise Kp from 0 until
   overshoot appears and keep the largest without; then raise Ki until the steady response
   fluctuates by more than the band and keep the largest without; then the smallest Kd that
   suppresses what remains.
@@ -24,112 +22,15 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .model import Gains, ServoLoad, ServoModel, build_closed_loop_nlsys, build_loop_tf, delay_command, initial_state, simulate, step_command
-
-
-@dataclass(frozen=True)
-class StepSpec:
-    """The tuning spec. Angles in rad, times in s."""
-
-    amplitude_rad: float = math.radians(20.0)
-    band_rad: float = math.radians(0.022)
-    duration_s: float = 0.8
-    hold_s: float = 0.3
-    t_step_s: float = 0.01
-    min_phase_margin_deg: float = 45.0
-    min_gain_margin_db: float = 6.0
-    postures_rad: tuple[float, ...] = (0.0,)
-
-    @property
-    def settle_by_s(self) -> float:
-        """Latest settling time (after the command) that leaves the hold window to check."""
-        return self.duration_s - self.hold_s - self.t_step_s
-
-
-@dataclass
-class StepMetrics:
-    """Metrics of one step response (true output angle), SI."""
-
-    posture_rad: float
-    rise_time_s: float
-    settling_time_s: float
-    overshoot_rad: float
-    steady_state_error_rad: float
-    fluctuation_rad: float
-    peak_duty: float
-    peak_current_A: float
-    settled: bool
-    reversals: int = 0
-    minimum_move_time_s: float = math.nan
-
-    MAX_REVERSALS = 2
-    """More direction reversals than this in the hold window is a limit cycle ("hunting"),
-    even inside the band: the servo must come to rest."""
-
-    def meets(self, spec: StepSpec) -> bool:
-        b = spec.band_rad * (1 + 1e-9)
-        return (self.settled and self.overshoot_rad <= b and self.fluctuation_rad <= b
-                and self.steady_state_error_rad <= b and self.reversals <= self.MAX_REVERSALS)
-
-    def to_dict(self, spec: StepSpec) -> dict:
-        return {
-            "amplitude_deg": math.degrees(spec.amplitude_rad),
-            "minimum_move_time_s": self.minimum_move_time_s,
-            "start_deg": math.degrees(self.posture_rad),
-            "rise_time_s": self.rise_time_s,
-            "settling_time_s": self.settling_time_s,
-            "overshoot_deg": math.degrees(self.overshoot_rad),
-            "steady_state_error_deg": math.degrees(self.steady_state_error_rad),
-            "fluctuation_deg": math.degrees(self.fluctuation_rad),
-            "reversals_in_hold": self.reversals,
-            "peak_duty": self.peak_duty,
-            "peak_current_A": self.peak_current_A,
-            "meets_spec": self.meets(spec),
-        }
-
-
-def compute_step_metrics(t, theta, posture, spec: StepSpec, duty=None, current=None) -> StepMetrics:
-    """Step metrics of one response with python-control's ``step_info``."""
-    import control as ct
-
-    A = spec.amplitude_rad
-    sel = t >= spec.t_step_s - 1e-12
-    tt = t[sel] - t[sel][0]
-    y = theta[sel] - posture
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            info = ct.step_info(y, timepts=tt, final_output=A, SettlingTimeThreshold=spec.band_rad / A)
-    except IndexError:  # python-control 0.10 fails when the response never reaches 10 %
-        info = {"SettlingTime": math.inf, "RiseTime": math.inf}
-    hold = t >= t[-1] - spec.hold_s + 1e-12
-    yh = theta[hold] - posture
-    ts = float(info["SettlingTime"])
-    overshoot = max(0.0, float(np.max(y)) - A)
-    settled = math.isfinite(ts) and ts <= spec.settle_by_s + 1e-12 and bool(np.all(np.abs(yh - A) <= spec.band_rad * (1 + 1e-9)))
-    # Fluctuation of the steady response: peak-to-peak about its linear trend, so that a slow
-    # monotone creep is not taken for an oscillation (the creep shows in `settled`).
-    th_ = t[hold]
-    trend = np.polyval(np.polyfit(th_ - th_[0], yh, 1), th_ - th_[0]) if len(yh) > 2 else yh
-    dv = np.diff(yh)
-    dv = dv[np.abs(dv) > 1e-12]
-    reversals = int(np.count_nonzero(np.diff(np.sign(dv)) != 0)) if dv.size > 1 else 0
-    return StepMetrics(
-        posture_rad=posture,
-        rise_time_s=float(info["RiseTime"]),
-        settling_time_s=ts if math.isfinite(ts) else math.inf,
-        overshoot_rad=overshoot,
-        steady_state_error_rad=float(abs(np.mean(yh) - A)),
-        fluctuation_rad=float(np.ptp(yh - trend)),
-        peak_duty=float(np.max(np.abs(duty))) if duty is not None else math.nan,
-        peak_current_A=float(np.max(np.abs(current))) if current is not None else math.nan,
-        settled=settled,
-        reversals=reversals,
-    )
+from .linear import build_closed_loop_nlsys, build_loop_tf, build_plant_dtf, initial_state
+from .parameters import ServoModel
+from .servo_load import ServoLoad
+from .simulate import Gains, delay_command, simulate, step_command
+from .step_metrics import StepMetrics, StepSpec, compute_step_metrics
 
 
 def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpec, variants=None):
@@ -138,8 +39,6 @@ def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpe
 
     Returns dict of arrays (B,): settling_time_s (inf if not settled), overshoot_rad,
     fluctuation_rad, sse_rad, settled (bool), reversals."""
-    from dataclasses import fields as _fields
-
     p = model.parameters
     variants = list(variants) if variants else [p]
     kp, ki, kd = (np.ravel(x) for x in np.broadcast_arrays(np.asarray(kp, float), np.asarray(ki, float), np.asarray(kd, float)))
@@ -147,7 +46,7 @@ def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpe
     # Column (variant v, posture k, candidate b) = (v*P + k)*B + b.
     cmds = np.stack([step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, post, spec.t_step_s)
                      for post in spec.postures_rad], axis=1)
-    params = {f.name: np.repeat([getattr(v, f.name) for v in variants], P * B) for f in _fields(type(p))}
+    params = {f.name: np.repeat([getattr(v, f.name) for v in variants], P * B) for f in fields(type(p))}
     r = simulate(params, load, (np.tile(kp, P * V), np.tile(ki, P * V), np.tile(kd, P * V)), np.tile(np.repeat(cmds, B, axis=1), (1, V)))
     worst = {"settling_time_s": np.zeros(B), "overshoot_rad": np.zeros(B), "fluctuation_rad": np.zeros(B),
              "sse_rad": np.zeros(B), "settled": np.ones(B, bool), "reversals": np.zeros(B, int)}
@@ -280,7 +179,7 @@ def _first_true(mask) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
-def tune_paper(model: ServoModel, load: ServoLoad, spec: StepSpec, kp_range=(1e-2, 1e3), ki_range=(1e-2, 1e4), kd_range=(1e-5, 10.0),
+def tune_paper_procedure(model: ServoModel, load: ServoLoad, spec: StepSpec, kp_range=(1e-2, 1e3), ki_range=(1e-2, 1e4), kd_range=(1e-5, 10.0),
                n_grid: int = 60) -> TuneOutcome:
     """The paper's procedure (Sec. 6.2.1), automated on the model."""
     b = spec.band_rad
@@ -329,8 +228,6 @@ Coulomb friction)."""
 
 def robustness_variants(model: ServoModel) -> list:
     """The nominal parameters and the perturbed ones of :data:`ROBUSTNESS_CASES`."""
-    from dataclasses import replace
-
     p = model.parameters
     out = [p]
     for name, f in ROBUSTNESS_CASES:
@@ -350,9 +247,6 @@ def tune_optimizer(model: ServoModel, load: ServoLoad, spec: StepSpec, bounds_lo
     from scipy.optimize import differential_evolution
 
     variants = robustness_variants(model) if robust else None
-
-    from .model import build_plant_dtf
-
     b = spec.band_rad
     cache = {}
     Gd = build_plant_dtf(model.parameters, load)

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .errors import DesignError
-from .inertia import Solid, component_solids, compose
+from ..errors import DesignError
+from .inertia import Solid, compose
 
 LINKS = ("base", "transmission_frame", "left_camera", "right_camera")
 """Bodies of the head, parent before child."""
@@ -145,7 +145,7 @@ class Assembly:
 
 
 def _place(name: str, component, link: str, placement: pin.SE3) -> Part:
-    solids = tuple(s.moved(placement) for s in component_solids(component))
+    solids = tuple(s.moved(placement) for s in component.solids())
     return Part(name, component.name, link, placement, solids)
 
 

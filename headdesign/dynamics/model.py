@@ -1,4 +1,8 @@
-"""URDF -> Pinocchio model with named joints and frames; foreign URDFs reduced to chosen joints."""
+"""URDF -> Pinocchio model with named joints and frames; foreign URDFs reduced to chosen joints.
+
+The same :class:`RobotModel` wraps a head design's generated URDF and any foreign robot's
+(Romeo, TIAGo from example-robot-data): a study sees only the joints it drives.
+"""
 
 from __future__ import annotations
 
@@ -9,19 +13,21 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import StudyError
+from ..design import build_urdf
+from ..errors import StudyError
 
 
 @dataclass
-class HeadModel:
-    """A Pinocchio model restricted to the joints a study drives.
+class RobotModel:
+    """A Pinocchio model of any robot (a head design or a foreign URDF), restricted to the
+    joints a study drives.
 
     Attributes:
         model: Pinocchio model; joints not studied are locked (``buildReducedModel``).
         data: Its data.
         name: Robot name.
         joint_names: The studied joints, in configuration order.
-        gravity_m_s2: Gravity vector in the root frame, in m/s^2.
+        gravity_vector_m_s2: Gravity vector in the root frame, in m/s^2.
     """
 
     model: pin.Model
@@ -30,7 +36,7 @@ class HeadModel:
     joint_names: tuple[str, ...]
 
     @property
-    def gravity_m_s2(self) -> np.ndarray:
+    def gravity_vector_m_s2(self) -> np.ndarray:
         return np.asarray(self.model.gravity.linear)
 
     def joint_id(self, name: str) -> int:
@@ -69,8 +75,31 @@ class HeadModel:
         """Mass of every body, including those merged into the fixed root ("universe")."""
         return float(sum(self.model.inertias[i].mass for i in range(self.model.njoints)))
 
+    def subtree_joint_ids(self, name: str) -> list[int]:
+        """Indices of the joint ``name`` and of every joint beyond it (the bodies its load is
+        made of), in model order."""
+        jid = self.joint_id(name)
+        return [i for i in range(1, self.model.njoints) if i == jid or jid in _ancestors(self.model, i)]
 
-def _finish(model: pin.Model, name: str, joints: list[str] | None, file=None, q_lock: dict[str, float] | None = None) -> HeadModel:
+    def trajectory_columns(self, traj) -> np.ndarray:
+        """Column permutation from a trajectory's joints to the model's velocity order.
+
+        Raises:
+            StudyError: when the trajectory does not move exactly the model's free joints."""
+        if set(traj.joint_names) != set(self.joint_names) or len(traj.joint_names) != self.model.nv:
+            raise StudyError(None, "trajectory", f"trajectory joints {traj.joint_names} do not match the model's free joints {self.joint_names}")
+        return np.array([traj.joint_names.index(self.model.names[i]) for i in range(1, self.model.njoints)])
+
+
+def _ancestors(model: pin.Model, i: int) -> list[int]:
+    out = []
+    while i > 0:
+        i = model.parents[i]
+        out.append(i)
+    return out
+
+
+def _finish(model: pin.Model, name: str, joints: list[str] | None, file=None, q_lock: dict[str, float] | None = None) -> RobotModel:
     all_joints = [model.names[i] for i in range(1, model.njoints)]
     if joints is None:
         joints = all_joints
@@ -91,23 +120,21 @@ def _finish(model: pin.Model, name: str, joints: list[str] | None, file=None, q_
     if lock:
         model = pin.buildReducedModel(model, lock, q0)
     order = sorted(joints, key=lambda j: model.joints[model.getJointId(j)].idx_q)
-    return HeadModel(model=model, data=model.createData(), name=name, joint_names=tuple(order))
+    return RobotModel(model=model, data=model.createData(), name=name, joint_names=tuple(order))
 
 
-def build_model_from_xml(xml: str, joints: list[str] | None = None) -> HeadModel:
+def build_model_from_xml(xml: str, joints: list[str] | None = None) -> RobotModel:
     """Pinocchio model of a URDF given as an XML string (no file I/O)."""
     model = pin.buildModelFromXML(xml)
     return _finish(model, model.name, joints)
 
 
-def build_head_model(design) -> HeadModel:
-    """The Pinocchio model of a design, through its generated URDF."""
-    from .urdf import build_urdf
-
+def build_head_model(design) -> RobotModel:
+    """The Pinocchio model of a head design, through its generated URDF."""
     return build_model_from_xml(build_urdf(design))
 
 
-def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[str, float] | None = None) -> HeadModel:
+def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[str, float] | None = None) -> RobotModel:
     """Load any URDF file and keep only ``joints`` free; the others are locked at their neutral
     value (or at ``q_lock[name]``, in rad). Meshes are not loaded: dynamics need none."""
     path = Path(path)

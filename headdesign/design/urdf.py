@@ -1,7 +1,7 @@
 """Design -> URDF, through yourdfpy's objects, and the ``--check`` of the committed ``urdf/``.
 
 The URDF is generated, never hand-edited: its header says so and names the design file.
-Link inertias are composed from the components' parameters (see :mod:`headdesign.inertia`);
+Link inertias are composed from the components' parameters (see :mod:`headdesign.design.inertia`);
 every solid box is also a visual and a collision box of its link.
 """
 
@@ -14,10 +14,10 @@ import numpy as np
 import pinocchio as pin
 import yourdfpy
 
-from . import __version__
-from ._io import write_text
+from .. import __version__
+from .._io import write_text
+from ..errors import DesignError
 from .assembly import COLORS, LINKS, build_assembly
-from .errors import DesignError
 from .inertia import check_spatial_inertia
 
 
@@ -102,8 +102,6 @@ def write_urdf(design, out_dir: str | Path) -> Path:
 def check_urdf_round_trip(design, xml: str) -> None:
     """Raise :class:`DesignError` unless the URDF parses and validates with yourdfpy and loads in
     Pinocchio with the design's total mass, joint axes and limits."""
-    from .model import build_model_from_xml
-
     try:
         parsed = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False)
     except Exception as e:  # yourdfpy raises several exception types
@@ -111,19 +109,24 @@ def check_urdf_round_trip(design, xml: str) -> None:
     if not parsed.validate():
         raise DesignError(design.source_file, "urdf", f"generated URDF fails yourdfpy validation: {parsed.errors}")
     asm = build_assembly(design)
-    head = build_model_from_xml(xml)
-    mass = head.total_mass_kg
+    model = pin.buildModelFromXML(xml)
+    data = model.createData()
+    # Every body's mass, including those Pinocchio merges into the fixed root ("universe").
+    mass = float(sum(model.inertias[i].mass for i in range(model.njoints)))
     if not np.isclose(mass, asm.total_mass_kg, rtol=1e-9, atol=0):
         raise DesignError(design.source_file, "urdf", f"Pinocchio total mass {mass} kg != design {asm.total_mass_kg} kg")
+    pin.computeJointJacobians(model, data, pin.neutral(model))
     for j in asm.joints:
-        jid = head.model.getJointId(j.name)
-        idx = head.model.joints[jid].idx_q
-        ok_limits = np.isclose(head.model.lowerPositionLimit[idx], j.lower_rad, atol=1e-9) and np.isclose(
-            head.model.upperPositionLimit[idx], j.upper_rad, atol=1e-9
+        jid = model.getJointId(j.name)
+        idx = model.joints[jid].idx_q
+        ok_limits = np.isclose(model.lowerPositionLimit[idx], j.lower_rad, atol=1e-9) and np.isclose(
+            model.upperPositionLimit[idx], j.upper_rad, atol=1e-9
         )
-        ok_axis = np.allclose(head.joint_axis_local(j.name), j.axis, atol=1e-9)
-        ok_effort = np.isclose(head.model.effortLimit[idx], j.effort_Nm, rtol=1e-9)
-        ok_speed = np.isclose(head.model.velocityLimit[idx], j.velocity_rad_s, rtol=1e-9)
+        # The joint's axis in its own frame: the angular part of its column of the local Jacobian.
+        axis = np.asarray(pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL))[3:, model.joints[jid].idx_v]
+        ok_axis = np.allclose(axis, j.axis, atol=1e-9)
+        ok_effort = np.isclose(model.effortLimit[idx], j.effort_Nm, rtol=1e-9)
+        ok_speed = np.isclose(model.velocityLimit[idx], j.velocity_rad_s, rtol=1e-9)
         if not (ok_limits and ok_axis and ok_effort and ok_speed):
             raise DesignError(design.source_file, f"joints.{j.name}", "limits or axis differ between the design and Pinocchio's model of the URDF")
         pj = parsed.joint_map[j.name]

@@ -1,11 +1,12 @@
 """Design-space sweeps (``kind = "sweep"``): a grid of design parameters, each point's servo
-torques along a motion set, and which servo choices can carry it.
+torques along a motion set, and which servo choices can carry it (the file:
+:mod:`headdesign.checks.sweep_file`).
 
 Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads them). Two sorts:
 
 - *inertial* axes (``catalogue.<component>.mass_kg`` of a uniform-solid component, its
   ``com_m[i]``) change the bodies' inertial parameters only: every point of them is a column
-  of the one regressor product of its kinematic variant (:mod:`headdesign.batch`);
+  of the one regressor product of its kinematic variant (:mod:`headdesign.dynamics.inertial_basis`);
 - every other axis (``layout.tilt_axis_height_m`` moves the tilt joint and with it the CoM
   offset D, ``layout.pan_offset_m`` is the baseline, component sizes ...) makes a kinematic
   variant: the design is rebuilt and validated, its regressor built once.
@@ -18,111 +19,22 @@ skipped; an axis none of whose values is physical is bad input.
 
 from __future__ import annotations
 
+import csv
+import io
 import itertools
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from ._toml import Reader, read_toml
-from .design import JOINTS
-from .errors import DesignError, StudyError
-
-
-@dataclass(frozen=True)
-class Axis:
-    path: str
-    values: tuple[float, ...]
-    component: str | None = None
-    """For an inertial axis, the catalogue component it varies."""
-    com_index: int | None = None
-
-    @property
-    def inertial(self) -> bool:
-        return self.component is not None
-
-
-@dataclass(frozen=True)
-class SweepStudy:
-    path: Path
-    title: str
-    design: Path
-    servos: dict
-    motions: dict
-    axes: tuple[Axis, ...]
-    requirements: tuple
-    figure: str
-    table: str
-    dt_s: float = 1e-3
-
-
-def load_sweep(path: str | Path) -> SweepStudy:
-    """Load and check a sweep file. Raises :class:`StudyError` (or DesignError) on bad input."""
-    from .design import load_design
-    from .envelope import DesignEntry, _read_requirements, load_envelope_tables
-
-    path = Path(path)
-    doc = read_toml(path, StudyError)
-    r = Reader(path, doc, "", StudyError)
-    r.allow({"schema_version", "kind", "title", "figure", "table", "design", "servos", "motions", "axes", "requirements", "dt_s"})
-    if r.int("schema_version") != 1:
-        raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
-    if r.str("kind") != "sweep":
-        raise StudyError(path, "kind", 'must be "sweep"')
-    dfile = path.parent / r.str("design")
-    if not dfile.is_file():
-        raise StudyError(path, "design", f"design file {dfile} not found")
-    design = load_design(dfile)
-    servos, motions = load_envelope_tables(path, r)
-    raw_axes = doc.get("axes")
-    if not isinstance(raw_axes, list) or not raw_axes:
-        raise StudyError(path, "axes", "give at least one [[axes]] table: path and values, or start, stop, num")
-    axes = []
-    for i, a in enumerate(raw_axes):
-        pre = f"axes[{i}]"
-        if not isinstance(a, dict):
-            raise StudyError(path, pre, "must be a table")
-        ar = Reader(path, a, pre + ".", StudyError)
-        ar.allow({"path", "values", "start", "stop", "num"})
-        p = ar.str("path")
-        try:
-            design.get(p)
-        except (AttributeError, KeyError, IndexError, TypeError, ValueError):
-            raise StudyError(path, f"{pre}.path", f"{p!r} is not a numeric field of the design") from None
-        if "values" in a:
-            if any(k in a for k in ("start", "stop", "num")):
-                raise StudyError(path, pre, "give values, or start, stop and num, not both")
-            vals = ar.vector("values", None)
-        else:
-            lo, hi, n = ar.float("start"), ar.float("stop"), ar.int("num")
-            if n < 1:
-                raise StudyError(path, f"{pre}.num", f"the range is empty: num = {n}")
-            vals = tuple(np.linspace(lo, hi, n)) if n > 1 else (lo,)
-        if not vals:
-            raise StudyError(path, f"{pre}.values", "the range is empty")
-        axes.append(_classify(design, p, tuple(float(v) for v in vals)))
-    if len({a.path for a in axes}) != len(axes):
-        raise StudyError(path, "axes", "an axis path is given twice")
-    pseudo = {f"with {s}": DesignEntry(f"with {s}", dfile, {j: s for j in JOINTS}, None) for s in servos}
-    reqs = _read_requirements(path, r.table("requirements"), pseudo, servos, sweep=True)
-    dt = r.float("dt_s", 1e-3)
-    if dt <= 0:
-        raise StudyError(path, "dt_s", f"must be > 0, got {dt}")
-    return SweepStudy(path, r.str("title", default=path.stem), dfile, servos, motions, tuple(axes), reqs,
-                      r.str("figure", default=f"{path.stem}.png"), r.str("table", default=f"{path.stem}.csv"), dt)
-
-
-def _classify(design, p: str, values) -> Axis:
-    parts = p.split(".")
-    if len(parts) == 3 and parts[0] == "catalogue":
-        comp = getattr(design.catalogue, parts[1])
-        if comp.density_kg_m3 is not None:
-            if parts[2] == "mass_kg":
-                return Axis(p, values, parts[1])
-            if parts[2].startswith("com_m[") and parts[2].endswith("]"):
-                return Axis(p, values, parts[1], int(parts[2][6:-1]))
-    return Axis(p, values)
+from ..design import JOINTS, load_design
+from ..dynamics import build_inertial_basis
+from ..errors import DesignError, StudyError
+from ..parallel import map_chunks
+from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
+from .motions import build_motions
+from .requirements import passes, requirement_values
+from .sweep_file import SweepStudy
 
 
 def inertial_validity(design, axes, grid: np.ndarray) -> list[str]:
@@ -153,13 +65,14 @@ class _Task:
     com_offset_m: np.ndarray
 
 
-def _evaluate_task(evaluators: dict, task: _Task) -> dict:
+def _evaluate_task(evaluators: dict, task: _Task) -> MotionMetrics:
     return evaluators[task.variant](task.mass_scale, task.com_offset_m, None)
 
 
 @dataclass
 class SweepResult:
-    """One row per (design point, servo choice). ``columns`` hold arrays of equal length."""
+    """One row per (design point, servo choice). ``columns`` hold arrays of equal length, SI,
+    each named with its unit (the CSV's columns)."""
 
     title: str
     path: str
@@ -172,9 +85,6 @@ class SweepResult:
     regressor_shape: tuple = ()
 
     def to_csv(self) -> str:
-        import csv
-        import io
-
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         keys = list(self.columns)
@@ -250,13 +160,7 @@ def _cell(v):
 
 
 def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True) -> SweepResult:
-    """Evaluate every point of the grid; see the module docstring."""
-    from .batch import build_inertial_basis
-    from .design import load_design
-    from .envelope import build_motions_for, chunk_size, passes, requirement_values
-    from .parallel import map_chunks
-    from .requirements import ServoTerms, build_evaluator, concat_metrics, finish_metrics
-
+    """Evaluate every point of the grid; see :mod:`headdesign.checks.sweep_file`."""
     base = load_design(study.design)
     kin = [a for a in study.axes if not a.inertial]
     ine = [a for a in study.axes if a.inertial]
@@ -279,7 +183,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             variant_info.append((kp, f"{e.field}: {e.reason}"))
             continue
         basis = build_inertial_basis(d)
-        motions = motions or build_motions_for(study, basis.head)
+        motions = motions or build_motions(study, basis.head)
         ev = build_evaluator(basis, motions, servo_sets, study.dt_s, posture_steps=41)
         evaluators[v] = ev
         variant_info.append((kp, ""))
@@ -293,7 +197,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
                 scale[:, idx] = (in_grid[:, k] / comp.mass_kg)[:, None]
             else:
                 co[:, idx, a.com_index] = (in_grid[:, k] - comp.com_m[a.com_index])[:, None]
-        size = chunk_size(ev)
+        size = ev.designs_per_chunk()
         for i in range(0, rows.size, size):
             rr = rows[i:i + size]
             tasks.append(_Task(v, rr, scale[rr], co[rr]))
@@ -321,7 +225,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             # Pass/fail of every requirement instance over all of the variant's points at once.
             verdicts = {s: [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
                             for req in study.requirements
-                            for j, vals, limit in requirement_values(req, {"design": finished[req.name]["design"], s: finished[req.name][s]},
+                            for j, vals, limit in requirement_values(req, finished[req.name]["design"], finished[req.name][s],
                                                                      {jj: s for jj in JOINTS}, study.servos)]
                         for s in study.servos}
             pos = {int(n): i for i, n in enumerate(idx)}
@@ -335,13 +239,16 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
                 row.update({a.path: point[a.path] for a in study.axes})
                 if not why:
                     i = pos[n]
-                    row.update({k: float(val[i]) for k, val in base_metrics["design"].items()
-                                if k.startswith(("com_distance_m.", "load_mass_kg.", "total_mass_kg"))})
+                    dm, sm = base_metrics["design"], base_metrics[s]
+                    row["total_mass_kg"] = float(dm.value("total_mass_kg")[i])
+                    for j in dm.per_joint["load_mass_kg"]:
+                        row[f"load_mass_kg.{j}"] = float(dm.value("load_mass_kg", j)[i])
+                        row[f"com_distance_m.{j}"] = float(dm.value("com_distance_m", j)[i])
                     for k in ("peak_torque_Nm", "rms_torque_Nm", "torque_speed_use"):
                         for j in JOINTS:
-                            row[f"{k}.{j}"] = float(base_metrics[s][f"{k}.{j}"][i])
-                    row["holding_power_W"] = float(base_metrics[s]["holding_power_W"][i])
-                    row["gaze_shift_energy_J"] = float(base_metrics[s]["gaze_shift_energy_J"][i])
+                            row[f"{k}.{j}"] = float(sm.value(k, j)[i])
+                    row["holding_power_W"] = float(sm.value("holding_power_W")[i])
+                    row["gaze_shift_energy_J"] = float(sm.value("gaze_shift_energy_J")[i])
                     failed = [name for name, ok in verdicts[s] if not ok[i]]
                     row["feasible"] = not failed
                     row["failed"] = " ".join(failed)

@@ -1,16 +1,17 @@
-"""What a servo must deliver along a motion set, for many designs at once, and the requirements
-that hold it to its ratings (shared by the envelope check and the sweep).
+"""What a servo must deliver along a motion set, for many designs at once (shared by the
+envelope check and the sweep).
 
 The servo torque is the load's inverse dynamics (Pinocchio, batched through the regressor,
-:mod:`headdesign.batch`) plus what the servo spends on itself, from its model
-(:mod:`headdesign.servo.model`): ``tau_servo = tau_load + N^2 J_rotor · qdd + b · qd + tau_c ·
+:mod:`headdesign.dynamics.regressor`) plus what the servo spends on itself, from its model
+(:mod:`headdesign.servo.parameters`): ``tau_servo = tau_load + N^2 J_rotor · qdd + b · qd + tau_c ·
 sign(qd)``. The motor current is ``tau_servo / (eta N Kt)``, the electrical power ``i^2 R +
 Kt N qd · i`` (copper loss plus mechanical power at the motor). The supply takes no energy
 back: braking energy is burnt in the winding, so the electrical energy integrates the positive
 part of that power. The torque the servo *can* give at speed ``w`` is its torque-speed line,
 ``k_v (1 -+ |w| / w_0)`` (motoring / braking), capped by the current limit.
 
-Every quantity is SI. Each requirement is ``value <= limit``; its margin is ``1 - value/limit``.
+Every quantity is SI. A metric's name carries its unit (``peak_torque_Nm``); the requirements
+that hold the metrics to limits are :mod:`headdesign.checks.requirements`.
 """
 
 from __future__ import annotations
@@ -21,8 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .batch import InertialBasis, Regressor, build_regressor
-from .model import HeadModel
+from ..dynamics import InertialBasis, Regressor, RobotModel, build_regressor
 
 
 @dataclass(frozen=True)
@@ -48,15 +48,6 @@ class ServoTerms:
                    p.gear_ratio * p.torque_constant_Nm_A, p.resistance_ohm)
 
 
-@dataclass(frozen=True)
-class Motion:
-    """One motion of a motion set. ``gaze_shift``: counts for the energy per gaze shift."""
-
-    name: str
-    trajectory: object
-    gaze_shift: bool = False
-
-
 @dataclass
 class SampleSet:
     """Rows (q, v, a) in model order for one regressor, and what each row is for.
@@ -64,7 +55,7 @@ class SampleSet:
     Attributes:
         grid: Per motion, row indices of its dense time grid (peaks, torque-speed, energy), and
             ``grid_t`` their times.
-        gl: Per motion, Gauss-Legendre rows and weights (exact RMS on each polynomial piece).
+        quadrature: Per motion, Gauss-Legendre rows and weights (exact RMS on each polynomial piece).
         dwell: Per motion, the row of its end posture at rest (the duty cycle's dwell).
         durations_s: Per motion.
         postures: Rows of the holding-posture grid (v = a = 0), and ``posture_q`` their angles.
@@ -77,7 +68,7 @@ class SampleSet:
     a: list = field(default_factory=list)
     grid: list = field(default_factory=list)
     grid_t: list = field(default_factory=list)
-    gl: list = field(default_factory=list)
+    quadrature: list = field(default_factory=list)
     dwell: list = field(default_factory=list)
     durations_s: list = field(default_factory=list)
     motions: list = field(default_factory=list)
@@ -100,21 +91,19 @@ class SampleSet:
         return self._states
 
 
-def build_sample_set(head: HeadModel, motions, dt_s: float = 1e-3, posture_steps: int = 41) -> SampleSet:
+def build_sample_set(head: RobotModel, motions, dt_s: float = 1e-3, posture_steps: int = 41) -> SampleSet:
     """Samples of ``motions`` (each a :class:`Motion` over the model's joints), of a holding
     posture grid over the joint ranges (``posture_steps`` per revolute joint on the tilt; the
     pans at their ends and centre), and of each joint's load."""
-    from .torque import _order
-
     ss = SampleSet()
     for mo in motions:
         traj = mo.trajectory
-        perm = _order(head, traj)
+        perm = head.trajectory_columns(traj)
         t = traj.peak_times(dt_s)
         ss.grid.append(ss.add(traj.q(t)[:, perm], traj.v(t)[:, perm], traj.a(t)[:, perm]))
         ss.grid_t.append(t)
         tn, wn = traj.quadrature(dt_s)
-        ss.gl.append((ss.add(traj.q(tn)[:, perm], traj.v(tn)[:, perm], traj.a(tn)[:, perm]), wn))
+        ss.quadrature.append((ss.add(traj.q(tn)[:, perm], traj.v(tn)[:, perm], traj.a(tn)[:, perm]), wn))
         qe = traj.q(traj.breakpoints_s[-1])[:, perm]
         ss.dwell.append(int(ss.add(qe, np.zeros_like(qe), np.zeros_like(qe))[0]))
         ss.durations_s.append(traj.duration_s)
@@ -152,17 +141,94 @@ class SubtreeMap:
     axis: np.ndarray
 
 
-def build_subtree_map(head: HeadModel, joint: str) -> SubtreeMap:
-    from .torque import _subtree_joints
-
+def build_subtree_map(head: RobotModel, joint: str) -> SubtreeMap:
     model, data = head.model, head.data
     jid = head.joint_id(joint)
     pin.forwardKinematics(model, data, head.neutral())
-    bodies = _subtree_joints(model, jid)
+    bodies = head.subtree_joint_ids(joint)
     oMj = data.oMi[jid]
     rel = [oMj.actInv(data.oMi[b]) for b in bodies]
     return SubtreeMap(np.array(bodies), np.array([r.rotation for r in rel]), np.array([r.translation for r in rel]),
                       head.joint_axis_local(joint))
+
+
+@dataclass
+class Metrics:
+    """Named metrics of N designs, arrays (N,), SI (each name carries its unit).
+
+    Attributes:
+        scalars: ``{name: values}`` of metrics once per design (``total_mass_kg``,
+            ``holding_power_W``, ``gaze_shift_energy_J``).
+        per_joint: ``{name: {joint: values}}`` of metrics per servo (``peak_torque_Nm`` ...).
+    """
+
+    scalars: dict[str, np.ndarray] = field(default_factory=dict)
+    per_joint: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+
+    def value(self, name: str, joint: str | None = None) -> np.ndarray:
+        """The values of one metric (of ``joint`` for a per-servo metric)."""
+        return self.per_joint[name][joint] if joint is not None else self.scalars[name]
+
+    def has(self, name: str) -> bool:
+        return name in self.scalars or name in self.per_joint
+
+    def set(self, name: str, joint: str | None, values: np.ndarray) -> None:
+        if joint is None:
+            self.scalars[name] = values
+        else:
+            self.per_joint.setdefault(name, {})[joint] = values
+
+
+@dataclass
+class DutyCycle:
+    """The pieces of the duty-cycle metrics that do not depend on the dwell, per design.
+
+    Attributes:
+        torque_sq_integral: ``{joint: (N,)}`` integral of the servo torque squared over every
+            motion, in N²·m²·s.
+        end_torque_sq: ``{joint: (N,)}`` sum over the motions of the servo torque squared at
+            each motion's end posture at rest (what a dwell there costs per second), in N²·m².
+        motion_energy_J: (motions, N) electrical energy of each motion, all servos, in J.
+        motions_duration_s: Duration of the motions back to back, in s.
+    """
+
+    torque_sq_integral: dict[str, np.ndarray]
+    end_torque_sq: dict[str, np.ndarray]
+    motion_energy_J: np.ndarray
+    motions_duration_s: float
+
+
+@dataclass
+class ServoSetMetrics:
+    """What one set of servos delivers along the motions, for N designs.
+
+    Attributes:
+        metrics: ``peak_torque_Nm``, ``torque_speed_use`` (torque over the available torque,
+            a fraction), ``peak_speed_rad_s`` per joint; ``holding_power_W``.
+        holding_posture: (N,) index of each design's worst holding posture in the sample set's
+            posture grid.
+        duty: What the RMS torque and the energy per gaze shift are finished from.
+    """
+
+    metrics: Metrics
+    holding_posture: np.ndarray
+    duty: DutyCycle
+
+
+@dataclass
+class MotionMetrics:
+    """The evaluator's output for N designs: their loads and masses, and per servo set what
+    the servos deliver.
+
+    Attributes:
+        design: ``total_mass_kg``; per joint ``load_inertia_kgm2``, ``gravity_amplitude_Nm``,
+            ``gravity_phase_rad`` (the servo's load ``J``, ``A sin(theta + phi)``) and, for joints
+            with a load, ``load_mass_kg`` and ``com_distance_m`` (D).
+        servo_sets: ``{set name: ServoSetMetrics}``.
+    """
+
+    design: Metrics
+    servo_sets: dict[str, ServoSetMetrics]
 
 
 @dataclass(frozen=True)
@@ -179,7 +245,6 @@ class Evaluator:
         servo_sets: ``{set name: {joint: ServoTerms}}``: the same torques are held to each
             set of servos (the sweep's servo choice); the envelope has one set, named "servos".
         subtrees: ``{joint: SubtreeMap}`` for the load mass and CoM distance.
-        gravity_m_s2: |g|.
     """
 
     basis: InertialBasis
@@ -188,29 +253,32 @@ class Evaluator:
     joints: tuple[str, ...]
     servo_sets: dict
     subtrees: dict
-    gravity_m_s2: float
 
     def parameters(self, mass_scale=None, com_offset_m=None, assembly_offset_m=None) -> np.ndarray:
         return self.basis.dynamic_parameters(mass_scale, com_offset_m, assembly_offset_m)
 
-    def __call__(self, mass_scale=None, com_offset_m=None, assembly_offset_m=None) -> dict:
-        """Metrics of N designs: ``{"design": {...}, servo set name: {...}}``, arrays (N,)."""
+    def designs_per_chunk(self, target_elements: float = 4e6) -> int:
+        """Designs per task so that one task's torque array stays near ``target_elements``."""
+        return int(max(16, target_elements // max(1, self.regressor.Y.shape[0])))
+
+    def __call__(self, mass_scale=None, com_offset_m=None, assembly_offset_m=None) -> MotionMetrics:
+        """Metrics of N designs."""
         params = self.parameters(mass_scale, com_offset_m, assembly_offset_m)
         tau = self.regressor.torques(params)  # (K, nv, N)
         return self.metrics(tau, params, self.basis.total_mass_kg(mass_scale) if mass_scale is not None
                             else np.full(params.shape[0], self.basis.mass_kg.sum()))
 
-    def metrics(self, tau: np.ndarray, params: np.ndarray, total_mass: np.ndarray) -> dict:
+    def metrics(self, tau: np.ndarray, params: np.ndarray, total_mass: np.ndarray) -> MotionMetrics:
         ss = self.samples
         q, v, a = ss.arrays()
-        common = {"total_mass_kg": total_mass}
+        design = Metrics({"total_mass_kg": total_mass})
         for j, (ra, r0, r90) in ss.load_rows.items():
             k = self.joints.index(j)
             g0, g90 = tau[r0, k], tau[r90, k]
-            common[f"load_inertia_kgm2.{j}"] = tau[ra, k] - g0
+            design.set("load_inertia_kgm2", j, tau[ra, k] - g0)
             A = np.hypot(g0, g90)
-            common[f"gravity_amplitude_Nm.{j}"] = A
-            common[f"gravity_phase_rad.{j}"] = np.where(A > 0, np.arctan2(g0, g90), 0.0)
+            design.set("gravity_amplitude_Nm", j, A)
+            design.set("gravity_phase_rad", j, np.where(A > 0, np.arctan2(g0, g90), 0.0))
             st = self.subtrees.get(j)
             if st is not None:
                 P = params.reshape(params.shape[0], -1, 10)[:, st.bodies - 1]
@@ -218,76 +286,85 @@ class Evaluator:
                 h = np.einsum("bij,nbj->ni", st.rotation, P[..., 1:4]) + np.einsum("bi,nb->ni", st.translation, P[..., 0])
                 c = h / m[:, None]
                 perp = c - np.outer(c @ st.axis, st.axis)
-                common[f"load_mass_kg.{j}"] = m
-                common[f"com_distance_m.{j}"] = np.linalg.norm(perp, axis=1)
-        out = {"design": common}
+                design.set("load_mass_kg", j, m)
+                design.set("com_distance_m", j, np.linalg.norm(perp, axis=1))
+        out = MotionMetrics(design, {})
         total_T = sum(ss.durations_s)
         grid = np.concatenate(ss.grid)
+        N = tau.shape[2]
         for set_name, servos in self.servo_sets.items():
-            res = {}
+            res = Metrics()
+            sq, end_sq = {}, {}
             hold_power = 0.0
-            energy = np.zeros((len(ss.motions), tau.shape[2]))
+            energy = np.zeros((len(ss.motions), N))
             for j, sv in servos.items():
                 k = self.joints.index(j)
                 tj = tau[:, k, :] + (sv.armature_kgm2 * a[:, k] + sv.viscous_Nms_rad * v[:, k]
                                      + sv.coulomb_Nm * np.sign(v[:, k]))[:, None]
                 tg, vg = tj[grid], v[grid, k][:, None]
-                res[f"peak_torque_Nm.{j}"] = np.max(np.abs(tg), axis=0)
+                res.set("peak_torque_Nm", j, np.max(np.abs(tg), axis=0))
                 w = np.abs(vg)
                 motoring = tg * vg >= 0
                 avail = np.minimum(np.where(motoring, sv.stall_torque_Nm * (1 - w / sv.no_load_speed_rad_s),
                                             sv.stall_torque_Nm * (1 + w / sv.no_load_speed_rad_s)), sv.max_torque_Nm)
                 use = np.where(avail > 0, np.abs(tg) / np.where(avail > 0, avail, 1.0), np.inf)
-                res[f"torque_speed_use.{j}"] = np.max(use, axis=0)
-                res[f"peak_speed_rad_s.{j}"] = np.full(tau.shape[2], float(np.max(np.abs(vg))))
-                res[f"_sq.{j}"] = sum(wts @ tj[rows] ** 2 for rows, wts in ss.gl)
-                res[f"_dwellsq.{j}"] = sum(tj[d] ** 2 for d in ss.dwell)
+                res.set("torque_speed_use", j, np.max(use, axis=0))
+                res.set("peak_speed_rad_s", j, np.full(N, float(np.max(np.abs(vg)))))
+                sq[j] = sum(wts @ tj[rows] ** 2 for rows, wts in ss.quadrature)
+                end_sq[j] = sum(tj[d] ** 2 for d in ss.dwell)
                 for m_i, g in enumerate(ss.grid):
                     cur = tj[g] / sv.torque_per_amp_Nm_A
                     power = cur**2 * sv.resistance_ohm + sv.emf_Vs_rad * v[g, k][:, None] * cur
                     energy[m_i] += np.trapezoid(np.maximum(power, 0.0), ss.grid_t[m_i], axis=0)
                 cur_hold = tj[ss.postures] / sv.torque_per_amp_Nm_A
                 hold_power = hold_power + cur_hold**2 * sv.resistance_ohm
-            res["holding_power_W"] = np.max(hold_power, axis=0) if servos else np.zeros(tau.shape[2])
-            res["holding_posture"] = np.argmax(hold_power, axis=0) if servos else np.zeros(tau.shape[2], int)
-            res["_energy_J"] = energy
-            res["_total_T"] = total_T
-            out[set_name] = res
+            res.set("holding_power_W", None, np.max(hold_power, axis=0) if servos else np.zeros(N))
+            posture = np.argmax(hold_power, axis=0) if servos else np.zeros(N, int)
+            out.servo_sets[set_name] = ServoSetMetrics(res, posture, DutyCycle(sq, end_sq, energy, total_T))
         return out
 
 
-def finish_metrics(raw: dict, motions, dwell_s: float) -> dict:
-    """Fold the duty-cycle pieces (which depend on the dwell) into RMS torques and the
-    energy per gaze shift; drops the private entries."""
-    out = {"design": dict(raw["design"])}
-    for name, res in raw.items():
-        if name == "design":
-            continue
-        r = {k: v for k, v in res.items() if not k.startswith("_")}
-        T = res["_total_T"] + dwell_s * len(motions)
-        for key in [k for k in res if k.startswith("_sq.")]:
-            j = key[4:]
-            r[f"rms_torque_Nm.{j}"] = np.sqrt((res[key] + dwell_s * res[f"_dwellsq.{j}"]) / T)
-        shifts = [i for i, m in enumerate(motions) if m.gaze_shift]
-        e = res["_energy_J"]
-        r["gaze_shift_energy_J"] = np.max(e[shifts], axis=0) if shifts else np.full(e.shape[1], np.nan)
+def finish_metrics(raw: MotionMetrics, motions, dwell_s: float) -> dict[str, Metrics]:
+    """Fold the duty-cycle pieces (which depend on the dwell) into the RMS torques and the
+    energy per gaze shift.
+
+    Returns:
+        ``{"design": the design metrics, set name: that servo set's metrics}``; a set's adds
+        ``rms_torque_Nm`` per joint (the motions back to back, each followed by ``dwell_s`` at
+        its end posture) and ``gaze_shift_energy_J`` (the costliest gaze-shift motion).
+    """
+    out = {"design": raw.design}
+    shifts = [i for i, m in enumerate(motions) if m.gaze_shift]
+    for name, res in raw.servo_sets.items():
+        r = Metrics(dict(res.metrics.scalars), {k: dict(v) for k, v in res.metrics.per_joint.items()})
+        duty = res.duty
+        T = duty.motions_duration_s + dwell_s * len(motions)
+        for j in duty.torque_sq_integral:
+            r.set("rms_torque_Nm", j, np.sqrt((duty.torque_sq_integral[j] + dwell_s * duty.end_torque_sq[j]) / T))
+        e = duty.motion_energy_J
+        r.set("gaze_shift_energy_J", None, np.max(e[shifts], axis=0) if shifts else np.full(e.shape[1], np.nan))
         out[name] = r
     return out
 
 
-def concat_metrics(parts: list[dict]) -> dict:
-    """Join the metrics of consecutive chunks (same keys) along the design axis."""
-    out = {}
-    for name in parts[0]:
-        out[name] = {}
-        for k, v0 in parts[0][name].items():
-            if isinstance(v0, np.ndarray) and v0.ndim == 1:
-                out[name][k] = np.concatenate([p[name][k] for p in parts])
-            elif isinstance(v0, np.ndarray) and v0.ndim == 2:
-                out[name][k] = np.concatenate([p[name][k] for p in parts], axis=1)
-            else:
-                out[name][k] = v0
-    return out
+def _concat(parts: list[Metrics]) -> Metrics:
+    return Metrics({k: np.concatenate([p.scalars[k] for p in parts]) for k in parts[0].scalars},
+                   {k: {j: np.concatenate([p.per_joint[k][j] for p in parts]) for j in v} for k, v in parts[0].per_joint.items()})
+
+
+def concat_metrics(parts: list[MotionMetrics]) -> MotionMetrics:
+    """Join the metrics of consecutive chunks of designs (same keys) along the design axis."""
+    sets = {}
+    for name, first in parts[0].servo_sets.items():
+        chunk = [p.servo_sets[name] for p in parts]
+        duty = [c.duty for c in chunk]
+        sets[name] = ServoSetMetrics(
+            _concat([c.metrics for c in chunk]),
+            np.concatenate([c.holding_posture for c in chunk]),
+            DutyCycle({j: np.concatenate([d.torque_sq_integral[j] for d in duty]) for j in first.duty.torque_sq_integral},
+                      {j: np.concatenate([d.end_torque_sq[j] for d in duty]) for j in first.duty.end_torque_sq},
+                      np.concatenate([d.motion_energy_J for d in duty], axis=1), first.duty.motions_duration_s))
+    return MotionMetrics(_concat([p.design for p in parts]), sets)
 
 
 def build_evaluator(basis: InertialBasis, motions, servo_sets: dict, dt_s: float = 1e-3, posture_steps: int = 41) -> Evaluator:
@@ -298,4 +375,4 @@ def build_evaluator(basis: InertialBasis, motions, servo_sets: dict, dt_s: float
     reg = build_regressor(head, q, v, a)
     subtrees = {j: build_subtree_map(head, j) for j in head.joint_names}
     return Evaluator(basis.without_model(), reg, ss, tuple(head.model.names[i] for i in range(1, head.model.njoints)),
-                     servo_sets, subtrees, float(np.linalg.norm(head.gravity_m_s2)))
+                     servo_sets, subtrees)

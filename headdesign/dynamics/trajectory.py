@@ -25,7 +25,7 @@ import numpy as np
 from numpy.polynomial.legendre import leggauss
 from scipy.interpolate import CubicSpline, PPoly
 
-from .errors import StudyError
+from ..errors import StudyError
 
 
 @dataclass(frozen=True)

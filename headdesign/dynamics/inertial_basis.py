@@ -1,5 +1,6 @@
-"""Torques of many designs at once, from the joint-torque regressor.
+"""The inertial parameters of many designs at once, from closed forms of their part variations.
 
+Torques of many designs come from the joint-torque regressor (:mod:`headdesign.dynamics.regressor`).
 For a fixed kinematic structure the inverse dynamics are linear in the bodies' inertial
 parameters: ``tau(q, v, a) = Y(q, v, a) · pi`` with ``Y`` Pinocchio's joint-torque regressor
 (``pin.computeJointTorqueRegressor``, nv x 10 per body) and ``pi`` the stacked dynamic
@@ -9,7 +10,7 @@ So N designs along K samples are one (K·nv x p) by (p x N) product instead of N
 built once (:func:`build_inertial_basis` on the varied design) and shared by every design of it.
 
 What varies per design without moving a joint (so stays inside one variant), per *part*
-(a placed catalogue component, :class:`headdesign.assembly.Part`):
+(a placed catalogue component, :class:`headdesign.design.Part`):
 
 - its mass, by a scale factor: the shape is kept, so its whole spatial inertia scales;
 - its centre of mass, moved within the part (in the component's own frame);
@@ -27,7 +28,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from .model import HeadModel
+from ..design import build_assembly
+from .model import RobotModel, build_head_model
 
 PARAMETERS = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
 """Dynamic parameters of one body, in Pinocchio's order (inertia about the body frame's origin)."""
@@ -63,7 +65,7 @@ class InertialBasis:
     inertia_c: np.ndarray
     component_rotation: np.ndarray
     link_rotation: np.ndarray
-    head: HeadModel | None = None
+    head: RobotModel | None = None
 
     def without_model(self) -> "InertialBasis":
         """The same parts without the Pinocchio model: plain arrays, cheap to pickle."""
@@ -121,16 +123,13 @@ def _rows(*arrays) -> int:
     return 1
 
 
-def build_inertial_basis(design, head: HeadModel | None = None, rtol: float = 1e-9) -> InertialBasis:
+def build_inertial_basis(design, head: RobotModel | None = None, rtol: float = 1e-9) -> InertialBasis:
     """The parts of ``design`` in the frames of the Pinocchio bodies they ride on.
 
     Raises:
         AssertionError: if the parts do not add up to the model's body inertias (the URDF and
             the assembly disagree; a bug, not bad input).
     """
-    from .assembly import build_assembly
-    from .model import build_head_model
-
     head = head or build_head_model(design)
     model = head.model
     asm = build_assembly(design)
@@ -152,67 +151,7 @@ def build_inertial_basis(design, head: HeadModel | None = None, rtol: float = 1e
     return basis
 
 
-@dataclass(frozen=True)
-class Regressor:
-    """The joint-torque regressor stacked over K samples: ``tau = Y @ pi``, factored.
-
-    A motion does not see every inertial parameter: columns of ``Y`` that are zero (a body's
-    inertia about an axis it never turns about) or combinations of others (only the *base
-    parameters* reach the torques) carry no information. ``Y`` is factored once as
-    ``U @ Vt`` (its SVD, singular values below ``1e-13`` of the largest dropped), so each design
-    costs ``rank`` multiply-adds per torque instead of ``10·n_bodies`` (Fig. 12 run: 9 of 30).
-
-    Attributes:
-        U: (K·nv, r) the regressor in base-parameter coordinates.
-        Vt: (r, p) the base parameters as combinations of the kept columns.
-        columns: (p,) indices of the non-zero columns in the full 10·n_bodies vector.
-        nv: Joints.
-        Y: (K·nv, p) the regressor itself (its non-zero columns), for checks.
-    """
-
-    U: np.ndarray
-    Vt: np.ndarray
-    columns: np.ndarray
-    nv: int
-    Y: np.ndarray
-
-    @property
-    def n_samples(self) -> int:
-        return self.U.shape[0] // self.nv
-
-    @property
-    def rank(self) -> int:
-        return self.U.shape[1]
-
-    def base_parameters(self, params: np.ndarray) -> np.ndarray:
-        """(r, N) the designs' base parameters."""
-        return self.Vt @ np.asarray(params, float)[:, self.columns].T
-
-    def torques(self, params: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """(K, nv, N) joint torques of N designs from their parameters (N, 10·n_bodies).
-        ``out``: an optional (K·nv, N) buffer to write into (reused across chunks)."""
-        beta = self.base_parameters(params)
-        tau = np.matmul(self.U, beta, out=out)
-        return tau.reshape(self.n_samples, self.nv, -1)
-
-
-def build_regressor(head: HeadModel, q, v, a) -> Regressor:
-    """Stack ``pin.computeJointTorqueRegressor`` at each row of (q, v, a) (model order)."""
-    model, data = head.model, head.data
-    q, v, a = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, a))
-    K = q.shape[0]
-    Y = np.empty((K, model.nv, 10 * (model.njoints - 1)))
-    for k in range(K):
-        Y[k] = pin.computeJointTorqueRegressor(model, data, q[k], v[k], a[k])
-    Y = Y.reshape(K * model.nv, -1)
-    keep = np.flatnonzero(np.any(Y != 0.0, axis=0))
-    Yk = np.ascontiguousarray(Y[:, keep])
-    u, sv, vt = np.linalg.svd(Yk, full_matrices=False)
-    r = int(np.count_nonzero(sv > 1e-13 * sv[0])) if sv.size and sv[0] > 0 else 0
-    return Regressor(np.ascontiguousarray(u[:, :r] * sv[:r]), np.ascontiguousarray(vt[:r]), keep, model.nv, Yk)
-
-
-def set_dynamic_parameters(head: HeadModel, params: np.ndarray) -> None:
+def set_dynamic_parameters(head: RobotModel, params: np.ndarray) -> None:
     """Write stacked dynamic parameters into the model's body inertias (for the RNEA check)."""
     for i in range(1, head.model.njoints):
         head.model.inertias[i] = pin.Inertia.FromDynamicParameters(np.asarray(params[10 * (i - 1): 10 * i], float))

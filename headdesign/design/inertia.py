@@ -1,10 +1,10 @@
-"""Mass properties of components and their composition (Pinocchio's ``pin.Inertia`` algebra).
+"""Mass properties: solids, their composition (Pinocchio's ``pin.Inertia`` algebra), checks.
 
-A component's mass is described by *solids*: uniform boxes in the component's own frame
-(origin at the centre of its bounding box), each carrying its share of the mass. A solid box
-can be cut by a plane exactly, which is how the load is split into the upper and lower parts
-of the paper's Fig. 4. A component with an explicit inertia tensor is a single, uncuttable
-lump at its centre of mass.
+A component's mass is described by *solids* (:meth:`headdesign.design.components.Component.solids`):
+uniform boxes in the component's own frame (origin at the centre of its bounding box), each
+carrying its share of the mass. A solid box can be cut by a plane exactly, which is how the
+load is split into the upper and lower parts of the paper's Fig. 4. A component with an
+explicit inertia tensor is a single, uncuttable lump at its centre of mass.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .errors import InertiaError
+from ..errors import InertiaError
 
 
 @dataclass(frozen=True)
@@ -52,45 +52,6 @@ class Solid:
         """The 8 corners of the box, (8, 3), in the owner's frame."""
         signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
         return self.center_m + (signs * (self.size_m / 2)) @ self.rotation.T
-
-
-def component_solids(component) -> list[Solid]:
-    """Solids of a catalogue component in its own frame (origin at its box centre)."""
-    from .design import BracedFrame, TransmissionFrame
-
-    I3 = np.eye(3)
-    size = np.asarray(component.size_m, dtype=float)
-    com = np.asarray(component.com_m, dtype=float)
-    m = component.mass_kg
-    if component.inertia_kgm2 is not None:
-        return [Solid(com, size, m, I3, component.inertia_matrix())]
-    if isinstance(component, TransmissionFrame):
-        x, y, z = size
-        t = component.bar_thickness_m
-        boxes = [  # bottom, top (full width), left, right (between them)
-            (np.array([0, 0, -(z - t) / 2]), np.array([x, y, t])),
-            (np.array([0, 0, (z - t) / 2]), np.array([x, y, t])),
-            (np.array([0, (y - t) / 2, 0]), np.array([x, t, z - 2 * t])),
-            (np.array([0, -(y - t) / 2, 0]), np.array([x, t, z - 2 * t])),
-        ]
-    elif isinstance(component, BracedFrame):
-        x, y, z = size
-        t = component.thickness_m
-        boxes = [  # vertical plate at the -y end of the box, foot along +y on the ground
-            (np.array([0, -(y - t) / 2, 0]), np.array([x, t, z])),
-            (np.array([0, t / 2, -(z - t) / 2]), np.array([x, y - t, t])),
-        ]
-    else:
-        boxes = [(np.zeros(3), size)]
-    volumes = np.array([np.prod(s) for _, s in boxes])
-    masses = m * volumes / volumes.sum()
-    solids = [Solid(c.astype(float), s.astype(float), float(mi), I3) for (c, s), mi in zip(boxes, masses)]
-    if np.any(com != 0):
-        # A stated CoM offset (fasteners, bearing housings ...) shifts the uniform solids
-        # rigidly: the tensor about the CoM stays that of the shape.
-        shift = com - sum(s.mass_kg * s.center_m for s in solids) / m
-        solids = [Solid(s.center_m + shift, s.size_m, s.mass_kg, s.rotation) for s in solids]
-    return solids
 
 
 def compose(solids) -> pin.Inertia:

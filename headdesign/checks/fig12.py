@@ -6,7 +6,8 @@ few lumped parameters the paper leaves unknown to its four printed torques by bo
 squares (``scipy.optimize.least_squares``) on the full Pinocchio model, and checks the paper's
 claims against its own numbers and against the physics of its profile.
 
-Units: the paper prints N·m; its numbers can only be N·mm (see :data:`UNIT_NOTE`). The study
+Units: the paper prints N·m; its numbers can only be N·mm (see
+:data:`headdesign.checks.fig12_findings.UNIT_NOTE`). The study
 file gives the unit; everything inside is N·m.
 """
 
@@ -14,27 +15,100 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from .assembly import build_assembly
-from .design import Design, load_design
-from .errors import DesignError, StudyError
-from .model import build_head_model
-from .torque import TorqueResult, check_within_limits, compute_readouts, compute_torque_study, design_load_solids
-
-G = 9.81
-"""Gravity, m/s^2: Pinocchio's default model gravity, used by the torques; here for the
-closed-form numbers implied by the paper."""
-
-UNIT_NOTE = (
-    "The paper labels Fig. 12's torques N·m. 3565.8 N·m at 90 deg would mean m·D = 3565.8/9.81 = 363 kg·m for "
-    "the tilt load: a 1 kg load with its centre of mass 363 m below the shaft, or 363 kg at 1 m — and an "
-    "HT-S-4315 bus servo delivers a few N·m. Read as N·mm, the numbers describe a load of a few kg with its "
-    "centre of mass about 0.1 m below the shaft, which is what a 360 mm transmission frame carrying two camera "
-    "stacks is. This study reads all four numbers as N·mm."
+from .._toml import Reader
+from ..design import Design, build_assembly, compose, load_design
+from ..dynamics import (
+    ProfileSpec,
+    TorqueResult,
+    build_head_model,
+    check_within_limits,
+    compute_axis_split,
+    compute_readouts,
+    compute_torque_study,
+    design_load_solids,
+    read_profile,
 )
+from ..errors import DesignError, StudyError
+from .fig12_findings import compute_findings
+
+
+@dataclass(frozen=True)
+class Fig12Study:
+    """A ``kind = "fig12"`` study: designs, the paper's run and numbers, the fit."""
+
+    path: Path
+    title: str
+    designs: tuple[Path, ...]
+    joint: str
+    readout_deg: tuple[float, ...]
+    profile: ProfileSpec
+    paper_unit_scale: float
+    paper_unit: str
+    paper: dict[str, dict[str, float]]
+    fit_parameters: tuple[dict, ...]
+    tolerance: float
+    figure: str
+
+
+def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
+    """A ``kind = "fig12"`` study from its parsed file (``schema_version`` and ``kind`` checked)."""
+    r = Reader(path, doc, "", StudyError)
+    title = r.str("title", default=path.stem)
+    figure = r.str("figure", default=f"{path.stem}.png")
+    profile = read_profile(path, r.table("profile"))
+    r.allow({"schema_version", "kind", "title", "figure", "profile", "designs", "joint", "readout_deg", "paper", "fit"})
+    designs = doc.get("designs")
+    if not isinstance(designs, list) or len(designs) < 2 or not all(isinstance(d, str) for d in designs):
+        raise StudyError(path, "designs", "must list at least two design files")
+    readout = tuple(r.vector("readout_deg", None))
+    pr = Reader(path, r.table("paper"), "paper.", StudyError)
+    readout_keys = {f"{a:g}" for a in readout}
+    unit = pr.str("unit")
+    scales = {"N·m": 1.0, "N*m": 1.0, "N·mm": 1e-3, "N*mm": 1e-3}
+    if unit not in scales:
+        raise StudyError(path, "paper.unit", f"unknown unit {unit!r}; expected N·m or N·mm")
+    paper = {}
+    for k, v in pr.t.items():
+        if k == "unit":
+            continue
+        if not isinstance(v, dict):
+            raise StudyError(path, f"paper.{k}", "must be a table of angle_deg = torque")
+        vr = Reader(path, v, f"paper.{k}.", StudyError)
+        paper[k] = {}
+        for a in v:
+            try:
+                key = f"{float(a):g}"
+            except ValueError:
+                raise StudyError(path, f"paper.{k}.{a}", "keys are angles in degrees, e.g. \"90\"") from None
+            if key not in readout_keys:
+                raise StudyError(path, f"paper.{k}.{a}", f"angle not in readout_deg {list(readout)}")
+            paper[k][key] = vr.float(a) * scales[unit]
+    fr = Reader(path, r.table("fit"), "fit.", StudyError)
+    fr.allow({"tolerance", "parameters"})
+    params = []
+    raw = fr.t.get("parameters")
+    if not isinstance(raw, list) or not raw:
+        raise StudyError(path, "fit.parameters", "must be a non-empty list of {path, start, lower, upper[, design]}")
+    for i, p in enumerate(raw):
+        if not isinstance(p, dict):
+            raise StudyError(path, f"fit.parameters[{i}]", "must be a table")
+        pr_ = Reader(path, p, f"fit.parameters[{i}].", StudyError)
+        pr_.allow({"path", "start", "lower", "upper", "design", "label"})
+        lo, hi, st = pr_.float("lower"), pr_.float("upper"), pr_.float("start")
+        if not lo < hi:
+            raise StudyError(path, f"fit.parameters[{i}].lower", f"lower {lo} must be below upper {hi}")
+        if not lo <= st <= hi:
+            raise StudyError(path, f"fit.parameters[{i}].start", f"{st} is outside [{lo}, {hi}]")
+        params.append(dict(path=pr_.str("path"), start=st, lower=lo, upper=hi,
+                           design=pr_.str("design", default=None),
+                           label=pr_.str("label", default=p["path"])))
+    return Fig12Study(path, title, tuple(path.parent / d for d in designs), r.str("joint"), readout, profile,
+                      scales[unit], unit, paper, tuple(params), fr.float("tolerance", 0.02), figure)
 
 
 @dataclass
@@ -279,14 +353,11 @@ def compute_eq3_check(design: Design, res: TorqueResult, joint: str = "tilt", he
     for j in asm.joints:
         if j.parent == "transmission_frame":
             solids += [s.moved(j.origin) for p in asm.link_parts(j.child) for s in p.solids]
-    from .inertia import compose
-    from .torque import compute_axis_split
-
     Y = compose(solids)
     axis = tilt.axis / np.linalg.norm(tilt.axis)
     J_parts = float(axis @ (Y.inertia + Y.mass * (np.dot(Y.lever, Y.lever) * np.eye(3) - np.outer(Y.lever, Y.lever))) @ axis)
     split = compute_axis_split(solids, np.zeros(3), np.array([0.0, 0.0, 1.0]))
-    g = float(np.linalg.norm(head.gravity_m_s2))
+    g = float(np.linalg.norm(head.gravity_vector_m_s2))
     moment = split["m_down_kg"] * split["r_down_m"] - split["m_up_kg"] * split["r_up_m"]
     th = res.angle(joint)
     alpha = res.a_rad_s2[:, res.trajectory.column(joint)]
@@ -302,119 +373,3 @@ def _shipped_value(designs, p):
         if p["design"] in (None, name):
             return d.get(p["path"])
     return None
-
-
-def compute_findings(res: Fig12Result, study) -> dict:
-    """Check the paper's claims (Sec. 6.1) against its own numbers and against the model.
-
-    Every number here is computed from the paper's printed values or from this run.
-    """
-    cs, lc = res._pair()
-    j = res.joint
-    P = res.paper_Nm
-    prof = study.profile.params
-    findings: dict = {}
-    findings["units"] = {"paper_label": "N·m", "decided": "N·mm", "why": UNIT_NOTE,
-                         "implied_mD_if_Nm_kg_m": P[lc]["90"] / G * 1e3 if "90" in P.get(lc, {}) else None}
-
-    if study.profile.kind == "ramp_cruise" and all(k in P.get(n, {}) for n in (cs, lc) for k in ("0", "90")):
-        alpha = prof["speed_rad_s"] / prof["accel_time_s"]
-        ramp_end_rad = 0.5 * prof["speed_rad_s"] * prof["accel_time_s"]
-        # Eq. 3 on this profile: at 0 deg only J*alpha acts (sin 0 = 0); at 90 deg only m*g*D
-        # (the cruise has no acceleration). Hence J and m*D from the paper's numbers alone.
-        implied = {}
-        for n in (cs, lc):
-            Jn = P[n]["0"] / alpha
-            mD = P[n]["90"] / G
-            implied[n] = {"J_kgm2": Jn, "mD_kg_m": mD,
-                          "max_torque_in_run_Nm": P[n]["0"] + P[n]["90"] * math.sin(ramp_end_rad),
-                          "angle_of_max_deg": math.degrees(ramp_end_rad) if P[n]["0"] + P[n]["90"] * math.sin(ramp_end_rad) > P[n]["90"] else 90.0}
-        # J >= m D^2 for any mass distribution, so m >= (mD)^2 / J and D <= J / (mD).
-        lcJ, lcmD = implied[lc]["J_kgm2"], implied[lc]["mD_kg_m"]
-        findings["implied_by_paper"] = {
-            "alpha_rad_s2": alpha,
-            "ramp_ends_at_deg": math.degrees(ramp_end_rad),
-            "per_design": implied,
-            "low_cog_min_load_mass_kg": lcmD**2 / lcJ,
-            "low_cog_max_D_m": lcJ / lcmD,
-            "same_load_translated": {
-                # If the two assemblies were the same load moved along the CoM line
-                # (same m, same J_c): J_lc - J_cs = m (D_lc^2 - D_cs^2).
-                "m_kg": None, "D_low_cog_m": None,
-            },
-        }
-        dJ = lcJ - implied[cs]["J_kgm2"]
-        mD_l, mD_c = lcmD, implied[cs]["mD_kg_m"]
-        # m (D_l^2 - D_c^2) = dJ with D = mD/m  =>  (mD_l^2 - mD_c^2)/m = dJ
-        if dJ > 0:
-            m_tr = (mD_l**2 - mD_c**2) / dJ
-            findings["implied_by_paper"]["same_load_translated"] = {"m_kg": m_tr, "D_low_cog_m": mD_l / m_tr, "D_bbcpd_m": mD_c / m_tr}
-
-        red0 = 1 - P[cs]["0"] / P[lc]["0"]
-        red90 = 1 - P[cs]["90"] / P[lc]["90"]
-        # Reduction along the model's run, angle by angle (the designs' samples share angles).
-        s_cs, s_lc = res.studies[cs], res.studies[lc]
-        ang = np.degrees(s_cs.angle(j))
-        tau_lc_on_cs = np.interp(ang, np.degrees(s_lc.angle(j)), s_lc.torque(j))
-        inside = (ang >= 0) & (ang <= 90)
-        red_curve = 1 - s_cs.torque(j)[inside] / tau_lc_on_cs[inside]
-        k_min = int(np.argmin(red_curve))
-        holds97 = bool(red0 > 0.97 and red_curve[k_min] > 0.97)
-        findings["reduction_more_than_97pct_at_any_angle"] = {
-            "paper_claim": "the torque could be effectively reduced by more than 97% in the BBCPD at any angle",
-            "paper_numbers": {"0": red0, "90": red90},
-            "model_min_reduction": float(red_curve[k_min]),
-            "model_min_at_deg": float(ang[inside][k_min]),
-            "holds": holds97,
-            "verdict": ("Holds." if holds97 else
-                        f"False by the paper's own numbers: at 0 deg 1 - {P[cs]['0'] * 1e3:g}/{P[lc]['0'] * 1e3:g} = {red0:.1%}. "
-                        f"The reduction reaches {red90:.1%} only where gravity dominates; while the head accelerates, inertia "
-                        "dominates and the reduction is about 1 - J_BBCPD/J_lowCoG."),
-        }
-        s = res.studies[cs]
-        tau = s.torque(j)
-        k_peak = int(np.argmax(np.abs(tau)))
-        ramp_deg = math.degrees(ramp_end_rad)
-        holds_cs = bool(implied[cs]["max_torque_in_run_Nm"] <= P[cs]["90"])
-        holds_lc = bool(implied[lc]["max_torque_in_run_Nm"] <= P[lc]["90"])
-
-        def max_verdict(n, label):
-            if implied[n]["max_torque_in_run_Nm"] <= P[n]["90"]:
-                return f"True for the {label}, where gravity dominates."
-            return (f"False for the {label}: by Eq. 3 the torque just before the speed ramp ends at {ramp_deg:.0f} deg is "
-                    f"J·alpha + m·g·D·sin({ramp_deg:.0f} deg) = {P[n]['0'] * 1e3:.1f} + {P[n]['90'] * 1e3:.1f}·{math.sin(ramp_end_rad):.3f} "
-                    f"= {implied[n]['max_torque_in_run_Nm'] * 1e3:.1f} N·mm > {P[n]['90'] * 1e3:.1f} N·mm at 90 deg; it then drops "
-                    "by J·alpha when the acceleration stops, so the curve does not rise monotonically either.")
-
-        findings["maximum_at_90_deg"] = {
-            "paper_claim": "When the angle was 90 deg, the torques reached their maximum values",
-            "bbcpd_model_peak_Nm": float(abs(tau[k_peak])),
-            "bbcpd_model_peak_at_deg": float(np.degrees(s.angle(j)[k_peak])),
-            "bbcpd_paper_implied_peak_Nm": implied[cs]["max_torque_in_run_Nm"],
-            "holds_for_bbcpd": holds_cs,
-            "holds_for_low_cog": holds_lc,
-            "verdict": max_verdict(cs, "BBCPD") + " " + max_verdict(lc, "low-CoG device"),
-        }
-        # The claim reads torque at 0 deg as inertia. True on this profile iff the gravity term
-        # vanishes there (the run starts at rest at 0 deg with the CoM plumb below the axis) —
-        # check it on the model: torque order at 0 deg equals inertia order.
-        J_cs, J_lc = res.studies[cs].load[j].J_kgm2, res.studies[lc].load[j].J_kgm2
-        t0_cs, t0_lc = res.studies[cs].readouts[j]["0"], res.studies[lc].readouts[j]["0"]
-        holds_J = bool((t0_cs < t0_lc) == (J_cs < J_lc)) and abs(t0_cs / (J_cs * alpha) - 1) < 1e-6
-        findings["inertia_and_braking"] = {
-            "paper_claim": "the smaller the torque at 0 deg, the smaller the rotational inertia",
-            "holds": holds_J,
-            "verdict": (f"{'Correct' if holds_J else 'Not so'} on this profile: at 0 deg the model's torque is J·alpha to "
-                        f"{abs(t0_cs / (J_cs * alpha) - 1):.1e} (sin 0 = 0); J_BBCPD/J_lowCoG = {P[cs]['0'] / P[lc]['0']:.3f} "
-                        f"from the paper's torques, {J_cs / J_lc:.3f} in the fitted model."),
-        }
-        e_cs, e_lc = s_cs.energy_J[j], s_lc.energy_J[j]
-        findings["energy"] = {
-            "paper_claim": "the BBCPD greatly reduces energy consumption",
-            "bbcpd_work_J": e_cs,
-            "low_cog_work_J": e_lc,
-            "verdict": (f"Mechanical work over the 0-90 deg run: {e_cs:.4f} J vs {e_lc:.3f} J. Most of the low-CoG work is "
-                        "potential energy (m·g·D), returned when the head tilts back; what a servo really spends is "
-                        "holding current (I^2 R) against that gravity torque, which the BBCPD avoids almost entirely."),
-        }
-    return findings

@@ -1,0 +1,124 @@
+"""Envelope files (``kind = "envelope"``): every design against named requirements, over a
+motion set and over Monte Carlo manufacturing tolerances.
+
+An envelope file names servo models (``[servos]``), designs with the servo of each joint and
+optionally the PID study whose gains they run (``[designs.NAME]``), a motion set
+(``[motions.NAME]``, any study profile: the Fig. 12 run, saccades), the tolerances
+(``[tolerances]``) and the requirements (``[requirements.NAME]``, NAME from
+:data:`REQUIREMENTS`). ``extends = "other.toml"`` takes every table the file does not give
+from another envelope file.
+
+Each requirement is ``value <= limit``. Its value is evaluated at the nominal design and at
+every Monte Carlo sample (seeded, uniform within each tolerance); the requirement passes when
+the worst case does. Tolerances vary each placed part independently: its mass (the shape
+kept), its centre of mass within it, and its placement within its link. Joint placements stay
+nominal within a variant (moving a joint is a different kinematic structure: see the sweep).
+
+Units: limits carry their unit in the key (``max_W`` or ``max_mW``, ``max_s`` or ``max_ms``
+...); everything is SI inside.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .._toml import Reader, read_toml
+from ..design import JOINTS
+from ..errors import StudyError
+from ._servo_table import read_servo_models
+from .motions import read_motions
+from .requirements import Requirement, read_requirements
+from .tolerances import Tolerances, read_tolerances
+
+
+@dataclass(frozen=True)
+class DesignEntry:
+    """One ``[designs.NAME]`` table: the design file, the servo of each joint (by name in
+    ``[servos]``) and the PID study whose gains the servos run, if any."""
+
+    name: str
+    file: Path
+    servos: dict
+    tuning: Path | None
+
+
+@dataclass(frozen=True)
+class EnvelopeStudy:
+    """A loaded envelope file. ``servos``: ``{name: ServoModel}``; ``motions``: ``{name:
+    (ProfileSpec, gaze shift)}``; ``dt_s``: the sampling step of the motions, s."""
+
+    path: Path
+    title: str
+    servos: dict
+    designs: dict
+    motions: dict
+    tolerances: Tolerances
+    requirements: tuple[Requirement, ...]
+    dt_s: float = 1e-3
+
+
+def _merged_doc(path: Path, seen=()) -> dict:
+    doc = read_toml(path, StudyError)
+    parent = doc.get("extends")
+    if parent is None:
+        return doc
+    if not isinstance(parent, str):
+        raise StudyError(path, "extends", "must be the path of another envelope file")
+    pp = (path.parent / parent).resolve()
+    if pp in seen or pp == path.resolve():
+        raise StudyError(path, "extends", f"{parent!r} extends itself")
+    if not pp.is_file():
+        raise StudyError(path, "extends", f"file {parent!r} not found (looked for {pp})")
+    base = _merged_doc(pp, seen + (path.resolve(),))
+    # Paths inside the parent are relative to it: both files sit side by side in studies/.
+    if pp.parent != path.resolve().parent:
+        raise StudyError(path, "extends", "the extended file must be in the same folder (its paths are relative to it)")
+    out = dict(base)
+    out.update({k: v for k, v in doc.items() if k != "extends"})
+    return out
+
+
+def load_envelope(path: str | Path) -> EnvelopeStudy:
+    """Load and check an envelope file (see the module docstring). Raises :class:`StudyError`."""
+    path = Path(path)
+    doc = _merged_doc(path)
+    r = Reader(path, doc, "", StudyError)
+    r.allow({"schema_version", "kind", "title", "servos", "designs", "motions", "tolerances", "requirements", "dt_s"})
+    if r.int("schema_version") != 1:
+        raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
+    if r.str("kind") != "envelope":
+        raise StudyError(path, "kind", 'must be "envelope"')
+    servos = read_servo_models(path, r)
+    motions = read_motions(path, r)
+    designs = {}
+    dt = r.table("designs")
+    if not dt:
+        raise StudyError(path, "designs", "name at least one design")
+    for name, entry in dt.items():
+        er = Reader(path, entry if isinstance(entry, dict) else {}, f"designs.{name}.", StudyError)
+        if not isinstance(entry, dict):
+            raise StudyError(path, f"designs.{name}", "must be a table with file and servos")
+        er.allow({"file", "servos", "tuning"})
+        f = path.parent / er.str("file")
+        if not f.is_file():
+            raise StudyError(path, f"designs.{name}.file", f"design file {f} not found")
+        st = er.table("servos")
+        Reader(path, st, f"designs.{name}.servos.", StudyError).allow(set(JOINTS))
+        ds = {}
+        for j, sname in st.items():
+            if sname not in servos:
+                raise StudyError(path, f"designs.{name}.servos.{j}", f"unknown servo {sname!r}; [servos] names {', '.join(servos)}")
+            ds[j] = sname
+        tuning = er.str("tuning", default=None)
+        tp = path.parent / tuning if tuning else None
+        if tp is not None and not tp.is_file():
+            raise StudyError(path, f"designs.{name}.tuning", f"PID study {tp} not found")
+        designs[name] = DesignEntry(name, f, ds, tp)
+    tol = read_tolerances(path, r.table("tolerances", default={}))
+    reqs = read_requirements(path, r.table("requirements"), {n: d.servos for n, d in designs.items()}, servos,
+                             tuning={n: d.tuning for n, d in designs.items()})
+    step_dt = r.float("dt_s", 1e-3)
+    if step_dt <= 0:
+        raise StudyError(path, "dt_s", f"must be > 0, got {step_dt}")
+    return EnvelopeStudy(path, r.str("title", default=path.stem), servos, designs, motions, tol, reqs, step_dt)

@@ -1,0 +1,131 @@
+"""Sweep files (``kind = "sweep"``): a grid of design parameters, each point's servo torques
+along a motion set, and which servo choices can carry it.
+
+Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads them). Two sorts:
+
+- *inertial* axes (``catalogue.<component>.mass_kg`` of a uniform-solid component, its
+  ``com_m[i]``) change the bodies' inertial parameters only: every point of them is a column
+  of the one regressor product of its kinematic variant (:mod:`headdesign.dynamics.inertial_basis`);
+- every other axis (``layout.tilt_axis_height_m`` moves the tilt joint and with it the CoM
+  offset D, ``layout.pan_offset_m`` is the baseline, component sizes ...) makes a kinematic
+  variant: the design is rebuilt and validated, its regressor built once.
+
+The servo choice (``[servos]``) costs nothing more: the same torques are held to each servo's
+torque-speed line and ratings. A point that is not physical (a part heavier than solid
+material, a CoM outside its part, a layout that does not fit) is reported with its reason and
+skipped; an axis none of whose values is physical is bad input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._toml import Reader, read_toml
+from ..design import JOINTS, load_design
+from ..errors import StudyError
+from ._servo_table import read_servo_models
+from .motions import read_motions
+from .requirements import read_requirements
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``[[axes]]`` table: a dotted design field and its values (SI, the field's unit)."""
+
+    path: str
+    values: tuple[float, ...]
+    component: str | None = None
+    """For an inertial axis, the catalogue component it varies."""
+    com_index: int | None = None
+
+    @property
+    def inertial(self) -> bool:
+        return self.component is not None
+
+
+@dataclass(frozen=True)
+class SweepStudy:
+    """A loaded sweep file (paths resolved against it; ``dt_s``: the motions' sampling step, s)."""
+
+    path: Path
+    title: str
+    design: Path
+    servos: dict
+    motions: dict
+    axes: tuple[Axis, ...]
+    requirements: tuple
+    figure: str
+    table: str
+    dt_s: float = 1e-3
+
+
+def load_sweep(path: str | Path) -> SweepStudy:
+    """Load and check a sweep file. Raises :class:`StudyError` (or DesignError) on bad input."""
+    path = Path(path)
+    doc = read_toml(path, StudyError)
+    r = Reader(path, doc, "", StudyError)
+    r.allow({"schema_version", "kind", "title", "figure", "table", "design", "servos", "motions", "axes", "requirements", "dt_s"})
+    if r.int("schema_version") != 1:
+        raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
+    if r.str("kind") != "sweep":
+        raise StudyError(path, "kind", 'must be "sweep"')
+    dfile = path.parent / r.str("design")
+    if not dfile.is_file():
+        raise StudyError(path, "design", f"design file {dfile} not found")
+    design = load_design(dfile)
+    servos = read_servo_models(path, r)
+    motions = read_motions(path, r)
+    raw_axes = doc.get("axes")
+    if not isinstance(raw_axes, list) or not raw_axes:
+        raise StudyError(path, "axes", "give at least one [[axes]] table: path and values, or start, stop, num")
+    axes = []
+    for i, a in enumerate(raw_axes):
+        pre = f"axes[{i}]"
+        if not isinstance(a, dict):
+            raise StudyError(path, pre, "must be a table")
+        ar = Reader(path, a, pre + ".", StudyError)
+        ar.allow({"path", "values", "start", "stop", "num"})
+        p = ar.str("path")
+        try:
+            design.get(p)
+        except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+            raise StudyError(path, f"{pre}.path", f"{p!r} is not a numeric field of the design") from None
+        if "values" in a:
+            if any(k in a for k in ("start", "stop", "num")):
+                raise StudyError(path, pre, "give values, or start, stop and num, not both")
+            vals = ar.vector("values", None)
+        else:
+            lo, hi, n = ar.float("start"), ar.float("stop"), ar.int("num")
+            if n < 1:
+                raise StudyError(path, f"{pre}.num", f"the range is empty: num = {n}")
+            vals = tuple(np.linspace(lo, hi, n)) if n > 1 else (lo,)
+        if not vals:
+            raise StudyError(path, f"{pre}.values", "the range is empty")
+        axes.append(classify_axis(design, p, tuple(float(v) for v in vals)))
+    if len({a.path for a in axes}) != len(axes):
+        raise StudyError(path, "axes", "an axis path is given twice")
+    # Each servo choice drives every joint: its requirements are checked as that assignment.
+    choices = {f"with {s}": {j: s for j in JOINTS} for s in servos}
+    reqs = read_requirements(path, r.table("requirements"), choices, servos, sweep=True)
+    dt = r.float("dt_s", 1e-3)
+    if dt <= 0:
+        raise StudyError(path, "dt_s", f"must be > 0, got {dt}")
+    return SweepStudy(path, r.str("title", default=path.stem), dfile, servos, motions, tuple(axes), reqs,
+                      r.str("figure", default=f"{path.stem}.png"), r.str("table", default=f"{path.stem}.csv"), dt)
+
+
+def classify_axis(design, p: str, values) -> Axis:
+    """An inertial axis (the mass or a CoM coordinate of a uniform-solid component), or a
+    kinematic one (any other field)."""
+    parts = p.split(".")
+    if len(parts) == 3 and parts[0] == "catalogue":
+        comp = getattr(design.catalogue, parts[1])
+        if comp.density_kg_m3 is not None:
+            if parts[2] == "mass_kg":
+                return Axis(p, values, parts[1])
+            if parts[2].startswith("com_m[") and parts[2].endswith("]"):
+                return Axis(p, values, parts[1], int(parts[2][6:-1]))
+    return Axis(p, values)

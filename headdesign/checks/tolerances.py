@@ -1,0 +1,99 @@
+"""Manufacturing tolerances of an envelope check, and the Monte Carlo draw of part variations.
+
+Each placed part varies independently, uniform within its ± bound: its mass (the shape kept),
+its centre of mass within it, and its placement on its link. Joint placements stay nominal
+(moving a joint is another kinematic structure: see the sweep).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._toml import Reader
+from ..design import COMPONENTS
+from ..errors import StudyError
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """The ``[tolerances]`` of an envelope file: the Monte Carlo run and the ± bounds.
+
+    Attributes:
+        samples, seed: Monte Carlo samples and the generator's seed.
+        step_samples: How many of the samples (after the nominal) the step responses of the
+            tuned gains are simulated for.
+        mass_rel: ``{component or "default": bound}`` relative mass tolerance (shape kept).
+        com_offset_m: ``{component or "default": bound}`` CoM shift within the part, m.
+        assembly_offset_m: ``{component or "default": bound}`` shift of the part on its link, m.
+    """
+
+    samples: int
+    seed: int
+    step_samples: int
+    mass_rel: dict
+    com_offset_m: dict
+    assembly_offset_m: dict
+
+    def of(self, table: dict, component: str) -> float:
+        return table.get(component, table.get("default", 0.0))
+
+
+def read_tolerances(path, t) -> Tolerances:
+    """Parse a ``[tolerances]`` table. Raises :class:`StudyError`."""
+    r = Reader(path, t, "tolerances.", StudyError)
+    r.allow({"samples", "seed", "step_samples", "mass_rel", "com_offset_m", "assembly_offset_m"})
+    samples, seed, steps = r.int("samples", 1000), r.int("seed", 0), r.int("step_samples", 100)
+    for k, v in (("samples", samples), ("seed", seed), ("step_samples", steps)):
+        if v < 0:
+            raise StudyError(path, f"tolerances.{k}", f"must be >= 0, got {v}")
+    tables = {}
+    for key in ("mass_rel", "com_offset_m", "assembly_offset_m"):
+        tt = r.table(key, default={})
+        rr = Reader(path, tt, f"tolerances.{key}.", StudyError)
+        rr.allow(set(COMPONENTS) | {"default"})
+        vals = {}
+        for c in tt:
+            v = rr.float(c)
+            if v < 0:
+                raise StudyError(path, f"tolerances.{key}.{c}", f"a tolerance is a +- bound, >= 0; got {v}")
+            if key == "mass_rel" and v >= 1:
+                raise StudyError(path, f"tolerances.{key}.{c}", f"a mass tolerance of +-{v:.0%} allows zero or negative masses")
+            vals[c] = v
+        tables[key] = vals
+    return Tolerances(samples, seed, steps, tables["mass_rel"], tables["com_offset_m"], tables["assembly_offset_m"])
+
+
+@dataclass(frozen=True)
+class ToleranceSamples:
+    """Part variations of N designs (the arguments of :meth:`InertialBasis.dynamic_parameters`).
+
+    Attributes:
+        mass_scale: (N, P) factor on each part's mass.
+        com_offset_m: (N, P, 3) CoM shift of each part in its component frame, m.
+        assembly_offset_m: (N, P, 3) shift of each part on its link, m.
+    """
+
+    mass_scale: np.ndarray
+    com_offset_m: np.ndarray
+    assembly_offset_m: np.ndarray
+
+
+def sample_tolerances(basis, tol: Tolerances, n: int, rng) -> ToleranceSamples:
+    """Draw ``n`` designs (uniform within each +- tolerance, each part independently); row 0
+    of the result is the nominal design, then the samples."""
+    P = len(basis.names)
+    mr = np.array([tol.of(tol.mass_rel, c) for c in basis.components])
+    cr = np.array([tol.of(tol.com_offset_m, c) for c in basis.components])
+    ar = np.array([tol.of(tol.assembly_offset_m, c) for c in basis.components])
+    s = 1.0 + rng.uniform(-1.0, 1.0, (n, P)) * mr
+    co = rng.uniform(-1.0, 1.0, (n, P, 3)) * cr[None, :, None]
+    ao = rng.uniform(-1.0, 1.0, (n, P, 3)) * ar[None, :, None]
+    return ToleranceSamples(np.vstack([np.ones((1, P)), s]), np.vstack([np.zeros((1, P, 3)), co]), np.vstack([np.zeros((1, P, 3)), ao]))
+
+
+def split_samples(mc: ToleranceSamples, size: int) -> list[ToleranceSamples]:
+    """Consecutive chunks of at most ``size`` designs."""
+    n = mc.mass_scale.shape[0]
+    return [ToleranceSamples(mc.mass_scale[i:i + size], mc.com_offset_m[i:i + size], mc.assembly_offset_m[i:i + size]) for i in range(0, n, size)]

@@ -1,0 +1,206 @@
+"""The ``headdesign`` command: the parser of every subcommand, in one place, and ``main``.
+
+Each command group's code sits in its own module (``design_commands``, ``torque_commands``,
+``servo_commands``, ``check_commands``, ``report_commands``) and imports the stage it drives
+when it runs, so that ``headdesign --help`` stays fast.
+
+Exit codes: 0 ok, 1 a requirement or spec not met, 2 bad input (one line: file: field: reason).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import __version__
+from ..errors import InputError
+from ._common import EXIT_BAD_INPUT, one_line
+from .check_commands import cmd_envelope, cmd_sweep
+from .design_commands import cmd_urdf
+from .report_commands import cmd_report, cmd_run
+from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_tune
+from .torque_commands import cmd_torque
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="headdesign",
+        description="Design studies for biomimetic binocular camera heads: parametric URDFs, Pinocchio torque studies, "
+                    "servo models, identification and PID tuning, firmware export over an RS485 bus.",
+        epilog="Exit codes: 0 ok, 1 a requirement not met, 2 bad input. SI units inside; degrees and N·mm only at the edges.",
+    )
+    p.add_argument("--version", action="version", version=f"headdesign {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def common(sp):
+        sp.add_argument("-q", "--quiet", action="store_true", help="print errors only")
+
+    u = sub.add_parser("urdf", help="generate URDFs from design files", description="Generate one URDF per design file (checked with yourdfpy and Pinocchio before writing).")
+    u.add_argument("designs", nargs="+", metavar="DESIGN.toml")
+    u.add_argument("-o", "--output", default="urdf", help="output folder (default: urdf/)")
+    u.add_argument("--check", action="store_true", help="compare with the files in the output folder instead of writing; exit 1 on any difference")
+    common(u)
+    u.set_defaults(func=cmd_urdf)
+
+    t = sub.add_parser("torque", help="run a torque study (a study file, or any URDF)",
+                       description="Run a torque study: a study file (e.g. studies/fig12.toml), or a design/URDF with a profile given by flags.")
+    t.add_argument("study", nargs="?", metavar="STUDY.toml", help="study file; omit to describe the study with the flags below")
+    t.add_argument("--urdf", help="any URDF file")
+    t.add_argument("--design", help="a design file")
+    t.add_argument("--example-robot-data", metavar="REL", help="a URDF in example-robot-data, path below robots/ (e.g. romeo_description/urdf/romeo.urdf)")
+    t.add_argument("--joints", help="comma-separated joints to study; all others are locked")
+    t.add_argument("--lock", help="comma-separated JOINT=DEG values for locked joints (default: neutral)")
+    t.add_argument("--drive", help="the joint the profile drives (default: first studied joint)")
+    t.add_argument("--profile", choices=["ramp_cruise", "trapezoid", "s_curve", "csv"], default="ramp_cruise",
+                   help="motion profile (default: the paper's ramp_cruise)")
+    t.add_argument("--start-deg", type=float, default=0.0)
+    t.add_argument("--end-deg", type=float, default=90.0)
+    t.add_argument("--speed-deg-s", type=float, default=60.0, help="cruise speed, deg/s (default 60 = pi/3 rad/s)")
+    t.add_argument("--accel-time-s", type=float, default=0.5, help="ramp_cruise: time to reach the speed, s")
+    t.add_argument("--accel-deg-s2", type=float, default=240.0, help="trapezoid/s_curve: acceleration limit, deg/s^2")
+    t.add_argument("--jerk-deg-s3", type=float, default=2400.0, help="s_curve: jerk limit, deg/s^3")
+    t.add_argument("--csv", help="csv profile: file with t_s and <joint>_rad|_deg columns")
+    t.add_argument("--readout-deg", help="comma-separated angles of the driven joint to read the torque at")
+    t.add_argument("--json", metavar="OUT.json", help="write the result as JSON (SI)")
+    t.add_argument("--figure", metavar="OUT.png", help="figure path (default: FIGURE_DIR/<study figure>)")
+    t.add_argument("--figure-dir", default="report/figures", help="folder for the figure (default: report/figures)")
+    common(t)
+    t.set_defaults(func=cmd_torque)
+
+    tu = sub.add_parser("tune", help="tune the PID gains of a design's servos (a kind = \"pid\" study)",
+                        description="Tune Kp, Ki, Kd of each servo against its model and load: the paper's procedure and an optimizer, "
+                                    "both reported. Exit 1 when no gains meet the spec (the best ones are printed with their shortfall).")
+    tu.add_argument("study", metavar="STUDY.toml")
+    tu.add_argument("--json", metavar="OUT.json")
+    tu.add_argument("--figure-dir", default="report/figures")
+    common(tu)
+    tu.set_defaults(func=cmd_tune)
+
+    sv = sub.add_parser("servo", help="servo models and the bus: identify, synthetic logs, emulator, step recording")
+    ssub = sv.add_subparsers(dest="servo_command", required=True, metavar="SERVO_COMMAND")
+    si = ssub.add_parser("identify", help="fit a servo model to step-response logs",
+                         description="Fit the servo model to closed-loop step logs (CSV: t_s, command_deg, position_deg[, current_A][, duty]; "
+                                     "metadata lines '# kp = ...', '# ki', '# kd', '# load_inertia_kgm2', optional gravity).")
+    si.add_argument("logs", nargs="+", metavar="LOG.csv")
+    si.add_argument("--nominal", default="studies/servos/ht_s_4315.toml", help="model to start from and hold unidentifiable parameters at")
+    si.add_argument("--holdout", nargs="*", metavar="LOG.csv", help="logs kept out of the fit, for validation (NRMSE)")
+    si.add_argument("--json", metavar="OUT.json")
+    si.add_argument("-o", "--output", metavar="MODEL.toml", help="write the identified model file")
+    common(si)
+    si.set_defaults(func=cmd_servo_identify)
+    se = ssub.add_parser("emulate", help="a servo emulator on a pseudo-terminal (prints its path)")
+    se.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal (the only transport)")
+    se.add_argument("--model", default="studies/servos/ht_s_4315.toml")
+    se.add_argument("--design", default="studies/designs/bbcpd.toml", help="the loads the emulated servos carry")
+    se.add_argument("--ids", help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
+    se.add_argument("--truth-scale", help="hidden parameters: name=factor pairs applied to the model")
+    se.add_argument("--faults", help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
+    se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
+    se.add_argument("--virtual-dt-s", type=float, default=0.0,
+                    help="run the servos on a virtual clock advancing this much per request (record with the same value)")
+    common(se)
+    se.set_defaults(func=cmd_servo_emulate)
+    sr = ssub.add_parser("record", help="a step test through the driver, logged for identification")
+    sr.add_argument("--port", required=True)
+    sr.add_argument("--id", type=int, required=True)
+    sr.add_argument("--step", type=float, default=20.0, help="step, deg")
+    sr.add_argument("--duration-s", type=float, default=0.6)
+    sr.add_argument("--design", default="studies/designs/bbcpd.toml")
+    sr.add_argument("--joint", default="tilt", help="the joint the servo drives (its load goes into the log)")
+    sr.add_argument("--register-map", default="studies/servos/registers_sms_sts.toml")
+    sr.add_argument("--baud", type=int, default=1_000_000)
+    sr.add_argument("--virtual-dt-s", type=float, default=0.0, help="the emulator's virtual clock step (emulate --virtual-dt-s)")
+    sr.add_argument("-o", "--output", required=True)
+    common(sr)
+    sr.set_defaults(func=cmd_servo_record)
+
+    sl = ssub.add_parser("logs", help="synthetic step logs from a known model (for testing identification)")
+    sl.add_argument("--model", default="studies/servos/ht_s_4315.toml")
+    sl.add_argument("--design", default="studies/designs/bbcpd.toml")
+    sl.add_argument("--joint", default="tilt")
+    sl.add_argument("--gains", default="40,5,0.5", help="Kp,Ki,Kd in SI (duty/rad, duty/(rad·s), duty·s/rad)")
+    sl.add_argument("--amplitudes-deg", default="0.2,1,3,10,30")
+    sl.add_argument("--duration-s", type=float, default=0.6)
+    sl.add_argument("--noise-counts", type=float, default=0.3, help="encoder jitter, in counts (std)")
+    sl.add_argument("--current", action="store_true", help="log the motor current too")
+    sl.add_argument("--seed", type=int, default=0)
+    sl.add_argument("-o", "--output", default="logs")
+    common(sl)
+    sl.set_defaults(func=cmd_servo_logs)
+
+    ex = sub.add_parser("export", help="firmware configuration from a tuning result (and write it to the servos)",
+                        description="Build the per-servo firmware configuration (IDs, baud rate, gains, zero offset, angle limits, "
+                                    "drive direction, speed/acceleration/torque limits, raw registers), validated against its JSON Schema.")
+    ex.add_argument("tuning", metavar="TUNING.json", help="the output of headdesign tune --json")
+    ex.add_argument("--design", required=True, metavar="DESIGN.toml")
+    ex.add_argument("-o", "--output", metavar="firmware.json")
+    ex.add_argument("--ids", help="bus IDs, e.g. left_pan=1,tilt=2,right_pan=3 (the default)")
+    ex.add_argument("--baud", type=int, default=1_000_000)
+    ex.add_argument("--port", help="also write the configuration to the servos on this port (pyserial URL: /dev/ttyUSB0, a pty, loop://)")
+    common(ex)
+    ex.set_defaults(func=cmd_export)
+
+    def scale_out(sp):
+        sp.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU; 1 runs in this process)")
+        sp.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the chunks on this Dask scheduler instead (needs headdesign[dask])")
+
+    from ..checks import REQUIREMENTS
+
+    ev = sub.add_parser("envelope", help="check designs against their requirements (Monte Carlo over tolerances); exit 1 on a failure",
+                        description="Evaluate every design of an envelope file against its named requirements, over its motion set and "
+                                    "Monte Carlo manufacturing tolerances. Prints a table; exit 0 when all pass, 1 when any fails, 2 on bad input.",
+                        epilog="Requirements: " + "; ".join(f"{k}: {v.description}" for k, v in REQUIREMENTS.items()) + ".")
+    ev.add_argument("envelope", metavar="ENVELOPE.toml")
+    ev.add_argument("--junit", metavar="OUT.xml", help="write JUnit XML: a test case per requirement")
+    ev.add_argument("--json", metavar="OUT.json", help="write the results as JSON (SI)")
+    ev.add_argument("--samples", type=int, help="Monte Carlo samples (default: the file's tolerances.samples)")
+    scale_out(ev)
+    common(ev)
+    ev.set_defaults(func=cmd_envelope)
+
+    sw = sub.add_parser("sweep", help="sweep design parameters: torques and servo feasibility per point (regressor-batched)",
+                        description="Sweep design parameters over a grid; write a CSV table (one row per point and servo choice) and a figure.")
+    sw.add_argument("sweep", metavar="SWEEP.toml")
+    sw.add_argument("-o", "--output", metavar="OUT.csv", help="table path (default: REPORT/data/<table of the file>)")
+    sw.add_argument("--figure", metavar="OUT.png", help="figure path (default: REPORT/figures/<figure of the file>)")
+    sw.add_argument("--report", default="report", help="folder for the default outputs (default: report)")
+    sw.add_argument("--json", metavar="OUT.json", help="write a summary as JSON")
+    scale_out(sw)
+    common(sw)
+    sw.set_defaults(func=cmd_sweep)
+
+    r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.")
+    r.add_argument("--studies", default="studies")
+    r.add_argument("--report", default="report")
+    common(r)
+    r.set_defaults(func=cmd_report)
+
+    rn = sub.add_parser("run", help="the main job: regenerate urdf/, run every study, rebuild report/",
+                        description="The main job: regenerate the URDFs of studies/designs, run every study in studies/, rebuild report/.")
+    rn.add_argument("--studies", default="studies")
+    rn.add_argument("--report", default="report")
+    rn.add_argument("--urdf-dir", default="urdf")
+    common(rn)
+    rn.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv=None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as e:
+        msg = one_line(e).replace("<memory>: ", "command line: ", 1) if e.file == "<memory>" else one_line(e)
+        print(f"headdesign: {msg}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as e:  # an output path that cannot be written (a folder, no permission ...)
+        print(f"headdesign: {e.filename or ''}: cannot write: {e.strerror or e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""The design description: a catalogue, its arrangement (layout, assembly principle) and joint limits.
+
+A :class:`Design` is validated when it is made, geometry included: the layout checks place the
+parts (:func:`headdesign.design.assembly.check_layout`). Fits and sweeps vary a design by
+dotted paths (:meth:`Design.get`, :meth:`Design.with_values`). SI inside (m, kg, rad).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from ..errors import DesignError, InputError
+from ._validate import check_finite, check_positive
+from .assembly import check_layout
+from .components import Catalogue
+
+PRINCIPLES = ("center_symmetric", "low_cog")
+"""Assembly principles: the BBCPD's symmetric distribution about the frame centre (Fig. 3-4),
+or the classical symmetric low centre of gravity (Fig. 11)."""
+
+JOINTS = ("tilt", "left_pan", "right_pan")
+"""Joint names, in the order of the Pinocchio configuration vector."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where the components sit (Sec. 3). Lengths in m.
+
+    Attributes:
+        pan_offset_m: Each pan axis from the centre of the transmission frame (paper: 64 mm).
+        tilt_axis_height_m: Tilt shaft above the bottom of the transmission frame (paper: 180 mm).
+        optical_center_height_m: Optical centres above the bottom of the frame; the pose modules
+            take up the difference to the stack height within their travel. Defaults to
+            ``tilt_axis_height_m``: the tilt shaft passes through both optical centres.
+        tilt_axis_above_base_m: Tilt shaft above the top face of the base.
+        calibration_distance_m: Calibration rings in front of the tilt axis, along x.
+    """
+
+    pan_offset_m: float = 0.064
+    tilt_axis_height_m: float = 0.180
+    optical_center_height_given_m: float | None = None
+    tilt_axis_above_base_m: float = 0.32
+    calibration_distance_m: float = 0.25
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is not None:
+                check_positive(f.name.replace("_given", ""), v)
+
+    @property
+    def optical_center_height_m(self) -> float:
+        """The given optical-centre height, or the tilt shaft's when none is given (so that a
+        fit or sweep moving the shaft moves the optical centres with it)."""
+        return self.tilt_axis_height_m if self.optical_center_height_given_m is None else self.optical_center_height_given_m
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Range of one joint, in rad. Effort and velocity limits come from the servo."""
+
+    lower_rad: float
+    upper_rad: float
+
+    def __post_init__(self):
+        check_finite("range_deg[0]", self.lower_rad)
+        check_finite("range_deg[1]", self.upper_rad)
+        if not self.lower_rad < self.upper_rad:
+            raise DesignError(None, "range_deg", f"lower {math.degrees(self.lower_rad):g} deg must be below upper {math.degrees(self.upper_rad):g} deg")
+
+
+DEFAULT_JOINT_RANGE_DEG = {"tilt": (-100.0, 100.0), "left_pan": (-60.0, 60.0), "right_pan": (-60.0, 60.0)}
+
+
+@dataclass(frozen=True)
+class Design:
+    """A complete head design.
+
+    Attributes:
+        name: Short name, also the URDF's robot name and file stem.
+        principle: ``center_symmetric`` or ``low_cog``.
+        catalogue: The components.
+        layout: Where they sit.
+        joints: Limits of ``tilt``, ``left_pan``, ``right_pan``.
+        description: Free text.
+        source_file: The file it was loaded from (for error messages), or None.
+    """
+
+    name: str
+    principle: str
+    catalogue: Catalogue
+    layout: Layout
+    joints: dict[str, JointLimits]
+    description: str = ""
+    source_file: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        if self.principle not in PRINCIPLES:
+            raise DesignError(self.source_file, "assembly.principle", f"unknown assembly {self.principle!r}; expected one of {', '.join(PRINCIPLES)}")
+        if not self.name or not all(c.isalnum() or c in "_-" for c in self.name):
+            raise DesignError(self.source_file, "name", f"{self.name!r} must be non-empty letters, digits, '_' or '-' (it names the URDF file)")
+        servo = self.catalogue.servo
+        for j in JOINTS:
+            if j not in self.joints:
+                raise DesignError(self.source_file, f"joints.{j}", "missing")
+            lim = self.joints[j]
+            if lim.lower_rad < servo.range_rad[0] - 1e-12 or lim.upper_rad > servo.range_rad[1] + 1e-12:
+                raise DesignError(
+                    self.source_file,
+                    f"joints.{j}.range_deg",
+                    f"[{math.degrees(lim.lower_rad):g}, {math.degrees(lim.upper_rad):g}] deg exceeds the {servo.model} range "
+                    f"[{math.degrees(servo.range_rad[0]):g}, {math.degrees(servo.range_rad[1]):g}] deg",
+                )
+        # The geometry checks need the placed parts; they live with the assembly.
+        check_layout(self)
+
+    # -- parameter access by dotted path (used by fits and sweeps) ---------------------------
+    def get(self, path: str) -> float:
+        """Value of a numeric field by dotted path, e.g. ``catalogue.camera.mass_kg`` or
+        ``catalogue.transmission_frame.com_m[2]``."""
+        obj: Any = self
+        for part, index in _split_path(path):
+            obj = getattr(obj, part) if not isinstance(obj, dict) else obj[part]
+            if index is not None:
+                obj = obj[index]
+        return float(obj)
+
+    def with_values(self, values: dict[str, float]) -> "Design":
+        """A copy with the fields at the given dotted paths replaced (validated again)."""
+        out = self
+        for path, value in values.items():
+            out = _set_path(out, list(_split_path(path)), value, path)
+        return out
+
+
+def _split_path(path: str):
+    for part in path.split("."):
+        if part.endswith("]") and "[" in part:
+            name, idx = part[:-1].split("[")
+            yield name, int(idx)
+        else:
+            yield part, None
+
+
+def _set_path(obj, parts, value, full):
+    (name, index), rest = parts[0], parts[1:]
+    if isinstance(obj, dict):
+        if name not in obj:
+            raise DesignError(None, full, "no such field")
+        child = obj[name]
+    else:
+        if not hasattr(obj, name):
+            raise DesignError(None, full, "no such field")
+        child = getattr(obj, name)
+    if rest:
+        new_child = _set_path(child, rest, value, full)
+    elif index is not None:
+        seq = list(child)
+        seq[index] = float(value)
+        new_child = tuple(seq)
+    else:
+        new_child = type(child)(value) if isinstance(child, (int, float)) and not isinstance(child, bool) else value
+    if isinstance(obj, dict):
+        return {**obj, name: new_child}
+    try:
+        return replace(obj, **{name: new_child})
+    except InputError as e:
+        raise DesignError(getattr(obj, "source_file", None), full, e.reason) from None

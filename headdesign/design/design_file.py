@@ -1,0 +1,192 @@
+"""Design and catalogue files (TOML) -> :class:`~headdesign.design.description.Design`.
+
+This module is the only one that knows the field names of design and catalogue files (each
+other input kind has its own reader: servo model files, register maps, study files). A design
+file names a component catalogue (a second TOML file, shared by designs so that two
+assemblies of the same parts differ only by their arrangement) and may override single
+catalogue fields.
+
+Everything is SI inside (m, kg, s, rad, N·m). The one conversion at this edge: angles in the
+files are in degrees (``range_deg``), because that is how engineers and the paper state them.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from .._toml import Reader, read_toml
+from ..errors import DesignError, InputError
+from .components import COMPONENT_CLASSES, COMPONENTS, BracedFrame, Camera, Catalogue, Component, PoseModule, Servo, TransmissionFrame
+from .description import DEFAULT_JOINT_RANGE_DEG, JOINTS, Design, JointLimits, Layout
+
+SCHEMA_VERSION = 1
+
+
+def load_design(path: str | Path) -> Design:
+    """Load and validate a design file.
+
+    Raises:
+        DesignError: naming the file, the field and the reason, for any malformed or
+            physically impossible input.
+    """
+    path = Path(path)
+    doc = read_toml(path)
+    r = Reader(path, doc)
+    r.allow({"schema_version", "name", "description", "catalogue", "assembly", "layout", "joints"})
+    version = r.int("schema_version")
+    if version != SCHEMA_VERSION:
+        raise DesignError(path, "schema_version", f"unsupported version {version}; this headdesign reads {SCHEMA_VERSION}")
+    name = r.str("name")
+    description = r.str("description", default="")
+
+    # The catalogue: a file name, a table {file = ..., <component> = {overrides}}, or inline tables.
+    cat_ref = doc.get("catalogue")
+    overrides: dict[str, dict] = {}
+    if isinstance(cat_ref, dict) and "file" in cat_ref:
+        overrides = {k: v for k, v in cat_ref.items() if k != "file"}
+        cat_ref, ref_field = cat_ref["file"], "catalogue.file"
+    else:
+        ref_field = "catalogue"
+    if isinstance(cat_ref, str):
+        cat_path = (path.parent / cat_ref).resolve()
+        if not cat_path.is_file():
+            raise DesignError(path, ref_field, f"catalogue file {cat_ref!r} not found (looked for {cat_path})")
+        cat_doc, cat_file, cat_prefix = read_toml(cat_path), cat_path, ""
+        cat_reader = Reader(cat_path, cat_doc)
+        cat_reader.allow({"schema_version", *COMPONENTS})
+        if cat_reader.int("schema_version") != SCHEMA_VERSION:
+            raise DesignError(cat_path, "schema_version", f"unsupported version; this headdesign reads {SCHEMA_VERSION}")
+    elif isinstance(cat_ref, dict):
+        cat_doc, cat_file, cat_prefix = cat_ref, path, "catalogue."
+        Reader(path, cat_doc, "catalogue.").allow(set(COMPONENTS))
+    else:
+        raise DesignError(path, ref_field, "missing: name a catalogue file (catalogue = \"catalogue.toml\") or give [catalogue.<component>] tables")
+    for comp in overrides:
+        if comp not in COMPONENTS:
+            raise DesignError(path, f"catalogue.{comp}", f"unknown component; expected one of {', '.join(COMPONENTS)}")
+        if not isinstance(overrides[comp], dict):
+            raise DesignError(path, f"catalogue.{comp}", "must be a table of overrides")
+
+    comps = {}
+    for comp in COMPONENTS:
+        base_tbl = cat_doc.get(comp)
+        if not isinstance(base_tbl, dict):
+            raise DesignError(cat_file, f"{cat_prefix}{comp}", "missing component table")
+        merged = {**base_tbl, **overrides.get(comp, {})}
+        # Errors in overridden fields name the design file, others the catalogue.
+        comps[comp] = _load_component(comp, merged, cat_file, cat_prefix, path, set(overrides.get(comp, {})))
+    catalogue = Catalogue(**comps)
+
+    a = r.table("assembly")
+    ar = Reader(path, a, "assembly.")
+    ar.allow({"principle"})
+    principle = ar.str("principle")
+
+    lt = r.table("layout", default={})
+    lr = Reader(path, lt, "layout.")
+    layout_fields = {f.name.replace("_given", "") for f in fields(Layout)}
+    lr.allow(layout_fields)
+    kwargs = {k: lr.float(k) for k in layout_fields if k in lt}
+    if "optical_center_height_m" in kwargs:
+        kwargs["optical_center_height_given_m"] = kwargs.pop("optical_center_height_m")
+    layout = _construct(Layout, kwargs, path, "layout.")
+
+    jt = r.table("joints", default={})
+    jr = Reader(path, jt, "joints.")
+    jr.allow(set(JOINTS))
+    joints = {}
+    for j in JOINTS:
+        sub = jr.table(j, default={})
+        sr = Reader(path, sub, f"joints.{j}.")
+        sr.allow({"range_deg"})
+        lo, hi = sr.vector("range_deg", 2, default=DEFAULT_JOINT_RANGE_DEG[j])
+        joints[j] = _construct(JointLimits, {"lower_rad": math.radians(lo), "upper_rad": math.radians(hi)}, path, f"joints.{j}.")
+
+    try:
+        return Design(name=name, principle=principle, catalogue=catalogue, layout=layout, joints=joints,
+                      description=description, source_file=str(path))
+    except InputError as e:
+        if e.file == "<memory>":
+            raise DesignError(path, e.field, e.reason) from None
+        raise
+
+
+def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: Path, overridden: set[str]) -> Component:
+    cls = COMPONENT_CLASSES[comp]
+
+    def file_of(key):
+        return design_file if key in overridden else file
+
+    def prefix_of(key):
+        return f"catalogue.{comp}." if key in overridden else f"{prefix}{comp}."
+
+    allowed = {"mass_kg", "size_m", "source", "density_kg_m3", "inertia_kgm2", "com_m"}
+    extra = {
+        Camera: {"optical_center_m"},
+        Servo: {"model", "stall_torque_Nm", "no_load_speed_rad_s", "range_deg", "encoder_counts"},
+        PoseModule: {"travel_m"},
+        TransmissionFrame: {"bar_thickness_m"},
+        BracedFrame: {"thickness_m"},
+    }.get(cls, set())
+    for key in tbl:
+        if key not in allowed | extra:
+            raise DesignError(file_of(key), f"{prefix_of(key)}{key}", f"unknown field; expected one of {', '.join(sorted(allowed | extra))}")
+
+    def reader(key):
+        return Reader(file_of(key), tbl, prefix_of(key))
+
+    kw: dict[str, Any] = {"name": comp}
+    kw["mass_kg"] = reader("mass_kg").float("mass_kg")
+    kw["size_m"] = reader("size_m").vector("size_m", 3)
+    kw["source"] = reader("source").str("source")
+    if "density_kg_m3" in tbl:
+        kw["density_kg_m3"] = reader("density_kg_m3").float("density_kg_m3")
+    if "inertia_kgm2" in tbl:
+        kw["inertia_kgm2"] = reader("inertia_kgm2").vector("inertia_kgm2", 6)
+    if "com_m" in tbl:
+        kw["com_m"] = reader("com_m").vector("com_m", 3)
+    if cls is Camera and "optical_center_m" in tbl:
+        kw["optical_center_m"] = reader("optical_center_m").vector("optical_center_m", 3)
+    if cls is Servo:
+        kw["model"] = reader("model").str("model")
+        kw["stall_torque_Nm"] = reader("stall_torque_Nm").float("stall_torque_Nm")
+        kw["no_load_speed_rad_s"] = reader("no_load_speed_rad_s").float("no_load_speed_rad_s")
+        lo, hi = reader("range_deg").vector("range_deg", 2)
+        kw["range_rad"] = (math.radians(lo), math.radians(hi))
+        kw["encoder_counts"] = reader("encoder_counts").int("encoder_counts")
+    if cls is PoseModule:
+        kw["travel_m"] = reader("travel_m").vector("travel_m", 3)
+    if cls is TransmissionFrame:
+        kw["bar_thickness_m"] = reader("bar_thickness_m").float("bar_thickness_m")
+    if cls is BracedFrame:
+        kw["thickness_m"] = reader("thickness_m").float("thickness_m")
+    try:
+        return cls(**kw)
+    except InputError as e:
+        key = e.field.split("[")[0]
+        cls_ = type(e) if isinstance(e, DesignError) else DesignError
+        raise cls_(file_of(key), f"{prefix_of(key)}{e.field}", e.reason) from None
+
+
+def _construct(cls, kwargs, file, prefix):
+    try:
+        return cls(**kwargs)
+    except InputError as e:
+        raise DesignError(file, f"{prefix}{e.field}", e.reason) from None
+
+
+def find_design_files(directory: str | Path) -> list[Path]:
+    """Design files in a folder: TOML files with an ``[assembly]`` table (not catalogues)."""
+    out = []
+    for p in sorted(Path(directory).glob("*.toml")):
+        try:
+            with open(p, "rb") as f:
+                if "assembly" in tomllib.load(f):
+                    out.append(p)
+        except (OSError, tomllib.TOMLDecodeError):
+            out.append(p)  # let load_design report it properly
+    return out

@@ -1,0 +1,107 @@
+"""Servo model files (TOML): every parameter ``{ value = ..., source = "..." }``, SI.
+
+Paths inside a file (``register_map``) are relative to that file.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import fields
+from pathlib import Path
+
+from .._io import write_text
+from .._toml import Reader, open_versioned
+from ..errors import InputError
+from .parameters import RATINGS, FirmwareScale, ServoModel, ServoModelError, ServoParameters
+
+
+def load_servo_model(path: str | Path) -> ServoModel:
+    """Load a servo model TOML; every parameter is ``{value = ..., source = "..."}``."""
+    path = Path(path)
+    doc, r = open_versioned(path, ServoModelError, {"model", "parameters", "firmware", "provenance", "register_map", "ratings"})
+    pt = r.table("parameters")
+    names = [f.name for f in fields(ServoParameters)]
+    Reader(path, pt, "parameters.", ServoModelError).allow(set(names))
+    values, sources = {}, {}
+    for n in names:
+        if n not in pt:
+            raise ServoModelError(path, f"parameters.{n}", "missing")
+        entry = pt[n]
+        if not isinstance(entry, dict):
+            raise ServoModelError(path, f"parameters.{n}", "must be { value = ..., source = \"...\" }")
+        er = Reader(path, entry, f"parameters.{n}.", ServoModelError)
+        er.allow({"value", "source", "std"})
+        values[n] = er.int("value") if n == "encoder_counts" else er.float("value")
+        src = er.str("source")
+        if not src.strip():
+            raise ServoModelError(path, f"parameters.{n}.source", "say where the value comes from")
+        sources[n] = src
+    try:
+        params = ServoParameters(**values)
+    except InputError as e:
+        raise ServoModelError(path, e.field, e.reason) from None
+    ft = Reader(path, r.table("firmware"), "firmware.", ServoModelError)
+    ft.allow({"kp_unit", "ki_unit", "kd_unit", "register_bits", "register_scale", "source"})
+    scale = {}
+    for n in ("kp_unit", "ki_unit", "kd_unit", "register_scale"):
+        v = ft.float(n, 100.0 if n == "register_scale" else Reader._REQUIRED)
+        if v <= 0:
+            raise ServoModelError(path, f"firmware.{n}", f"must be > 0, got {v}")
+        scale[n] = v
+    bits = ft.int("register_bits", 16)
+    if not 1 <= bits <= 32:
+        raise ServoModelError(path, "firmware.register_bits", f"must be 1..32, got {bits}")
+    fw = FirmwareScale(scale["kp_unit"], scale["ki_unit"], scale["kd_unit"], bits, scale["register_scale"], ft.str("source", ""))
+    prov = r.table("provenance", default={})
+    rmap = r.str("register_map", default=None)
+    if rmap is not None:
+        rp = (path.parent / rmap).resolve()
+        if not rp.is_file():
+            raise ServoModelError(path, "register_map", f"register map file {rmap!r} not found (looked for {rp})")
+        rmap = str(rp)
+    ratings = {}
+    rt = Reader(path, r.table("ratings", default={}), "ratings.", ServoModelError)
+    rt.allow(set(RATINGS))
+    for n in rt.t:
+        if not isinstance(rt.t[n], dict):
+            raise ServoModelError(path, f"ratings.{n}", "must be { value = ..., source = \"...\" }")
+        er = Reader(path, rt.t[n], f"ratings.{n}.", ServoModelError)
+        er.allow({"value", "source"})
+        v = er.float("value")
+        if v <= 0:
+            raise ServoModelError(path, f"ratings.{n}.value", f"must be > 0, got {v}")
+        src = er.str("source")
+        if not src.strip():
+            raise ServoModelError(path, f"ratings.{n}.source", "say where the value comes from")
+        ratings[n] = (v, src)
+    return ServoModel(r.str("model"), params, sources, fw, dict(prov), str(path), rmap, ratings)
+
+
+def save_servo_model(model: ServoModel, path: str | Path) -> Path:
+    """Write a servo model TOML (atomically), with sources and provenance."""
+    def q(s):
+        return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    lines = ["# Servo model written by headdesign. SI units (see headdesign/servo/parameters.py).", "schema_version = 1", f"model = {q(model.model)}"]
+    if model.register_map:
+        rel = os.path.relpath(Path(model.register_map).resolve(), Path(path).resolve().parent)
+        lines.append(f"register_map = {q(Path(rel).as_posix())}")
+    lines += ["", "[parameters]"]
+    for f in fields(ServoParameters):
+        v = getattr(model.parameters, f.name)
+        val = str(int(v)) if f.name == "encoder_counts" else repr(float(v))
+        lines.append(f"{f.name} = {{ value = {val}, source = {q(model.sources.get(f.name, 'unknown'))} }}")
+    fw = model.firmware
+    lines += ["", "[firmware]", f"kp_unit = {fw.kp_unit!r}", f"ki_unit = {fw.ki_unit!r}", f"kd_unit = {fw.kd_unit!r}",
+              f"register_bits = {fw.register_bits}", f"register_scale = {fw.register_scale!r}", f"source = {q(fw.source)}"]
+    if model.ratings:
+        lines += ["", "[ratings]"] + [f"{k} = {{ value = {v!r}, source = {q(src)} }}" for k, (v, src) in model.ratings.items()]
+    lines += ["", "[provenance]"]
+    for k, v in model.provenance.items():
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            lines.append(f"{k} = {v!r}")
+        elif isinstance(v, list):
+            lines.append(f"{k} = [{', '.join(q(x) for x in v)}]")
+        else:
+            lines.append(f"{k} = {q(v)}")
+    return write_text(path, "\n".join(lines) + "\n")
