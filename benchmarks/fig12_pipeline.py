@@ -12,9 +12,7 @@ import time
 from pathlib import Path
 
 from headdesign.design import load_design
-from headdesign.model import build_head_model
-from headdesign.torque import compute_readouts, compute_torque_study
-from headdesign.trajectory import build_ramp_cruise
+from headdesign.dynamics import build_head_model, build_ramp_cruise, compute_readouts, compute_torque_study
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -28,9 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def torque_rates(n_loop: int = 40, n_batch: int = 20000):
-    from headdesign.batch import build_inertial_basis, build_regressor, set_dynamic_parameters
     from headdesign.design import load_design
-    from headdesign.trajectory import build_ramp_cruise
+    from headdesign.dynamics import build_inertial_basis, build_ramp_cruise, build_regressor, set_dynamic_parameters
 
     d = load_design(ROOT / "studies/designs/bbcpd.toml")
     basis = build_inertial_basis(d)
@@ -98,15 +97,17 @@ def main():
     print(f"ratio batched / loop       : {batch_rate / loop_rate:14.0f}x  (target >= 100x)")
 
     n_h, n_m = (20, 100) if quick else (100, 1000)
-    with tempfile.TemporaryDirectory(dir=ROOT / "studies") as tmp:
+    # The temporary sweep file lives outside the checkout; its paths point back into studies/.
+    studies = (ROOT / "studies").as_posix()
+    with tempfile.TemporaryDirectory(prefix="headdesign-bench-") as tmp:
         text = (ROOT / "studies/sweep.toml").read_text()
         text = text.replace("start = 0.182\nstop = 0.332\nnum = 31", f"start = 0.182\nstop = 0.30\nnum = {n_h}")
         text = text.replace("start = 0.2\nstop = 1.2\nnum = 41", f"start = 0.2\nstop = 1.16\nnum = {n_m}")
-        text = text.replace('design = "designs/bbcpd.toml"', 'design = "../designs/bbcpd.toml"').replace('"servos/', '"../servos/')
+        text = text.replace('design = "designs/bbcpd.toml"', f'design = "{studies}/designs/bbcpd.toml"').replace('"servos/', f'"{studies}/servos/')
         sweep = Path(tmp) / "big_sweep.toml"
         sweep.write_text(text)
         wall, rss, note = in_fresh_process(f"""
-            from headdesign.sweep import load_sweep, run_sweep
+            from headdesign.checks import load_sweep, run_sweep
             res = run_sweep(load_sweep({str(sweep)!r}), progress=False)
             note = f"{{res.n_points}} designs x {{len(res.servos)}} servo choices, {{res.variants}} kinematic variants"
         """)
@@ -114,8 +115,8 @@ def main():
     n_mc = 1000 if quick else 10000
     for n in (0, n_mc):
         wall, rss, note = in_fresh_process(f"""
-            from headdesign.envelope import load_envelope, run_envelope
-            res = run_envelope(load_envelope("studies/envelope.toml"), samples={n}, progress=False)
+            from headdesign.checks import load_envelope, run_envelope
+            res = run_envelope(load_envelope({(ROOT / "studies/envelope.toml").as_posix()!r}), samples={n}, progress=False)
             note = "passed" if res.passed else "FAILED"
         """)
         label = f"envelope, {n:,} MC samples" if n else "envelope, nominal only  "
