@@ -1,21 +1,12 @@
-"""Envelope files (``kind = "envelope"``): every design against named requirements, over a
-motion set and over Monte Carlo manufacturing tolerances.
+"""Envelope files (``kind = "envelope"``): servo models, designs, a motion set, tolerances and
+requirements, read and checked before anything runs.
 
-An envelope file names servo models (``[servos]``), designs with the servo of each joint and
-optionally the PID study whose gains they run (``[designs.NAME]``), a motion set
-(``[motions.NAME]``, any study profile: the Fig. 12 run, saccades), the tolerances
-(``[tolerances]``) and the requirements (``[requirements.NAME]``, NAME from
-:data:`REQUIREMENTS`). ``extends = "other.toml"`` takes every table the file does not give
-from another envelope file.
-
-Each requirement is ``value <= limit``. Its value is evaluated at the nominal design and at
-every Monte Carlo sample (seeded, uniform within each tolerance); the requirement passes when
-the worst case does. Tolerances vary each placed part independently: its mass (the shape
-kept), its centre of mass within it, and its placement within its link. Joint placements stay
-nominal within a variant (moving a joint is a different kinematic structure: see the sweep).
-
-Units: limits carry their unit in the key (``max_W`` or ``max_mW``, ``max_s`` or ``max_ms``
-...); everything is SI inside.
+``[servos]`` names servo model files; ``[designs.NAME]`` a design file, the servo of each joint
+and optionally the PID study whose gains they run; ``[motions.NAME]`` any study profile;
+``[tolerances]`` the Monte Carlo run (:mod:`headdesign.checks.tolerances`); ``[requirements.NAME]``
+the requirements (:mod:`headdesign.checks.requirements`). ``extends = "other.toml"`` takes every
+table the file does not give from another envelope file in the same folder. Paths are
+relative to the file. How a file is evaluated: :mod:`headdesign.checks.envelope`.
 """
 
 from __future__ import annotations

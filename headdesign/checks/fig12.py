@@ -31,7 +31,7 @@ from ..dynamics import (
     compute_readouts,
     compute_torque_study,
     design_load_solids,
-    read_profile,
+    read_profile_study,
 )
 from ..errors import DesignError, StudyError
 from .fig12_findings import compute_findings
@@ -58,9 +58,7 @@ class Fig12Study:
 def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
     """A ``kind = "fig12"`` study from its parsed file (``schema_version`` and ``kind`` checked)."""
     r = Reader(path, doc, "", StudyError)
-    title = r.str("title", default=path.stem)
-    figure = r.str("figure", default=f"{path.stem}.png")
-    profile = read_profile(path, r.table("profile"))
+    title, figure, profile = read_profile_study(path, r)
     r.allow({"schema_version", "kind", "title", "figure", "profile", "designs", "joint", "readout_deg", "paper", "fit"})
     designs = doc.get("designs")
     if not isinstance(designs, list) or len(designs) < 2 or not all(isinstance(d, str) for d in designs):

@@ -1,19 +1,11 @@
-"""Sweep files (``kind = "sweep"``): a grid of design parameters, each point's servo torques
-along a motion set, and which servo choices can carry it.
+"""Sweep files (``kind = "sweep"``): the design, servo choices, motions, requirements and the
+grid's axes.
 
-Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads them). Two sorts:
-
-- *inertial* axes (``catalogue.<component>.mass_kg`` of a uniform-solid component, its
-  ``com_m[i]``) change the bodies' inertial parameters only: every point of them is a column
-  of the one regressor product of its kinematic variant (:mod:`headdesign.dynamics.inertial_basis`);
-- every other axis (``layout.tilt_axis_height_m`` moves the tilt joint and with it the CoM
-  offset D, ``layout.pan_offset_m`` is the baseline, component sizes ...) makes a kinematic
-  variant: the design is rebuilt and validated, its regressor built once.
-
-The servo choice (``[servos]``) costs nothing more: the same torques are held to each servo's
-torque-speed line and ratings. A point that is not physical (a part heavier than solid
-material, a CoM outside its part, a layout that does not fit) is reported with its reason and
-skipped; an axis none of whose values is physical is bad input.
+Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads them) with
+``values`` or ``start, stop, num``. :func:`classify_axis` tells the two sorts apart: an
+*inertial* axis (the mass or a CoM coordinate of a uniform-solid component) varies the bodies'
+inertial parameters only; any other is *kinematic* (it rebuilds the design). How each is
+evaluated: :mod:`headdesign.checks.sweep`.
 """
 
 from __future__ import annotations

@@ -110,3 +110,11 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
     if kind in ("ramp_cruise", "trapezoid", "s_curve") and joint is None:
         raise StudyError(file, f"{prefix}joint", "missing: name the joint the profile drives")
     return ProfileSpec(kind, joint, params, hold, str(file) if file else None)
+
+
+def read_profile_study(path: Path, r: Reader) -> tuple[str, str, ProfileSpec]:
+    """The fields a study file driven by one profile has (``torque``, ``fig12``): ``title``
+    (default: the file's stem), ``figure`` (default: ``<stem>.png``) and its ``[profile]``."""
+    title = r.str("title", default=path.stem)
+    figure = r.str("figure", default=f"{path.stem}.png")
+    return title, figure, read_profile(path, r.table("profile"))

@@ -16,7 +16,7 @@ from ..design import build_assembly, load_design
 from ..errors import StudyError
 from .load_properties import design_load_solids
 from .model import build_head_model, example_robot_urdf, load_urdf
-from .profile import ProfileSpec, read_profile
+from .profile import ProfileSpec, read_profile_study
 from .torque import check_within_limits, compute_torque_study
 
 
@@ -57,9 +57,7 @@ class TorqueStudy:
 def load_torque_study(path: Path, doc: dict) -> TorqueStudy:
     """A ``kind = "torque"`` study from its parsed file (``schema_version`` and ``kind`` checked)."""
     r = Reader(path, doc, "", StudyError)
-    title = r.str("title", default=path.stem)
-    figure = r.str("figure", default=f"{path.stem}.png")
-    profile = read_profile(path, r.table("profile"))
+    title, figure, profile = read_profile_study(path, r)
     r.allow({"schema_version", "kind", "title", "figure", "profile", "model", "readout"})
     mr = Reader(path, r.table("model"), "model.", StudyError)
     mr.allow({"design", "urdf", "example_robot_data", "joints", "lock_deg"})
