@@ -22,6 +22,21 @@ from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, c
 from .torque_commands import cmd_torque
 
 
+_REQUIREMENTS_EPILOG = "Requirements: (listed when this help is shown)"
+
+
+class _RequirementsHelp(argparse.HelpFormatter):
+    """Writes the requirement kinds into ``envelope --help`` only when it is shown: the parser is
+    built on every run, and importing the checks to list them takes most of a second."""
+
+    def _format_text(self, text):
+        if text == _REQUIREMENTS_EPILOG:
+            from ..checks import REQUIREMENTS
+
+            text = "Requirements: " + "; ".join(f"{k}: {v.description}" for k, v in REQUIREMENTS.items()) + "."
+        return super()._format_text(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="headdesign",
@@ -145,12 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU; 1 runs in this process)")
         sp.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the chunks on this Dask scheduler instead (needs headdesign[dask])")
 
-    from ..checks import REQUIREMENTS
-
     ev = sub.add_parser("envelope", help="check designs against their requirements (Monte Carlo over tolerances); exit 1 on a failure",
                         description="Evaluate every design of an envelope file against its named requirements, over its motion set and "
                                     "Monte Carlo manufacturing tolerances. Prints a table; exit 0 when all pass, 1 when any fails, 2 on bad input.",
-                        epilog="Requirements: " + "; ".join(f"{k}: {v.description}" for k, v in REQUIREMENTS.items()) + ".")
+                        epilog=_REQUIREMENTS_EPILOG, formatter_class=_RequirementsHelp)
     ev.add_argument("envelope", metavar="ENVELOPE.toml")
     ev.add_argument("--junit", metavar="OUT.xml", help="write JUnit XML: a test case per requirement")
     ev.add_argument("--json", metavar="OUT.json", help="write the results as JSON (SI)")

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yourdfpy
 
 from .. import __version__
 from .._io import write_text
@@ -33,8 +32,10 @@ def _matrix(M: pin.SE3) -> np.ndarray:
     return np.vectorize(_r)(T)
 
 
-def build_robot(design) -> yourdfpy.Robot:
-    """The yourdfpy ``Robot`` of a design (links, joints, materials)."""
+def build_robot(design):
+    """The ``yourdfpy.Robot`` of a design (links, joints, materials)."""
+    import yourdfpy  # imported on use: it brings in trimesh, half a second
+
     asm = build_assembly(design)
     materials = [yourdfpy.Material(name=k, color=yourdfpy.Color(rgba=np.array(v))) for k, v in COLORS.items()]
     links = []
@@ -74,10 +75,11 @@ def build_robot(design) -> yourdfpy.Robot:
 
 def build_urdf(design) -> str:
     """The URDF of a design as an XML string, with a generated-file header."""
-    robot = build_robot(design)
-    urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
+    import yourdfpy
     from lxml import etree
 
+    robot = build_robot(design)
+    urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
     body = etree.tostring(urdf.write_xml(), pretty_print=True, xml_declaration=True, encoding="UTF-8").decode("utf-8")
     src = Path(design.source_file).name if design.source_file else "<memory>"
     header = (
@@ -102,6 +104,8 @@ def write_urdf(design, out_dir: str | Path) -> Path:
 def check_urdf_round_trip(design, xml: str) -> None:
     """Raise :class:`DesignError` unless the URDF parses and validates with yourdfpy and loads in
     Pinocchio with the design's total mass, joint axes and limits."""
+    import yourdfpy
+
     try:
         parsed = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False)
     except Exception as e:  # yourdfpy raises several exception types
