@@ -150,3 +150,20 @@ def test_every_stage_says_what_it_takes_and_gives(package):
     assert doc, f"{package}/__init__.py has no docstring"
     if package.count(".") == 1 and package not in ("headdesign.cli",):
         assert "Takes in" in doc and "Gives out" in doc, f"{package}: say what the stage takes in and gives out"
+
+
+def test_readme_module_table_names_every_module():
+    """The README's architecture section says where every module is (its table is the map a
+    newcomer reads)."""
+    readme = (PACKAGE.parent / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Architecture"):readme.index("## Tests and CI")]
+    stage_inits = section[section.index("`headdesign/<stage>/__init__.py`"):].splitlines()[0]
+    missing = []
+    for name, path in modules().items():
+        rel = path.relative_to(PACKAGE.parent).as_posix()
+        if f"`{rel}`" in section or f"`{rel.rsplit('/', 1)[0]}/`" in section:
+            continue
+        if path.name == "__init__.py" and f"`{name.rsplit('.', 1)[-1]}`" in stage_inits:
+            continue
+        missing.append(rel)
+    assert not missing, f"README's architecture section does not name {missing}"
