@@ -159,3 +159,26 @@ def test_unreachable_scheduler_is_bad_input(studies_copy, capsys):
     assert rc == 2 and "--scheduler" in err and "cannot reach" in err
     rc = main(["sweep", str(p), "--scheduler", "127.0.0.1:9", "-o", str(studies_copy / "x.csv")])
     assert rc == 2 and "tcp://" in capsys.readouterr().err
+
+
+def test_mass_validity_is_held_to_the_varied_part(studies_copy):
+    """A pose module 53 mm deep holds at most 1.026 kg of aluminium (0.053 x 0.060 x 0.1195 m
+    at 2700 kg/m^3): 1.1 kg is not physical there, though it is for the 60 mm module."""
+    from headdesign.checks import load_sweep, run_sweep
+
+    p = _small_sweep(studies_copy, "values = [0.182]", "values = [0.4, 1.1]")
+    text = p.read_text().replace('[[axes]]\npath = "layout.tilt_axis_height_m"',
+                                 '[[axes]]\npath = "catalogue.pose_module.size_m[0]"\nvalues = [0.060, 0.053]\n\n[[axes]]\npath = "layout.tilt_axis_height_m"')
+    p.write_text(text)
+    res = run_sweep(load_sweep(p), workers=1, progress=False)
+    c = res.columns
+    solid_kg = {0.060: 0.060 * 0.060 * 0.1195 * 2700.0, 0.053: 0.053 * 0.060 * 0.1195 * 2700.0}
+    seen = set()
+    for k in range(len(c["status"])):
+        depth, mass = float(c["catalogue.pose_module.size_m[0]"][k]), float(c["catalogue.pose_module.mass_kg"][k])
+        physical = mass <= solid_kg[depth]
+        assert (c["status"][k] == "ok") == physical, (depth, mass, c["status"][k])
+        if not physical:
+            assert "more than solid material" in c["status"][k] and f"({solid_kg[depth]:.6g} kg)" in c["status"][k]
+        seen.add((depth, mass))
+    assert seen == {(0.060, 0.4), (0.060, 1.1), (0.053, 0.4), (0.053, 1.1)}

@@ -165,10 +165,6 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     kin = [a for a in study.axes if not a.inertial]
     ine = [a for a in study.axes if a.inertial]
     in_grid = np.array(list(itertools.product(*[a.values for a in ine])), float).reshape(-1, len(ine))
-    in_reason = inertial_validity(base, ine, in_grid)
-    if not any(not r for r in in_reason):
-        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {in_reason[0]}")
-    rows = np.flatnonzero([not r for r in in_reason])
     M = in_grid.shape[0]
     kin_points = list(itertools.product(*[a.values for a in kin]))
     servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in JOINTS} for s, m in study.servos.items()}
@@ -180,13 +176,18 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
         try:
             d = base.with_values(values) if values else base
         except DesignError as e:
-            variant_info.append((kp, f"{e.field}: {e.reason}"))
+            variant_info.append((kp, [f"{e.field}: {e.reason}"] * M))
+            continue
+        # Each inertial point is held to the varied design's parts (a smaller part holds less mass).
+        reasons = inertial_validity(d, ine, in_grid)
+        variant_info.append((kp, reasons))
+        rows = np.flatnonzero([not r for r in reasons])
+        if not rows.size:
             continue
         basis = build_inertial_basis(d)
         motions = motions or build_motions(study, basis.head)
         ev = build_evaluator(basis, motions, servo_sets, study.dt_s, posture_steps=41)
         evaluators[v] = ev
-        variant_info.append((kp, ""))
         P = len(basis.names)
         scale = np.ones((M, P))
         co = np.zeros((M, P, 3))
@@ -202,8 +203,8 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             rr = rows[i:i + size]
             tasks.append(_Task(v, rr, scale[rr], co[rr]))
     if not evaluators:
-        reasons = sorted({r for _, r in variant_info if r})
-        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {reasons[0] if reasons else 'empty grid'}")
+        first = next((r for _, reasons in variant_info for r in reasons if r), "empty grid")
+        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {first}")
     results = map_chunks(_evaluate_task, evaluators, tasks, scheduler, workers, label="sweep", progress=progress)
 
     # Assemble rows: (variant, inertial point) x servo.
@@ -213,7 +214,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     cols: dict = {}
     res = SweepResult(study.title, str(study.path), tuple(a.path for a in study.axes), tuple(study.servos), cols)
     rows_out = []
-    for v, (kp, reason) in enumerate(variant_info):
+    for v, (kp, reasons) in enumerate(variant_info):
         finished = {}
         if v in per_variant:
             parts = per_variant[v]
@@ -231,7 +232,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             pos = {int(n): i for i, n in enumerate(idx)}
         for n in range(M):
             point = dict(zip([a.path for a in kin], kp)) | dict(zip([a.path for a in ine], in_grid[n]))
-            why = reason or in_reason[n]
+            why = reasons[n]
             if why:
                 skipped.append((point, why))
             for s in study.servos:
