@@ -108,6 +108,7 @@ def test_bad_sweep_file(studies_copy, tmp_path, capsys, edit, field):
 
 
 def _same(a, b):
+    assert list(a.columns) == list(b.columns) and len(a.columns["status"]) > 0
     for k in a.columns:
         x, y = a.columns[k], b.columns[k]
         if x.dtype == object:
@@ -146,7 +147,8 @@ def test_process_pool_and_dask_equal_the_local_run(studies_copy, cluster):
     a = run_envelope(env, workers=1, progress=False)
     b = run_envelope(env, scheduler=cluster, progress=False)
     c = run_envelope(env, workers=2, progress=False)
-    for x, y, z in zip(_env_results(a), _env_results(b), _env_results(c)):
+    assert len(a.results) > 10
+    for x, y, z in zip(_env_results(a), _env_results(b), _env_results(c), strict=True):
         assert x[:2] == y[:2] == z[:2]
         np.testing.assert_allclose(x[2:], y[2:], rtol=1e-12)
         np.testing.assert_allclose(x[2:], z[2:], rtol=1e-12)
