@@ -80,24 +80,29 @@ def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains, plant_dtf=
 
 
 def compute_minimum_move_time(model: ServoModel, load: ServoLoad, start_rad: float, amplitude_rad: float) -> float:
-    """Lower bound on the time of a rest-to-rest move, from the torque the servo has left.
+    """Lower bound on the time of a rest-to-rest move, from the torque the servo has.
 
-    Bang-bang with the current-limited torque: accelerating against the largest gravity torque
-    along the move, braking helped by at most the smallest one, and never faster than the
-    no-load speed. No controller does better; a spec window shorter than this cannot be met."""
+    Bang-bang between the most the servo can accelerate anywhere along the move (its
+    current-limited torque against the least gravity torque and Coulomb friction) and the most
+    it can brake (helped by the largest gravity torque and by friction), never faster than the
+    no-load speed unless gravity can push the load past it. Every real move accelerates and
+    brakes less, so no controller does better and a spec window shorter than this cannot be met.
+    Infinite when the servo cannot start the move, or cannot stop it anywhere on the way (no
+    rest-to-rest move exists)."""
     p = model.parameters
     J = load.inertia_kgm2 + p.armature_kgm2
     th = np.linspace(start_rad, start_rad + amplitude_rad, 181)
     g = load.gravity_Nm(th) * np.sign(amplitude_rad)  # torque the motion must overcome
-    a1 = (p.max_torque_Nm - np.max(g) - p.coulomb_friction_Nm) / J
-    a2 = (p.max_torque_Nm + np.min(g) - p.coulomb_friction_Nm) / J
-    if a1 <= 0:
+    c = p.coulomb_friction_Nm
+    a1 = (p.max_torque_Nm - np.min(g) - c) / J
+    a2 = (p.max_torque_Nm + np.max(g) + c) / J
+    if a1 <= 0 or a2 <= 0:
         return math.inf
     d = abs(amplitude_rad)
     t = math.sqrt(2 * d * a2 / (a1 * (a1 + a2))) + math.sqrt(2 * d * a1 / (a2 * (a1 + a2)))
     v_peak = a1 * math.sqrt(2 * d * a2 / (a1 * (a1 + a2)))
     vmax = p.no_load_speed_rad_s
-    if v_peak > vmax:  # speed-limited: accelerate, cruise, brake
+    if v_peak > vmax and np.min(g) + c >= 0:  # nothing pushes it past the no-load speed: cruise there
         t = vmax / a1 + vmax / a2 + (d - vmax**2 / (2 * a1) - vmax**2 / (2 * a2)) / vmax
     return float(t)
 
