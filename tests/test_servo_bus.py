@@ -251,3 +251,33 @@ def test_map_without_a_required_register(root, tmp_path, servo_model):
     with pytest.raises(RegisterMapError) as info:
         load_register_map(bad)
     assert "p_gain" in str(info.value) and info.value.file.endswith("map.toml")
+
+
+def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_model, monkeypatch):
+    """A read-back whose bytes do not decode (a bit set above the sign bit: a ProtocolError in
+    the register map) fails the transaction like any bad reply: the servo is restored and the
+    outcome names it and the register; nothing escapes as a traceback."""
+    from headdesign.servo import protocol as P
+
+    s = make_servo(2, rmap, servo_model)
+    names = list(CONFIG["registers"])
+    original = _state(s, rmap, names)
+    reads = {"n": 0}
+    real = P.Register.decode
+
+    def decode(self, data):
+        if self.name == "position_offset":
+            reads["n"] += 1
+            if reads["n"] == 2:  # the snapshot reads it once; the first read-back gets a bad word
+                data = (0x1000 | int.from_bytes(bytes(data), "little")).to_bytes(self.size, "little")
+        return real(self, data)
+
+    monkeypatch.setattr(P.Register, "decode", decode)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        o = write_configuration(bus, CONFIG)
+    monkeypatch.setattr(P.Register, "decode", real)
+    assert reads["n"] >= 2
+    assert o.status == "unchanged", o
+    assert "servo 2" in o.error and "position_offset" in o.error
+    s.power_cycle()
+    assert _state(s, rmap, names) == original

@@ -106,7 +106,10 @@ class Bus:
         pkt = self._checked(sid, name, self._request(sid, P.build_read(sid, (reg.address, reg.size)), name))
         if len(pkt.params) != reg.size:
             raise BusError(sid, name, f"reply has {len(pkt.params)} bytes, expected {reg.size}")
-        return reg.decode(bytes(pkt.params))
+        try:
+            return reg.decode(bytes(pkt.params))
+        except P.ProtocolError as e:  # a reply the map cannot decode is a bad reply, like any other
+            raise BusError(sid, name, f"undecodable reply: {e}") from None
 
     def write(self, sid: int, name: str, raw: int) -> None:
         reg = self._reg(sid, name)
