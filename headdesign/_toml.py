@@ -21,6 +21,8 @@ def read_toml(path: Path, cls: type[InputError] = DesignError) -> dict:
         raise cls(path, "", f"TOML syntax error: {e}") from None
     except UnicodeDecodeError as e:
         raise cls(path, "", f"not UTF-8 text: {e}") from None
+    except OSError as e:  # not a folder on the way, no permission, an I/O error ...
+        raise cls(path, "", f"cannot read: {e.strerror or e}") from None
 
 
 class Reader:

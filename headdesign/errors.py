@@ -40,3 +40,8 @@ class InertiaError(DesignError):
 
 class StudyError(InputError):
     """A study file, trajectory or URDF given to a study is malformed."""
+
+
+class OutputError(InputError):
+    """An output cannot be written where it was asked for (a folder in the way, no permission,
+    a full disk): the path given is the bad input."""

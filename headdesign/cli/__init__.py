@@ -210,8 +210,9 @@ def main(argv=None) -> int:
         msg = one_line(e).replace("<memory>: ", "command line: ", 1) if e.file == "<memory>" else one_line(e)
         print(f"headdesign: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except OSError as e:  # an output path that cannot be written (a folder, no permission ...)
-        print(f"headdesign: {e.filename or ''}: cannot write: {e.strerror or e}", file=sys.stderr)
+    except OSError as e:  # outputs and the files read say so themselves; this is what is left
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"headdesign: {where}{e.strerror or e}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 
