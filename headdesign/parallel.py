@@ -17,6 +17,9 @@ from .errors import InputError
 
 _SHARED = None
 
+START_METHOD = "forkserver"
+"""How the local pool starts its workers (``multiprocessing`` start method): never ``fork``."""
+
 
 def _init(shared):
     global _SHARED
@@ -80,9 +83,15 @@ def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: 
                 out.append(fn(shared, c))
                 bar.update()
             return out
+        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), initializer=_init, initargs=(shared,)) as pool:
+        # Workers start from a fresh server process, not a fork of this one: a fork copies a
+        # process that may hold threads (a Dask client, a pty server, BLAS) mid-operation, and
+        # their locks with them.
+        context = multiprocessing.get_context(START_METHOD)
+        with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), initializer=_init, initargs=(shared,),
+                                 mp_context=context) as pool:
             futures = {pool.submit(_call, fn, c): i for i, c in enumerate(chunks)}
             out = [None] * len(chunks)
             for f in as_completed(futures):
