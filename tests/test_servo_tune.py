@@ -150,3 +150,35 @@ def test_tune_cli_bad_spec(root, tmp_path, capsys):
     p.write_text(text.replace("hold_s = 0.3", "hold_s = 1.5"))
     assert main(["tune", str(p)]) == 2
     assert "spec.hold_s" in capsys.readouterr().err
+
+
+def test_tuning_hides_only_the_warnings_it_expects(root, monkeypatch):
+    """python-control's expected fallback warning on these loops stays quiet, but any other
+    warning from step_info or stability_margins reaches the user."""
+    import warnings
+
+    import control as ct
+
+    m = load_servo_model(root / "studies" / "servos" / "ht_s_4315.toml")
+    load = ServoLoad("tilt", 0.02)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        compute_margins(m, load, Gains(50.0, 1.0, 0.05))  # the frd fallback is expected here: no warning
+    real_margins, real_info = ct.stability_margins, ct.step_info
+
+    def loud_margins(*a, **k):
+        warnings.warn("something new from python-control", UserWarning)
+        return real_margins(*a, **k)
+
+    def loud_info(*a, **k):
+        warnings.warn("a step_info warning", RuntimeWarning)
+        return real_info(*a, **k)
+
+    monkeypatch.setattr(ct, "stability_margins", loud_margins)
+    monkeypatch.setattr(ct, "step_info", loud_info)
+    with pytest.warns(UserWarning, match="something new from python-control"):
+        compute_margins(m, load, Gains(50.0, 1.0, 0.05))
+    spec = StepSpec(duration_s=1.0, hold_s=0.3)
+    t = np.arange(1001) * 1e-3
+    with pytest.warns(RuntimeWarning, match="a step_info warning"):
+        compute_step_metrics(t, np.where(t < spec.t_step_s, 0.0, spec.amplitude_rad), 0.0, spec)

@@ -10,7 +10,6 @@ margin >= 45 deg and a gain margin >= 6 dB.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,9 +85,7 @@ def compute_step_metrics(t, theta, posture, spec: StepSpec, duty=None, current=N
     tt = t[sel] - t[sel][0]
     y = theta[sel] - posture
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            info = ct.step_info(y, timepts=tt, final_output=A, SettlingTimeThreshold=spec.band_rad / A)
+        info = ct.step_info(y, timepts=tt, final_output=A, SettlingTimeThreshold=spec.band_rad / A)
     except IndexError:  # python-control 0.10 fails when the response never reaches 10 %
         info = {"SettlingTime": math.inf, "RiseTime": math.inf}
     hold = t >= t[-1] - spec.hold_s + 1e-12

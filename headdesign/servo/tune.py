@@ -69,7 +69,12 @@ def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains, plant_dtf=
 
     L = build_loop_tf(model.parameters, load, gains, plant_dtf)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        # Expected on these loops, and harmless: a high-order discrete loop makes
+        # python-control switch to its frequency-response method, and the two integrators
+        # (z = 1) divide by zero where it evaluates the loop at zero frequency. Nothing else is hidden.
+        warnings.filterwarnings("ignore", message="stability_margins: Falling back to 'frd' method", category=UserWarning)
+        warnings.filterwarnings("ignore", message="(divide by zero|invalid value) encountered", category=RuntimeWarning,
+                                module=r"control\.")
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(L)
     cl = ct.feedback(L, 1)
     stable = bool(np.all(np.abs(cl.poles()) < 1.0))
