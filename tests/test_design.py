@@ -169,3 +169,22 @@ def test_optical_centres_follow_the_shaft_when_not_given(design_dir):
     d2 = d.with_values({"layout.tilt_axis_height_m": 0.185})
     assert d2.layout.optical_center_height_m == pytest.approx(0.185, abs=1e-12)
     assert d.layout.optical_center_height_m == pytest.approx(0.180, abs=1e-12)
+
+
+@pytest.mark.parametrize("path, reason", [
+    ("catalogue.nope", "no field 'nope'"),
+    ("catalogue.camera.com_m[7]", "no element 7"),
+    ("catalogue.camera.com_m[x]", "malformed path"),
+    ("catalogue.servo.model", "not a numeric field"),
+    ("catalogue.camera.size_m", "not a numeric field"),
+    ("__class__", "no field"),
+])
+def test_design_get_names_a_bad_path(bbcpd, path, reason):
+    """Every bad dotted path is a DesignError naming it (not an AttributeError, KeyError,
+    IndexError, TypeError or ValueError for each caller to catch)."""
+    from headdesign.errors import DesignError
+
+    with pytest.raises(DesignError) as info:
+        bbcpd.get(path)
+    assert info.value.field == path and reason in info.value.reason
+    assert bbcpd.get("catalogue.transmission_frame.com_m[2]") == bbcpd.catalogue.transmission_frame.com_m[2]

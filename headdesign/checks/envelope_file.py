@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from .._frozen import freeze_fields
 from .._toml import Reader, read_toml
 from ..design import JOINTS
 from ..errors import StudyError
@@ -33,6 +34,9 @@ class DesignEntry:
     servos: dict
     tuning: Path | None
 
+    def __post_init__(self):
+        freeze_fields(self)
+
 
 @dataclass(frozen=True)
 class EnvelopeStudy:
@@ -47,6 +51,9 @@ class EnvelopeStudy:
     tolerances: Tolerances
     requirements: tuple[Requirement, ...]
     dt_s: float = 1e-3
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def _merged_doc(path: Path, seen=()) -> dict:

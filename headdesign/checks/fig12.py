@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
+from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import Design, build_assembly, compose, load_design
 from ..dynamics import (
@@ -53,6 +54,9 @@ class Fig12Study:
     fit_parameters: tuple[dict, ...]
     tolerance: float
     figure: str
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
@@ -266,7 +270,7 @@ def run_fig12(study) -> Fig12Result:
             if p["design"] in (None, name):
                 try:
                     d.get(p["path"])
-                except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+                except DesignError:
                     raise StudyError(study.path, f"fit.parameters[{i}].path", f"{p['path']!r} is not a numeric field of design {name!r}") from None
     keys = [(n, a) for n in study.paper for a in study.paper[n]]
     targets = np.array([study.paper[n][a] for n, a in keys])

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from .._frozen import freeze_fields
 from ..dynamics import InertialBasis, Regressor, RobotModel, build_regressor
 
 
@@ -48,76 +49,83 @@ class ServoTerms:
                    p.gear_ratio * p.torque_constant_Nm_A, p.resistance_ohm)
 
 
-@dataclass
+@dataclass(frozen=True)
 class SampleSet:
     """Rows (q, v, a) in model order for one regressor, and what each row is for.
 
     Attributes:
+        q, v, a: (K, nv) every row's state, in model order.
         grid: Per motion, row indices of its dense time grid (peaks, torque-speed, energy), and
             ``grid_t`` their times.
         quadrature: Per motion, Gauss-Legendre rows and weights (exact RMS on each polynomial piece).
         dwell: Per motion, the row of its end posture at rest (the duty cycle's dwell).
         durations_s: Per motion.
+        motions: The motions.
         postures: Rows of the holding-posture grid (v = a = 0), and ``posture_q`` their angles.
         load_rows: Per joint, rows (unit acceleration, gravity at 0, gravity at 90 deg) at the
             neutral posture, for the servo's load ``J``, ``A sin(theta + phi)``.
     """
 
-    q: list = field(default_factory=list)
-    v: list = field(default_factory=list)
-    a: list = field(default_factory=list)
-    grid: list = field(default_factory=list)
-    grid_t: list = field(default_factory=list)
-    quadrature: list = field(default_factory=list)
-    dwell: list = field(default_factory=list)
-    durations_s: list = field(default_factory=list)
-    motions: list = field(default_factory=list)
-    postures: np.ndarray | None = None
-    posture_q: np.ndarray | None = None
-    load_rows: dict = field(default_factory=dict)
-    _states: tuple | None = None
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    grid: tuple
+    grid_t: tuple
+    quadrature: tuple
+    dwell: tuple
+    durations_s: tuple
+    motions: tuple
+    postures: np.ndarray
+    posture_q: np.ndarray
+    load_rows: dict
+
+    def __post_init__(self):
+        freeze_fields(self)
+
+    def arrays(self):
+        """(q, v, a) of every row, (K, nv) each."""
+        return self.q, self.v, self.a
+
+
+class _Rows:
+    """Collects the rows of a sample set, then joins them once."""
+
+    def __init__(self):
+        self.q, self.v, self.a, self.n = [], [], [], 0
 
     def add(self, q, v, a) -> np.ndarray:
         q, v, a = (np.atleast_2d(x) for x in (q, v, a))
-        start = sum(len(x) for x in self.q)
         self.q.append(q), self.v.append(v), self.a.append(a)
-        self._states = None
-        return np.arange(start, start + len(q))
-
-    def arrays(self):
-        """(q, v, a) of every row, (K, nv) each (joined once, then kept)."""
-        if self._states is None:
-            self._states = tuple(np.concatenate(x) for x in (self.q, self.v, self.a))
-        return self._states
+        self.n += len(q)
+        return np.arange(self.n - len(q), self.n)
 
 
 def build_sample_set(head: RobotModel, motions, dt_s: float = 1e-3, posture_steps: int = 41) -> SampleSet:
     """Samples of ``motions`` (each a :class:`Motion` over the model's joints), of a holding
     posture grid over the joint ranges (``posture_steps`` per revolute joint on the tilt; the
     pans at their ends and centre), and of each joint's load."""
-    ss = SampleSet()
+    rows = _Rows()
+    grid, grid_t, quadrature, dwell = [], [], [], []
     for mo in motions:
         traj = mo.trajectory
         perm = head.trajectory_columns(traj)
         t = traj.peak_times(dt_s)
-        ss.grid.append(ss.add(traj.q(t)[:, perm], traj.v(t)[:, perm], traj.a(t)[:, perm]))
-        ss.grid_t.append(t)
+        grid.append(rows.add(traj.q(t)[:, perm], traj.v(t)[:, perm], traj.a(t)[:, perm]))
+        grid_t.append(t)
         tn, wn = traj.quadrature(dt_s)
-        ss.quadrature.append((ss.add(traj.q(tn)[:, perm], traj.v(tn)[:, perm], traj.a(tn)[:, perm]), wn))
+        quadrature.append((rows.add(traj.q(tn)[:, perm], traj.v(tn)[:, perm], traj.a(tn)[:, perm]), wn))
         qe = traj.q(traj.breakpoints_s[-1])[:, perm]
-        ss.dwell.append(int(ss.add(qe, np.zeros_like(qe), np.zeros_like(qe))[0]))
-        ss.durations_s.append(traj.duration_s)
-        ss.motions.append(mo)
+        dwell.append(int(rows.add(qe, np.zeros_like(qe), np.zeros_like(qe))[0]))
     model = head.model
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     axes = []
     for i in range(model.nq):
         n = posture_steps if head.joint_names[i] == "tilt" or model.nq == 1 else 3
         axes.append(np.linspace(lo[i], hi[i], n))
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, model.nq)
-    ss.posture_q = grid
-    ss.postures = ss.add(grid, np.zeros_like(grid), np.zeros_like(grid))
+    posture_q = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, model.nq)
+    postures = rows.add(posture_q, np.zeros_like(posture_q), np.zeros_like(posture_q))
     q0 = head.neutral()
+    load_rows = {}
     for j in head.joint_names:
         iv, iq = head.v_index(j), head.q_index(j)
         e = np.zeros(model.nv)
@@ -125,9 +133,10 @@ def build_sample_set(head: RobotModel, motions, dt_s: float = 1e-3, posture_step
         q90 = q0.copy()
         q90[iq] = math.pi / 2
         z = np.zeros(model.nv)
-        rows = ss.add(np.stack([q0, q0, q90]), np.stack([z, z, z]), np.stack([e, z, z]))
-        ss.load_rows[j] = tuple(int(r) for r in rows)
-    return ss
+        load_rows[j] = tuple(int(r) for r in rows.add(np.stack([q0, q0, q90]), np.stack([z, z, z]), np.stack([e, z, z])))
+    q, v, a = (np.concatenate(x) for x in (rows.q, rows.v, rows.a))
+    return SampleSet(q, v, a, tuple(grid), tuple(grid_t), tuple(quadrature), tuple(dwell),
+                     tuple(m.trajectory.duration_s for m in motions), tuple(motions), postures, posture_q, load_rows)
 
 
 @dataclass(frozen=True)
@@ -139,6 +148,9 @@ class SubtreeMap:
     rotation: np.ndarray
     translation: np.ndarray
     axis: np.ndarray
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def build_subtree_map(head: RobotModel, joint: str) -> SubtreeMap:
@@ -253,6 +265,9 @@ class Evaluator:
     joints: tuple[str, ...]
     servo_sets: dict
     subtrees: dict
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def parameters(self, mass_scale=None, com_offset_m=None, assembly_offset_m=None) -> np.ndarray:
         return self.basis.dynamic_parameters(mass_scale, com_offset_m, assembly_offset_m)

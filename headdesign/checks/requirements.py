@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import JOINTS
 from ..errors import StudyError
@@ -43,6 +44,9 @@ class RequirementKind:
     unit: str = ""
     scale: float = 1.0
     needs_tuning: bool = False
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 REQUIREMENTS = {

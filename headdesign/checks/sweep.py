@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from ..design import JOINTS, load_design
 from ..dynamics import build_inertial_basis
 from ..errors import DesignError, StudyError
@@ -63,6 +64,9 @@ class _Task:
     rows: np.ndarray
     mass_scale: np.ndarray
     com_offset_m: np.ndarray
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def _evaluate_task(evaluators: dict, task: _Task) -> MotionMetrics:

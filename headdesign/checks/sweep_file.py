@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from .._toml import Reader, read_toml
 from ..design import JOINTS, load_design
-from ..errors import StudyError
+from ..errors import DesignError, StudyError
 from ._servo_table import read_servo_models
 from .motions import read_motions
 from .requirements import read_requirements
@@ -32,6 +33,9 @@ class Axis:
     component: str | None = None
     """For an inertial axis, the catalogue component it varies."""
     com_index: int | None = None
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     @property
     def inertial(self) -> bool:
@@ -52,6 +56,9 @@ class SweepStudy:
     figure: str
     table: str
     dt_s: float = 1e-3
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def load_sweep(path: str | Path) -> SweepStudy:
@@ -83,7 +90,7 @@ def load_sweep(path: str | Path) -> SweepStudy:
         p = ar.str("path")
         try:
             design.get(p)
-        except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+        except DesignError:
             raise StudyError(path, f"{pre}.path", f"{p!r} is not a numeric field of the design") from None
         if "values" in a:
             if any(k in a for k in ("start", "stop", "num")):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import COMPONENTS
 from ..errors import StudyError
@@ -35,6 +36,9 @@ class Tolerances:
     mass_rel: dict
     com_offset_m: dict
     assembly_offset_m: dict
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def of(self, table: dict, component: str) -> float:
         return table.get(component, table.get("default", 0.0))
@@ -78,6 +82,9 @@ class ToleranceSamples:
     mass_scale: np.ndarray
     com_offset_m: np.ndarray
     assembly_offset_m: np.ndarray
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def sample_tolerances(basis, tol: Tolerances, n: int, rng) -> ToleranceSamples:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from .._frozen import freeze_fields
 from ..errors import DesignError
 from .inertia import Solid, compose
 
@@ -80,6 +81,9 @@ class Part:
     placement: pin.SE3
     solids: tuple[Solid, ...]
 
+    def __post_init__(self):
+        freeze_fields(self)
+
     @property
     def inertia(self) -> pin.Inertia:
         """Spatial inertia in the link frame."""
@@ -107,6 +111,9 @@ class JointSpec:
     """+1 when a positive joint angle is a positive rotation of the servo about its own shaft
     (the shaft points along the servo's +z), -1 when the servo is mounted reversed."""
 
+    def __post_init__(self):
+        freeze_fields(self)
+
 
 @dataclass(frozen=True)
 class Assembly:
@@ -115,6 +122,9 @@ class Assembly:
     parts: tuple[Part, ...]
     joints: tuple[JointSpec, ...]
     optical_frames: dict[str, tuple[str, pin.SE3]] = field(default_factory=dict)
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def link_parts(self, link: str) -> list[Part]:
         return [p for p in self.parts if p.link == link]

@@ -8,9 +8,11 @@ dotted paths (:meth:`Design.get`, :meth:`Design.with_values`). SI inside (m, kg,
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from .._frozen import freeze_fields
 from ..errors import DesignError, InputError
 from ._validate import check_finite, check_positive
 from .assembly import check_layout
@@ -97,6 +99,7 @@ class Design:
     source_file: str | None = field(default=None, compare=False)
 
     def __post_init__(self):
+        freeze_fields(self)
         if self.principle not in PRINCIPLES:
             raise DesignError(self.source_file, "assembly.principle", f"unknown assembly {self.principle!r}; expected one of {', '.join(PRINCIPLES)}")
         if not self.name or not all(c.isalnum() or c in "_-" for c in self.name):
@@ -119,12 +122,27 @@ class Design:
     # -- parameter access by dotted path (used by fits and sweeps) ---------------------------
     def get(self, path: str) -> float:
         """Value of a numeric field by dotted path, e.g. ``catalogue.camera.mass_kg`` or
-        ``catalogue.transmission_frame.com_m[2]``."""
+        ``catalogue.transmission_frame.com_m[2]``.
+
+        Raises:
+            DesignError: naming the path, when it is not a numeric field of the design.
+        """
         obj: Any = self
         for part, index in _split_path(path):
-            obj = getattr(obj, part) if not isinstance(obj, dict) else obj[part]
+            if isinstance(obj, dict):
+                if part not in obj:
+                    raise DesignError(self.source_file, path, f"no field {part!r} there")
+                obj = obj[part]
+            elif part.startswith("_") or not hasattr(obj, part):
+                raise DesignError(self.source_file, path, f"no field {part!r} there")
+            else:
+                obj = getattr(obj, part)
             if index is not None:
+                if not isinstance(obj, tuple) or index >= len(obj):
+                    raise DesignError(self.source_file, path, f"{part} has no element {index}")
                 obj = obj[index]
+        if isinstance(obj, bool) or not isinstance(obj, (int, float)):
+            raise DesignError(self.source_file, path, f"not a numeric field (it holds {obj!r})")
         return float(obj)
 
     def with_values(self, values: dict[str, float]) -> "Design":
@@ -135,13 +153,18 @@ class Design:
         return out
 
 
-def _split_path(path: str):
+_PATH_PART = re.compile(r"([A-Za-z_]\w*)(?:\[(\d+)\])?")
+
+
+def _split_path(path: str) -> list[tuple[str, int | None]]:
+    """``a.b[2].c`` -> ``[("a", None), ("b", 2), ("c", None)]``; DesignError when malformed."""
+    out = []
     for part in path.split("."):
-        if part.endswith("]") and "[" in part:
-            name, idx = part[:-1].split("[")
-            yield name, int(idx)
-        else:
-            yield part, None
+        m = _PATH_PART.fullmatch(part)
+        if m is None:
+            raise DesignError(None, path, f"malformed path: {part!r} is not NAME or NAME[INDEX]")
+        out.append((m.group(1), int(m.group(2)) if m.group(2) is not None else None))
+    return out
 
 
 def _set_path(obj, parts, value, full):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .._frozen import freeze_fields
 from ..errors import InertiaError
 
 
@@ -34,6 +35,9 @@ class Solid:
     mass_kg: float
     rotation: np.ndarray
     lump_inertia: np.ndarray | None = None
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def inertia(self) -> pin.Inertia:
         """Spatial inertia in the owner's frame."""

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
+from .._frozen import freeze_fields
 from ..design import build_assembly
 from .model import RobotModel, build_head_model
 
@@ -66,6 +67,9 @@ class InertialBasis:
     component_rotation: np.ndarray
     link_rotation: np.ndarray
     head: RobotModel | None = None
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def without_model(self) -> "InertialBasis":
         """The same parts without the Pinocchio model: plain arrays, cheap to pickle."""

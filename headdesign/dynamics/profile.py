@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from .._toml import Reader
 from ..errors import StudyError
 from .trajectory import Trajectory, build_ramp_cruise, build_s_curve, build_saccade, build_spline, build_trapezoid, load_csv
@@ -33,6 +34,9 @@ class ProfileSpec:
     params: dict
     hold_rad: dict
     file: str | None = None
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def build(self, joints) -> Trajectory:
         p, j, hold = self.params, self.joint, self.hold_rad

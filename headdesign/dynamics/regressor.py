@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .._frozen import freeze_fields
 from .model import RobotModel
 
 
@@ -38,6 +39,9 @@ class Regressor:
     columns: np.ndarray
     nv: int
     Y: np.ndarray
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     @property
     def n_samples(self) -> int:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import build_assembly, load_design
 from ..errors import StudyError
@@ -30,6 +31,9 @@ class UrdfSource:
     example_robot_data: str | None = None
     joints: tuple[str, ...] | None = None
     lock_rad: dict | None = None
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def load(self):
         """(RobotModel, Design or None)."""

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import load_design
 from ..dynamics import build_head_model
@@ -36,6 +37,9 @@ class IdentifyStudy:
     seed: int
     tolerance: float
     figure: str
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def load_identify_study(path: Path, doc: dict) -> IdentifyStudy:

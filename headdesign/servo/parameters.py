@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
+from .._frozen import freeze_fields
 from ..errors import InputError
 
 
@@ -137,6 +138,9 @@ class ServoModel:
     ratings: dict = field(default_factory=dict)
     """Optional ratings ``{name: (value, source)}``: ``rated_torque_Nm``, ``continuous_torque_Nm``,
     ``rated_speed_rad_s`` (SI), what the envelope checks hold the motion to."""
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def rating(self, name: str, file=None, field_name: str = "") -> float:
         """A rating's value; :class:`ServoModelError` naming the servo file when it has none."""

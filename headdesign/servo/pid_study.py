@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._frozen import freeze_fields
 from .._toml import Reader, read_toml
 from ..design import load_design
 from ..dynamics import build_head_model
@@ -41,6 +42,9 @@ class PidStudy:
     """The gains the paper prints, per joint, in the firmware's units (``[paper_gains]``)."""
     optimizer: dict
     figure: str
+
+    def __post_init__(self):
+        freeze_fields(self)
 
 
 def load_pid_study(path: Path, doc: dict) -> PidStudy:

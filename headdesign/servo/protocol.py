@@ -33,6 +33,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._frozen import freeze_fields
 from .._toml import Reader, open_versioned
 from ..errors import HeadDesignError, InputError
 
@@ -436,6 +437,9 @@ class RegisterMap:
     path: str | None = None
     baud_rates: dict[int, int] = field(default_factory=dict)
     """Baud rate (bit/s) -> value of the ``baud_rate`` register, from the file's ``[baud_rates]``."""
+
+    def __post_init__(self):
+        freeze_fields(self)
 
     def encode_baud(self, baud: float) -> int:
         """The ``baud_rate`` register value for a baud rate in bit/s; ValueError if the map has none."""
