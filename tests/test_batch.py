@@ -89,3 +89,17 @@ def test_geometry_axes_are_kinematic(bbcpd):
     assert not classify_axis(bbcpd, "layout.tilt_axis_height_m", (0.2,)).inertial
     assert not classify_axis(bbcpd, "layout.pan_offset_m", (0.07,)).inertial
     assert not classify_axis(bbcpd, "catalogue.servo.size_m[2]", (0.04,)).inertial
+
+
+def test_round_off_columns_carry_nothing():
+    """A regressor column of round-off (1e-20 beside entries of order one) is dropped like a
+    column of zeros; a small but real column is kept."""
+    from headdesign.dynamics.regressor import informative_columns
+
+    rng = np.random.default_rng(1)
+    Y = rng.normal(size=(50, 5))
+    Y[:, 1] = 0.0
+    Y[:, 2] = 1e-20 * rng.normal(size=50)
+    Y[:, 3] *= 1e-6
+    assert list(informative_columns(Y)) == [0, 3, 4]
+    assert list(informative_columns(np.zeros((4, 3)))) == []

@@ -65,6 +65,7 @@ def _rows(n, f=lambda k: (k * 0.001, 5.0 if k > 5 else 0.0, 5.0 * min(1, max(0, 
     (_rows(40, lambda k: (0.001 * k, 5.0 if k > 5 else 0.0, float("nan") if k == 30 else 0.1 * k)), None, "position_deg"),  # NaN
     (_rows(40, lambda k: (0.001 * k, 5.0 if k > 5 else 0.0, 0.0)), None, "position_deg"),  # never moves
     (_rows(40, lambda k: (0.001 * k, 5.0, 5.0)), None, "command_deg"),  # no step
+    (_rows(40, lambda k: (0.001 * k, 5.0 + (1e-12 if k > 5 else 0.0), 5.0 + 0.1 * k)), None, "command_deg"),  # a round-off "step"
     (_rows(40), ("kp = 1", "ki = 0", "kd = 0"), "load_inertia_kgm2"),  # metadata missing
 ])
 def test_bad_logs(tmp_path, rows, meta, field):

@@ -262,7 +262,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     for k in keys:
         vals = [r.get(k, math.nan if k not in ("point", "servo", "status", "failed") else "") for r in rows_out]
         if k == "feasible":
-            vals = [bool(x) if x == x and x != "" else False for x in vals]
+            vals = [bool(x) if isinstance(x, (bool, np.bool_)) else False for x in vals]  # a skipped point is not feasible
         cols[k] = np.array(vals, dtype=object if k in ("point", "servo", "status", "failed") else (bool if k == "feasible" else float))
     res.skipped = skipped
     res.n_points = len(kin_points) * M

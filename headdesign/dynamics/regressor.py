@@ -72,8 +72,17 @@ def build_regressor(head: RobotModel, q, v, a) -> Regressor:
     for k in range(K):
         Y[k] = pin.computeJointTorqueRegressor(model, data, q[k], v[k], a[k])
     Y = Y.reshape(K * model.nv, -1)
-    keep = np.flatnonzero(np.any(Y != 0.0, axis=0))
+    keep = informative_columns(Y)
     Yk = np.ascontiguousarray(Y[:, keep])
     u, sv, vt = np.linalg.svd(Yk, full_matrices=False)
     r = int(np.count_nonzero(sv > 1e-13 * sv[0])) if sv.size and sv[0] > 0 else 0
     return Regressor(np.ascontiguousarray(u[:, :r] * sv[:r]), np.ascontiguousarray(vt[:r]), keep, model.nv, Yk)
+
+
+def informative_columns(Y: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
+    """Indices of the regressor's columns that reach the torques: those whose largest entry is
+    above ``rtol`` of the largest entry of all (a column of round-off is as empty as a column
+    of zeros)."""
+    peak = np.max(np.abs(Y), axis=0) if Y.size else np.zeros(Y.shape[1])
+    top = float(peak.max()) if peak.size else 0.0
+    return np.flatnonzero(peak > rtol * top) if top > 0 else np.zeros(0, dtype=int)

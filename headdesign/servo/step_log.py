@@ -23,6 +23,8 @@ class LogError(InputError):
 
 
 LOG_HEADER = "# headdesign servo step log v1"
+STEP_MIN_RAD = 1e-9
+"""A command that spans less than this never steps (one encoder count is 3.8e-4 rad)."""
 META_KEYS = ("kp", "ki", "kd", "load_inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad", "joint", "servo_model", "t_step_s", "servo_id")
 
 
@@ -118,8 +120,8 @@ def load_log(path: str | Path) -> StepLog:
         k = int(np.argmax(np.diff(t) <= 0))
         raise LogError(path, "t_s", f"time must increase (row {k + 2}: {t[k + 1]} after {t[k]})")
     cmd, pos = data[:, 1] * scale, data[:, 2] * scale
-    if np.ptp(cmd) == 0:
-        raise LogError(path, "command_deg", "the command never steps")
+    if np.ptp(cmd) < STEP_MIN_RAD:
+        raise LogError(path, "command_deg", f"the command never steps (it spans {math.degrees(np.ptp(cmd)):.3g} deg)")
     if np.ptp(pos) < 0.1 * np.ptp(cmd):
         raise LogError(path, "position_deg", f"the servo never moves ({math.degrees(np.ptp(pos)):.3g} deg for a {math.degrees(np.ptp(cmd)):.3g} deg step)")
     for k in ("kp", "ki", "kd", "load_inertia_kgm2"):
