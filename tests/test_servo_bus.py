@@ -281,3 +281,87 @@ def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_
     assert "servo 2" in o.error and "position_offset" in o.error
     s.power_cycle()
     assert _state(s, rmap, names) == original
+
+
+def test_the_emulator_runs_every_sample_of_a_long_gap(rmap, servo_model):
+    """One count from its goal with a weak P term, the servo sticks in static friction while
+    its integrator winds up: after 8 s the integrator holds e·8 s exactly (8,000 samples in one
+    call; none dropped) and it has not moved. Stepping there in 100 calls gives the same."""
+    def stuck_servo():
+        s = make_servo(2, rmap, servo_model, gains=(1.0, 2.0, 0.0))
+        now = {"t": 0.0}
+        s.clock = lambda: now["t"]
+        s.advance()
+        s._poke(rmap.registers["torque_enable"], 1)
+        s._poke(rmap.registers["goal_position"], s.center + 1)
+        return s, now
+
+    p = servo_model.parameters
+    e = p.resolution_rad  # one count
+    assert p.torque_per_duty_Nm * (1.0 * e + 2.0 * e * 8.0) < p.static_friction_Nm  # still stuck at 8 s
+    one, t1 = stuck_servo()
+    t1["t"] = 8.0
+    one.advance()
+    assert one._theta == 0.0 and one.peek("present_position") == one.center
+    assert one._integ == pytest.approx(e * 8.0, rel=1e-9)
+    many, t2 = stuck_servo()
+    for k in range(1, 101):
+        t2["t"] = 0.08 * k
+        many.advance()
+    assert (many._theta, many._integ) == pytest.approx((one._theta, one._integ), rel=1e-9, abs=1e-15)
+
+
+def test_a_late_reply_does_not_hold_up_the_others(rmap, servo_model):
+    """Two requests back to back, every reply late by 0.4 s: the second reply comes about as
+    late as the first (the delays run side by side), not 0.4 s after it."""
+    import os
+    import select
+    import time
+
+    from headdesign.servo import protocol as P
+
+    servos = [make_servo(i, rmap, servo_model) for i in (1, 2)]
+    with PtyServer(Emulator(servos, Faults(late=1.0, late_s=0.4))) as srv:
+        fd = os.open(srv.path, os.O_RDWR | os.O_NOCTTY)
+        try:
+            os.write(fd, P.build_ping(1) + P.build_ping(2))
+            parser, got = P.PacketParser(), {}
+            deadline = time.monotonic() + 3.0
+            while len(got) < 2 and time.monotonic() < deadline:
+                if select.select([fd], [], [], 0.05)[0]:
+                    for pkt in parser.feed(os.read(fd, 256)):
+                        got.setdefault(pkt.id, time.monotonic())
+        finally:
+            os.close(fd)
+    assert set(got) == {1, 2}
+    assert abs(got[2] - got[1]) < 0.2, got
+
+
+def test_a_server_whose_pty_fails_says_why(rmap, servo_model, capsys):
+    import os
+    import time
+
+    srv = PtyServer(Emulator([make_servo(1, rmap, servo_model)])).start()
+    os.close(srv.master)  # the pty goes away under the server thread
+    for _ in range(100):
+        if not srv.alive:
+            break
+        time.sleep(0.02)
+    assert not srv.alive and isinstance(srv.error, OSError)
+    assert "emulator: stopped" in capsys.readouterr().err
+    srv.stop()
+
+
+def test_the_servo_state_is_locked_against_other_threads(rmap, servo_model):
+    """While one thread holds the servo, a bus request waits for it; released, it is served."""
+    import threading
+
+    s = make_servo(1, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap, timeout_s=0.3, retries=0) as bus:
+        done = threading.Event()
+        with s.lock:
+            t = threading.Thread(target=lambda: (bus.read(1, "present_position"), done.set()))
+            t.start()
+            assert not done.wait(0.2), "the server read the servo while another thread held it"
+        t.join(2.0)
+        assert done.is_set()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -165,11 +164,14 @@ def cmd_servo_emulate(args) -> int:
     faults = Faults(**parse_pairs(args.faults, "--faults"), seed=args.seed)
     with PtyServer(Emulator(servos, faults, virtual_dt_s=args.virtual_dt_s or None)) as srv:
         print(srv.path, flush=True)
+        deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf
         try:
-            time.sleep(args.duration_s) if args.duration_s else threading.Event().wait()
+            while srv.alive and time.monotonic() < deadline:
+                time.sleep(0.05)
         except KeyboardInterrupt:
             pass
-    return EXIT_OK
+    # The server thread said why it stopped on stderr; the command fails with it.
+    return EXIT_FAILED if srv.error is not None else EXIT_OK
 
 
 def cmd_servo_record(args) -> int:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import random
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -73,6 +74,9 @@ class EmulatedServo:
         self._integ = 0.0
         self._e_prev = 0.0
         self._t_last = None
+        self.lock = threading.RLock()
+        """Held by every method that reads or changes the servo: the pty server's thread and
+        a test (or a power cycle) may call at the same time."""
 
     # register file -------------------------------------------------------------------
     def _poke(self, reg, raw: int):
@@ -80,43 +84,47 @@ class EmulatedServo:
 
     def peek(self, name: str) -> int:
         reg = self.rmap.registers[name]
-        return reg.decode(bytes(self.memory[reg.address:reg.address + reg.size]))
+        with self.lock:
+            return reg.decode(bytes(self.memory[reg.address:reg.address + reg.size]))
 
     @property
     def servo_id(self) -> int:
         return self.peek("id")
 
     def read(self, address: int, length: int) -> bytes:
-        self.advance()
-        return bytes(self.memory[address:address + length])
+        with self.lock:
+            self.advance()
+            return bytes(self.memory[address:address + length])
 
     def write(self, address: int, data: bytes, partial: bool = False) -> None:
         """Write bytes; EEPROM-area bytes persist when unlocked. ``partial`` applies only the
         first half and then resets the servo (an injected fault)."""
-        self.advance()
-        n = len(data)
-        if partial:
-            n = max(1, n // 2)
-        self.memory[address:address + n] = data[:n]
-        unlocked = self.peek("lock") == 0
-        for reg in self.rmap.registers.values():
-            if reg.area == "eeprom" and address <= reg.address < address + n and unlocked:
-                self.eeprom[reg.address:reg.address + reg.size] = self.memory[reg.address:reg.address + reg.size]
-        if partial:
-            self.power_cycle()
+        with self.lock:
+            self.advance()
+            n = len(data)
+            if partial:
+                n = max(1, n // 2)
+            self.memory[address:address + n] = data[:n]
+            unlocked = self.peek("lock") == 0
+            for reg in self.rmap.registers.values():
+                if reg.area == "eeprom" and address <= reg.address < address + n and unlocked:
+                    self.eeprom[reg.address:reg.address + reg.size] = self.memory[reg.address:reg.address + reg.size]
+            if partial:
+                self.power_cycle()
 
     def power_cycle(self) -> None:
         """RAM is lost; EEPROM-area registers come back from the EEPROM store."""
-        ram_defaults = bytearray(256)
-        for reg in self.rmap.registers.values():
-            if reg.area == "eeprom":
-                ram_defaults[reg.address:reg.address + reg.size] = self.eeprom[reg.address:reg.address + reg.size]
-        self.memory[:] = ram_defaults
-        self._poke(self.rmap.registers["lock"], 1)
-        if "present_position" in self.rmap.registers:
-            self._sync_position()
-        self.resets += 1
-        self._t_last = None
+        with self.lock:
+            ram_defaults = bytearray(256)
+            for reg in self.rmap.registers.values():
+                if reg.area == "eeprom":
+                    ram_defaults[reg.address:reg.address + reg.size] = self.eeprom[reg.address:reg.address + reg.size]
+            self.memory[:] = ram_defaults
+            self._poke(self.rmap.registers["lock"], 1)
+            if "present_position" in self.rmap.registers:
+                self._sync_position()
+            self.resets += 1
+            self._t_last = None
 
     # motion ---------------------------------------------------------------------------
     def _gains_si(self) -> Gains:
@@ -130,29 +138,35 @@ class EmulatedServo:
         self._poke(reg, raw)
 
     def advance(self, now: float | None = None) -> None:
-        """Run the firmware loop up to wall-clock ``now`` (in whole samples)."""
-        now = self.clock() if now is None else now
-        if self._t_last is None:
-            self._t_last = now
-            return
-        Ts = self.model.parameters.sample_period_s
-        n = int((now - self._t_last) / Ts)
-        if n <= 0:
-            return
-        self._t_last += n * Ts
-        if self.peek("torque_enable") == 0:
-            return
-        g = self._gains_si()
-        c = make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
-        goal = count_to_joint(self.peek("goal_position"), self.model.parameters)
-        th, om, integ, e = (np.array([v]) for v in (self._theta, self._omega, self._integ, self._e_prev))
-        r = np.array([goal])
-        for _ in range(min(n, 5000)):
-            th, om, integ, e, *_ = loop_step(c, th, om, integ, e, r)
-        self._theta, self._omega, self._integ, self._e_prev = float(th[0]), float(om[0]), float(integ[0]), float(e[0])
-        self._sync_position()
-        if "moving" in self.rmap.registers:
-            self._poke(self.rmap.registers["moving"], int(abs(self._omega) > 1e-6))
+        """Run the firmware loop up to ``now`` (its clock's time, in whole samples), every
+        sample of it: once a sample leaves the whole loop state as it was (at rest on the goal,
+        or stuck with the integrator held), the samples after it would too and are skipped."""
+        with self.lock:
+            now = self.clock() if now is None else now
+            if self._t_last is None:
+                self._t_last = now
+                return
+            Ts = self.model.parameters.sample_period_s
+            n = int((now - self._t_last) / Ts + 1e-6)  # whole samples; round-off in the clocks loses none
+            if n <= 0:
+                return
+            self._t_last += n * Ts
+            if self.peek("torque_enable") == 0:
+                return
+            g = self._gains_si()
+            c = make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
+            goal = count_to_joint(self.peek("goal_position"), self.model.parameters)
+            state = tuple(np.array([v]) for v in (self._theta, self._omega, self._integ, self._e_prev))
+            r = np.array([goal])
+            for _ in range(n):
+                nxt = loop_step(c, *state, r)[:4]
+                if all(np.array_equal(a, b) for a, b in zip(nxt, state)):
+                    break  # a fixed point of the loop: every later sample is the same
+                state = nxt
+            self._theta, self._omega, self._integ, self._e_prev = (float(x[0]) for x in state)
+            self._sync_position()
+            if "moving" in self.rmap.registers:
+                self._poke(self.rmap.registers["moving"], int(abs(self._omega) > 1e-6))
 
 
 class Emulator:
@@ -166,6 +180,7 @@ class Emulator:
         self.faults = faults or Faults()
         self.rng = random.Random(self.faults.seed)
         self.log: list[str] = []
+        self._late: list[tuple[float, bytes]] = []
         self.virtual_dt_s = virtual_dt_s
         self.vclock = 0.0
         if virtual_dt_s:
@@ -181,7 +196,8 @@ class Emulator:
         return None
 
     def handle(self, pkt: "P.Packet") -> bytes | None:
-        """The reply bytes to a request (None: no reply), with faults applied."""
+        """The reply bytes to a request (None: no reply), with faults applied. A reply the
+        ``late`` fault delays is not returned: :meth:`late_replies` gives it when it is due."""
         f, rng = self.faults, self.rng
         if self.virtual_dt_s:
             self.vclock += self.virtual_dt_s
@@ -226,8 +242,22 @@ class Emulator:
         if rng.random() < f.collision:
             out = bytearray(rng.randbytes(rng.randrange(1, 6))) + out
         if rng.random() < f.late:
-            time.sleep(f.late_s)
+            self._late.append((time.monotonic() + f.late_s, bytes(out)))
+            self.log.append(f"late reply to {sid}")
+            return None
         return bytes(out)
+
+    def late_replies(self, now: float | None = None) -> list[bytes]:
+        """The delayed replies that are due at ``now`` (monotonic clock), oldest first."""
+        now = time.monotonic() if now is None else now
+        due = [r for t, r in self._late if t <= now]
+        self._late = [(t, r) for t, r in self._late if t > now]
+        return due
+
+    def next_late_s(self, now: float | None = None) -> float | None:
+        """Seconds until the next delayed reply is due, or None."""
+        now = time.monotonic() if now is None else now
+        return max(0.0, min(t for t, _ in self._late) - now) if self._late else None
 
 
 class PtyServer:
@@ -242,29 +272,40 @@ class PtyServer:
         self.path = os.ttyname(self.slave)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
+        self.error: BaseException | None = None
+        """Why the server thread ended, if it ended on its own (the pty closed, a bug)."""
 
     def start(self) -> "PtyServer":
         self._thread.start()
         return self
 
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
     def _run(self):
         import select
 
         parser = P.PacketParser()
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.master], [], [], 0.02)
-            for s in self.emulator.servos.values():
-                s.advance()
-            if not r:
-                continue
-            try:
-                data = os.read(self.master, 1024)
-            except OSError:
-                break
-            for pkt in parser.feed(data):
-                reply = self.emulator.handle(pkt)
-                if reply:
+        try:
+            while not self._stop.is_set():
+                wait = self.emulator.next_late_s()
+                r, _, _ = select.select([self.master], [], [], 0.02 if wait is None else min(0.02, wait))
+                for s in self.emulator.servos.values():
+                    s.advance()
+                for reply in self.emulator.late_replies():
                     os.write(self.master, reply)
+                if not r:
+                    continue
+                data = os.read(self.master, 1024)
+                for pkt in parser.feed(data):
+                    reply = self.emulator.handle(pkt)
+                    if reply:
+                        os.write(self.master, reply)
+        except BaseException as e:  # noqa: BLE001 - kept for whoever stops the server, and said
+            if not self._stop.is_set():
+                self.error = e
+                print(f"headdesign servo emulator: stopped: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
 
     def stop(self):
         self._stop.set()
