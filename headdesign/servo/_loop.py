@@ -128,11 +128,37 @@ def loop_step(c: LoopConstants, theta, omega, integ, e_prev, r, jitter=0.0):
     w = w_drive - tau_g - fric
     c1, c2, c3, c4 = (np.where(limited, cl, cf) for cl, cf in zip(c.coef_limited, c.coef_free))
     th_new, om_new = theta + c1 * omega + c2 * w, c3 * omega + c4 * w
-    # Kinetic friction cannot reverse the motion within a sample: the body stops.
+    # The velocity crosses zero within the sample: the body comes to rest there, then sticks
+    # or sets off the other way, as the net drive at rest and static friction decide (friction
+    # turns with the motion, so the rest of the sample is a second exact ZOH piece).
     reversed_ = moving & (np.sign(om_new) != np.sign(omega))
-    om_new = np.where(reversed_ | stuck, 0.0, om_new)
+    if np.any(reversed_):
+        b_reg = np.where(limited, p["viscous_friction_Nms_rad"], p["viscous_friction_Nms_rad"] + c.be)
+        t_rest = np.where(reversed_, _time_to_rest(omega, w, b_reg, c.J, c.Ts), c.Ts)
+        z1, z2, _, _ = zoh_coefficients(b_reg, c.J, t_rest)
+        th_rest = theta + z1 * omega + z2 * w
+        i_rest = p["supply_voltage_V"] * u_eff / R
+        limited_rest = np.abs(i_rest) > p["current_limit_A"]
+        net_rest = np.where(limited_rest, p["gear_efficiency"] * N * Kt * p["current_limit_A"] * np.sign(i_rest), c.kv * u_eff) - tau_g
+        sticks = np.abs(net_rest) <= p["static_friction_Nm"]
+        w_go = net_rest - p["coulomb_friction_Nm"] * np.sign(net_rest)
+        b_go = np.where(limited_rest, p["viscous_friction_Nms_rad"], p["viscous_friction_Nms_rad"] + c.be)
+        _, y2, _, y4 = zoh_coefficients(b_go, c.J, c.Ts - t_rest)
+        th_new = np.where(reversed_, np.where(sticks, th_rest, th_rest + y2 * w_go), th_new)
+        om_new = np.where(reversed_, np.where(sticks, 0.0, y4 * w_go), om_new)
+    om_new = np.where(stuck, 0.0, om_new)
     th_new = np.where(stuck, theta, th_new)
     return th_new, om_new, integ, e, y, u, i
+
+
+def _time_to_rest(omega, w, b, J, Ts):
+    """When ``J·ω' = w − b·ω`` brings ``ω`` from ``omega`` to 0 (where it does within a sample):
+    ``ln(1 − ω₀·b/w)·J/b``, or ``−ω₀·J/w`` without damping; clipped to [0, Ts]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        damped = np.log(1.0 - omega * b / w) * J / b
+        undamped = -omega * J / w
+    t = np.where(b * Ts / J < 1e-9, undamped, damped)
+    return np.clip(np.nan_to_num(t, nan=Ts, posinf=Ts, neginf=0.0), 0.0, Ts)
 
 
 def settled_start(c: LoopConstants, command0):
