@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import os
 import sys
-import time
+
+from tqdm import tqdm
 
 from .errors import InputError
 
@@ -30,36 +31,6 @@ def _call(fn, chunk):
     return fn(_SHARED, chunk)
 
 
-class Progress:
-    """A one-line progress bar on stderr, shown only on a terminal and only once the work has
-    taken longer than ``after_s`` (a short run prints nothing)."""
-
-    def __init__(self, total: int, label: str, stream=None, after_s: float = 1.0, enabled: bool = True):
-        self.total, self.label, self.done = total, label, 0
-        self.stream = stream or sys.stderr
-        self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.t0, self.after_s, self.shown = time.perf_counter(), after_s, False
-
-    def update(self, n: int = 1) -> None:
-        self.done += n
-        if not self.enabled:
-            return
-        dt = time.perf_counter() - self.t0
-        if dt < self.after_s and self.done < self.total:
-            return
-        width = 30
-        k = int(width * self.done / max(self.total, 1))
-        eta = dt / self.done * (self.total - self.done) if self.done else float("nan")
-        self.stream.write(f"\r{self.label} [{'#' * k}{'.' * (width - k)}] {self.done}/{self.total}  {dt:.1f} s, ~{eta:.0f} s left ")
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
 def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
@@ -72,7 +43,8 @@ def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: 
         scheduler: ``tcp://HOST:PORT`` of a running Dask scheduler, or None for local.
         workers: Local processes (default: the CPUs this process may use); 1 runs in-process.
     """
-    bar = Progress(len(chunks), label, enabled=progress)
+    # A bar on a terminal once the work has taken a second; nothing when output is not a terminal.
+    bar = tqdm(total=len(chunks), desc=label, delay=1.0, disable=None if progress else True, file=sys.stderr, leave=False)
     try:
         if scheduler:
             return _map_dask(fn, shared, chunks, scheduler, bar)

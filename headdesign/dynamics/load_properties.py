@@ -64,10 +64,10 @@ def compute_load_properties(head: RobotModel, joint: str, q: np.ndarray | None =
     model, data = head.model, head.data
     q = head.neutral() if q is None else np.asarray(q, dtype=float)
     pin.forwardKinematics(model, data, q)
-    # The subtree's spatial inertia in the root frame, by pin.Inertia algebra.
-    Y = pin.Inertia.Zero()
-    for i in head.subtree_joint_ids(joint):
-        Y = Y + data.oMi[i].act(model.inertias[i])
+    M = pin.crba(model, data, q)
+    # The subtree's composite spatial inertia (CRBA's Ycrb, in the joint's frame) in the root frame.
+    jid = head.joint_id(joint)
+    Y = data.oMi[jid].act(data.Ycrb[jid])
     m = float(Y.mass)
     com = np.array(Y.lever)
     point, axis = head.joint_axis_world(joint, q)
@@ -75,11 +75,11 @@ def compute_load_properties(head: RobotModel, joint: str, q: np.ndarray | None =
     perp = rel - axis * (rel @ axis)
     D = float(np.linalg.norm(perp))
     up = _up_perpendicular(head, axis)
-    M = pin.crba(model, data, q)
     iv = head.v_index(joint)
     J = float(M[iv, iv])
-    # J_c from the subtree's own rotational inertia about its CoM, independent of the CRBA
-    # entry: Eq. 1 (J = J_c + m D^2) is then a check, not a definition.
+    # J_c: the composite inertia about the parallel axis through its CoM. J (the mass-matrix
+    # entry) and J_c come from the same composite inertia, so Eq. 1 (J = J_c + m D^2) holds by
+    # construction here; the tests hold J, m and D to values computed by hand from the design.
     Jc = float(axis @ Y.inertia @ axis)
     props = dict(joint=joint, mass_kg=m, D_m=D, com_height_m=float(rel @ up), J_kgm2=J, Jc_kgm2=Jc)
     if solids is None:

@@ -77,9 +77,8 @@ class RobotModel:
 
     def subtree_joint_ids(self, name: str) -> list[int]:
         """Indices of the joint ``name`` and of every joint beyond it (the bodies its load is
-        made of), in model order."""
-        jid = self.joint_id(name)
-        return [i for i in range(1, self.model.njoints) if i == jid or jid in _ancestors(self.model, i)]
+        made of), in model order: Pinocchio's ``model.subtrees``."""
+        return sorted(self.model.subtrees[self.joint_id(name)])
 
     def trajectory_columns(self, traj) -> np.ndarray:
         """Column permutation from a trajectory's joints to the model's velocity order.
@@ -89,14 +88,6 @@ class RobotModel:
         if set(traj.joint_names) != set(self.joint_names) or len(traj.joint_names) != self.model.nv:
             raise StudyError(None, "trajectory", f"trajectory joints {traj.joint_names} do not match the model's free joints {self.joint_names}")
         return np.array([traj.joint_names.index(self.model.names[i]) for i in range(1, self.model.njoints)])
-
-
-def _ancestors(model: pin.Model, i: int) -> list[int]:
-    out = []
-    while i > 0:
-        i = model.parents[i]
-        out.append(i)
-    return out
 
 
 def _finish(model: pin.Model, name: str, joints: list[str] | None, file=None, q_lock: dict[str, float] | None = None) -> RobotModel:

@@ -78,30 +78,42 @@ def load_servo_model(path: str | Path) -> ServoModel:
 
 
 def save_servo_model(model: ServoModel, path: str | Path) -> Path:
-    """Write a servo model TOML (atomically), with sources and provenance."""
-    def q(s):
-        return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """Write a servo model TOML (atomically, with tomlkit), with sources and provenance; the
+    register map's path is written relative to the new file."""
+    import tomlkit
 
-    lines = ["# Servo model written by headdesign. SI units (see headdesign/servo/parameters.py).", "schema_version = 1", f"model = {q(model.model)}"]
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment("Servo model written by headdesign. SI units (see headdesign/servo/parameters.py)."))
+    doc["schema_version"] = 1
+    doc["model"] = model.model
     if model.register_map:
-        rel = os.path.relpath(Path(model.register_map).resolve(), Path(path).resolve().parent)
-        lines.append(f"register_map = {q(Path(rel).as_posix())}")
-    lines += ["", "[parameters]"]
+        doc["register_map"] = Path(os.path.relpath(Path(model.register_map).resolve(), Path(path).resolve().parent)).as_posix()
+
+    def entry(value, source):
+        t = tomlkit.inline_table()
+        t.update({"value": value, "source": source})
+        return t
+
+    params = tomlkit.table()
     for f in fields(ServoParameters):
         v = getattr(model.parameters, f.name)
-        val = str(int(v)) if f.name == "encoder_counts" else repr(float(v))
-        lines.append(f"{f.name} = {{ value = {val}, source = {q(model.sources.get(f.name, 'unknown'))} }}")
+        params[f.name] = entry(int(v) if f.name == "encoder_counts" else float(v), model.sources.get(f.name, "unknown"))
+    doc["parameters"] = params
     fw = model.firmware
-    lines += ["", "[firmware]", f"kp_unit = {fw.kp_unit!r}", f"ki_unit = {fw.ki_unit!r}", f"kd_unit = {fw.kd_unit!r}",
-              f"register_bits = {fw.register_bits}", f"register_scale = {fw.register_scale!r}", f"source = {q(fw.source)}"]
+    doc["firmware"] = {"kp_unit": fw.kp_unit, "ki_unit": fw.ki_unit, "kd_unit": fw.kd_unit, "register_bits": fw.register_bits,
+                       "register_scale": fw.register_scale, "source": fw.source}
     if model.ratings:
-        lines += ["", "[ratings]"] + [f"{k} = {{ value = {v!r}, source = {q(src)} }}" for k, (v, src) in model.ratings.items()]
-    lines += ["", "[provenance]"]
+        ratings = tomlkit.table()
+        for k, (v, src) in model.ratings.items():
+            ratings[k] = entry(float(v), src)
+        doc["ratings"] = ratings
+    prov = tomlkit.table()
     for k, v in model.provenance.items():
         if isinstance(v, (int, float)) and not isinstance(v, bool):
-            lines.append(f"{k} = {v!r}")
-        elif isinstance(v, list):
-            lines.append(f"{k} = [{', '.join(q(x) for x in v)}]")
+            prov[k] = v
+        elif isinstance(v, (list, tuple)):
+            prov[k] = [str(x) for x in v]
         else:
-            lines.append(f"{k} = {q(v)}")
-    return write_text(path, "\n".join(lines) + "\n")
+            prov[k] = str(v)
+    doc["provenance"] = prov
+    return write_text(path, tomlkit.dumps(doc))
