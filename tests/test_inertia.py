@@ -80,3 +80,20 @@ def test_cutting_conserves_mass_and_first_moment(specs, offset):
         assert s.corners()[:, 2].min() >= offset - 1e-9
     for s in below:
         assert s.corners()[:, 2].max() <= offset + 1e-9
+
+
+def test_every_mass_distribution_passes_and_only_those():
+    """Inertias of random point clouds (real bodies) all pass; moments that break the triangle
+    inequality (no body has them) are refused, whatever the axes."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        pts = rng.normal(size=(int(rng.integers(3, 30)), 3)) * rng.uniform(0.01, 1.0, 3)
+        m = rng.uniform(0.1, 2.0, len(pts))
+        c = pts - (m @ pts) / m.sum()
+        I = sum(mi * (ci @ ci * np.eye(3) - np.outer(ci, ci)) for mi, ci in zip(m, c))
+        check_inertia_tensor(I)
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        a, b = rng.uniform(0.1, 1.0, 2)
+        bad = R @ np.diag([a, b, (a + b) * rng.uniform(1.01, 3.0)]) @ R.T
+        with pytest.raises(InertiaError, match="triangle inequality"):
+            check_inertia_tensor(bad)

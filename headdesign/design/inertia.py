@@ -69,8 +69,10 @@ def compose(solids) -> pin.Inertia:
 def check_inertia_tensor(I: np.ndarray, field_name: str = "inertia", file=None, rtol: float = 1e-9) -> None:
     """Raise :class:`InertiaError` unless ``I`` is a physical inertia tensor about a CoM.
 
-    Checks: finite, symmetric, positive definite, and the triangle inequality of the
-    principal moments (each at most the sum of the other two).
+    Physical: finite, symmetric, positive definite, and the pseudo-inertia of a body with this
+    rotational inertia positive semi-definite (``pin.PseudoInertia``: Wensing, Kim and Slotine
+    2018), which is the triangle inequality of the principal moments (each at most the sum of
+    the other two, to ``rtol``). The message says which of these fails.
     """
     I = np.asarray(I, dtype=float)
     if I.shape != (3, 3) or not np.all(np.isfinite(I)):
@@ -81,13 +83,14 @@ def check_inertia_tensor(I: np.ndarray, field_name: str = "inertia", file=None, 
     ev = np.linalg.eigvalsh(I)
     if ev[0] <= 0:
         raise InertiaError(file, field_name, f"not positive definite (principal moments {ev.tolist()} kg·m^2)")
-    for k in range(3):
-        others = ev.sum() - ev[k]
-        if ev[k] > others * (1 + rtol):
-            raise InertiaError(
-                file, field_name,
-                f"principal moments {ev.tolist()} kg·m^2 break the triangle inequality ({ev[k]:.4g} > {others:.4g})",
-            )
+    pseudo = pin.PseudoInertia.FromInertia(pin.Inertia(1.0, np.zeros(3), (I + I.T) / 2)).toMatrix()
+    if np.linalg.eigvalsh(pseudo)[0] < -rtol * scale:
+        k = int(np.argmax(ev - (ev.sum() - ev)))
+        raise InertiaError(
+            file, field_name,
+            f"principal moments {ev.tolist()} kg·m^2 break the triangle inequality ({ev[k]:.4g} > {ev.sum() - ev[k]:.4g}): "
+            "no mass distribution has them",
+        )
 
 
 def check_spatial_inertia(Y: pin.Inertia, name: str, file=None) -> None:
