@@ -165,8 +165,27 @@ def test_unwritable_json_is_bad_input(tmp_path, capsys):
 def test_bad_readout_flag(capsys):
     rc = main(["torque", "--example-robot-data", "romeo_description/urdf/romeo.urdf", "--joints", "NeckPitch",
                "--end-deg", "30", "--readout-deg", "0,abc"])
-    assert rc == 2
-    assert "command line: --readout-deg" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith("headdesign: --readout-deg: expected comma-separated numbers") and "headdesign torque --help" in err
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["torque", "--design", "x.toml", "--lock", "tilt"], "--lock"),
+    (["torque", "--design", "x.toml", "--joints", "tilt,,left_pan"], "--joints"),
+    (["torque", "--design", "x.toml", "--readout-deg", "nan"], "--readout-deg"),
+    (["servo", "logs", "--gains", "1,x,2"], "--gains"),
+    (["servo", "emulate", "--faults", "drop"], "--faults"),
+    (["export", "t.json", "--design", "d.toml", "--ids", "tilt=x"], "--ids"),
+    (["torque", "--profile", "wobble"], "--profile"),
+    (["nosuchcommand"], "COMMAND"),
+])
+def test_a_refused_flag_is_one_line(argv, flag, capsys):
+    """argparse's refusals (type= functions for the comma lists, choices, commands) are one
+    line naming the flag and where the usage is, not the usage itself."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and flag in err and "--help" in err, err
 
 
 def test_readout_never_reached_is_bad_input(tmp_path, capsys):

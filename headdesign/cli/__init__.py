@@ -14,7 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError
-from ._common import EXIT_BAD_INPUT, one_line
+from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, pairs
 from .check_commands import cmd_envelope, cmd_sweep
 from .design_commands import cmd_urdf
 from .report_commands import cmd_report, cmd_run
@@ -38,7 +38,7 @@ class _RequirementsHelp(argparse.HelpFormatter):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="headdesign",
         description="Design studies for biomimetic binocular camera heads: parametric URDFs, Pinocchio torque studies, "
                     "servo models, identification and PID tuning, firmware export over an RS485 bus.",
@@ -63,8 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--urdf", help="any URDF file")
     t.add_argument("--design", help="a design file")
     t.add_argument("--example-robot-data", metavar="REL", help="a URDF in example-robot-data, path below robots/ (e.g. romeo_description/urdf/romeo.urdf)")
-    t.add_argument("--joints", help="comma-separated joints to study; all others are locked")
-    t.add_argument("--lock", help="comma-separated JOINT=DEG values for locked joints (default: neutral)")
+    t.add_argument("--joints", type=names, help="comma-separated joints to study; all others are locked")
+    t.add_argument("--lock", type=pairs(float, "JOINT=DEG"), help="comma-separated JOINT=DEG values for locked joints (default: neutral)")
     t.add_argument("--drive", help="the joint the profile drives (default: first studied joint)")
     t.add_argument("--profile", choices=["ramp_cruise", "trapezoid", "s_curve", "csv"], default="ramp_cruise",
                    help="motion profile (default: the paper's ramp_cruise)")
@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--accel-deg-s2", type=float, default=240.0, help="trapezoid/s_curve: acceleration limit, deg/s^2")
     t.add_argument("--jerk-deg-s3", type=float, default=2400.0, help="s_curve: jerk limit, deg/s^3")
     t.add_argument("--csv", help="csv profile: file with t_s and <joint>_rad|_deg columns")
-    t.add_argument("--readout-deg", help="comma-separated angles of the driven joint to read the torque at")
+    t.add_argument("--readout-deg", type=numbers, help="comma-separated angles of the driven joint to read the torque at")
     t.add_argument("--json", metavar="OUT.json", help="write the result as JSON (SI)")
     t.add_argument("--figure", metavar="OUT.png", help="figure path (default: FIGURE_DIR/<study figure>)")
     t.add_argument("--figure-dir", default="report/figures", help="folder for the figure (default: report/figures)")
@@ -107,9 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal (the only transport)")
     se.add_argument("--model", default="studies/servos/ht_s_4315.toml")
     se.add_argument("--design", default="studies/designs/bbcpd.toml", help="the loads the emulated servos carry")
-    se.add_argument("--ids", help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
-    se.add_argument("--truth-scale", help="hidden parameters: name=factor pairs applied to the model")
-    se.add_argument("--faults", help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
+    se.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
+    se.add_argument("--truth-scale", type=pairs(float, "NAME=FACTOR"), help="hidden parameters: name=factor pairs applied to the model")
+    se.add_argument("--faults", type=pairs(float, "NAME=VALUE"), help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
     se.add_argument("--virtual-dt-s", type=float, default=0.0,
@@ -134,8 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("--model", default="studies/servos/ht_s_4315.toml")
     sl.add_argument("--design", default="studies/designs/bbcpd.toml")
     sl.add_argument("--joint", default="tilt")
-    sl.add_argument("--gains", default="40,5,0.5", help="Kp,Ki,Kd in SI (duty/rad, duty/(rad·s), duty·s/rad)")
-    sl.add_argument("--amplitudes-deg", default="0.2,1,3,10,30")
+    sl.add_argument("--gains", type=numbers, default="40,5,0.5", help="Kp,Ki,Kd in SI (duty/rad, duty/(rad·s), duty·s/rad)")
+    sl.add_argument("--amplitudes-deg", type=numbers, default="0.2,1,3,10,30")
     sl.add_argument("--duration-s", type=float, default=0.6)
     sl.add_argument("--noise-counts", type=float, default=0.3, help="encoder jitter, in counts (std)")
     sl.add_argument("--current", action="store_true", help="log the motor current too")
@@ -150,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("tuning", metavar="TUNING.json", help="the output of headdesign tune --json")
     ex.add_argument("--design", required=True, metavar="DESIGN.toml")
     ex.add_argument("-o", "--output", metavar="firmware.json")
-    ex.add_argument("--ids", help="bus IDs, e.g. left_pan=1,tilt=2,right_pan=3 (the default)")
+    ex.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="bus IDs, e.g. left_pan=1,tilt=2,right_pan=3 (the default)")
     ex.add_argument("--baud", type=int, default=1_000_000)
     ex.add_argument("--port", help="also write the configuration to the servos on this port (pyserial URL: /dev/ttyUSB0, a pty, loop://)")
     common(ex)
@@ -203,7 +203,11 @@ def main(argv=None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except FlagError as e:
+        print(f"headdesign: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         return args.func(args)
     except InputError as e:

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ..errors import StudyError
-from ._common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, parse_pairs, say
+from ._common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, say
 
 
 def cmd_tune(args) -> int:
@@ -83,11 +83,8 @@ def cmd_servo_logs(args) -> int:
     if args.joint not in head.joint_names:
         raise StudyError("command line", "--joint", f"{args.joint!r} is not a joint of the design ({', '.join(head.joint_names)})")
     load = compute_servo_load(head, args.joint)
-    try:
-        gains = tuple(float(x) for x in args.gains.split(","))
-        amps = [math.radians(float(a)) for a in args.amplitudes_deg.split(",")]
-    except ValueError:
-        raise StudyError("command line", "--gains/--amplitudes-deg", "expected comma-separated numbers") from None
+    gains = args.gains
+    amps = [math.radians(a) for a in args.amplitudes_deg]
     if len(gains) != 3 or any(not math.isfinite(g) or g < 0 for g in gains):
         raise StudyError("command line", "--gains", "expected Kp,Ki,Kd >= 0 (SI)")
     if args.seed < 0:
@@ -98,8 +95,8 @@ def cmd_servo_logs(args) -> int:
         raise StudyError("command line", "--noise-counts", f"must be >= 0, got {args.noise_counts}")
     logs = generate_logs(model, load, gains, amps, duration_s=args.duration_s,
                          noise_rad=args.noise_counts * model.parameters.resolution_rad, with_current=args.current, seed=args.seed)
-    for amp, lg in zip(args.amplitudes_deg.split(","), logs):
-        say(f"wrote {save_log(lg, Path(args.output) / f'{args.joint}_step_{amp.strip()}deg.csv')}", args.quiet)
+    for amp, lg in zip(args.amplitudes_deg, logs, strict=True):
+        say(f"wrote {save_log(lg, Path(args.output) / f'{args.joint}_step_{amp:g}deg.csv')}", args.quiet)
     return EXIT_OK
 
 
@@ -115,7 +112,7 @@ def cmd_export(args) -> int:
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ExportError(args.tuning, "", f"not JSON: {e}") from None
     design = load_design(args.design)
-    ids = parse_pairs(args.ids, "--ids", int) or None
+    ids = args.ids or None
     doc = build_firmware_config(tuning, design, args.tuning, ids=ids, baud_rate=args.baud)
     if args.output:
         say(f"wrote {write_json(args.output, doc)}", args.quiet)
@@ -153,15 +150,15 @@ def cmd_servo_emulate(args) -> int:
     from ..servo import EmulatedServo, Emulator, Faults, PtyServer, compute_servo_load, load_register_map, load_servo_model
 
     model = load_servo_model(args.model)
-    truth = parse_pairs(args.truth_scale, "--truth-scale")
+    truth = args.truth_scale or {}
     if truth:
         p = model.parameters
         model = replace(model, parameters=replace(p, **{k: getattr(p, k) * v for k, v in truth.items()}))
     rmap = load_register_map(model.register_map)
     head = build_head_model(load_design(args.design))
-    ids = parse_pairs(args.ids, "--ids", int) or {"left_pan": 1, "tilt": 2, "right_pan": 3}
+    ids = args.ids or {"left_pan": 1, "tilt": 2, "right_pan": 3}
     servos = [EmulatedServo(i, rmap, model, compute_servo_load(head, j)) for j, i in ids.items()]
-    faults = Faults(**parse_pairs(args.faults, "--faults"), seed=args.seed)
+    faults = Faults(**(args.faults or {}), seed=args.seed)
     with PtyServer(Emulator(servos, faults, virtual_dt_s=args.virtual_dt_s or None)) as srv:
         print(srv.path, flush=True)
         deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf

@@ -18,14 +18,8 @@ def _adhoc_study(args):
     given = [x for x in (args.urdf, args.design, args.example_robot_data) if x]
     if len(given) != 1:
         raise StudyError(None, "--urdf/--design/--example-robot-data", "give a study file, or exactly one model source")
-    joints = tuple(j.strip() for j in args.joints.split(",")) if args.joints else None
-    lock = {}
-    for item in (args.lock.split(",") if args.lock else []):
-        name, _, val = item.partition("=")
-        try:
-            lock[name.strip()] = math.radians(float(val))
-        except ValueError:
-            raise StudyError(None, "--lock", f"expected JOINT=DEG, got {item!r}") from None
+    joints = args.joints or None
+    lock = {name: math.radians(deg) for name, deg in (args.lock or {}).items()}
     src = UrdfSource(design=Path(args.design) if args.design else None, urdf=Path(args.urdf) if args.urdf else None,
                      example_robot_data=args.example_robot_data, joints=joints, lock_rad=lock)
     head, _ = src.load()
@@ -46,10 +40,7 @@ def _adhoc_study(args):
             raise StudyError(None, "--csv", "the csv profile needs --csv FILE")
         params = dict(path=Path(args.csv))
     profile = ProfileSpec(kind, drive, params, {})
-    try:
-        readout = tuple(float(a) for a in args.readout_deg.split(",")) if args.readout_deg else ()
-    except ValueError:
-        raise StudyError("command line", "--readout-deg", f"expected comma-separated angles in degrees, got {args.readout_deg!r}") from None
+    readout = args.readout_deg or ()
     name = Path(args.urdf or args.design or args.example_robot_data).stem
     return TorqueStudy(Path(f"{name}.toml"), f"{name}: {drive}, {kind}", src, profile, drive, readout, f"{name}_torque.png")
 
