@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 
@@ -98,6 +99,29 @@ def test_torque_with_a_csv_profile(root, tmp_path):
     assert json.loads(out.read_text())["joints"]["left_pan"]["peak_Nm"] > 0
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _assert_same_report(new: str, committed: str) -> None:
+    """The committed report says what the code generates: the same words, and the same numbers
+    to the printed digits (2e-3), where round-off (|x| < 1e-8: a fit residual of 1e-11, a
+    torque of 1e-16 N·m) counts as zero rather than as a digit to pin."""
+    assert _NUMBER.split(new) == _NUMBER.split(committed), "report/README.md is stale (its text): run `headdesign run`"
+    for a, b in zip(_NUMBER.findall(new), _NUMBER.findall(committed), strict=True):
+        x, y = float(a), float(b)
+        if abs(x) < 1e-8 and abs(y) < 1e-8:
+            continue
+        assert math.isclose(x, y, rel_tol=2e-3), f"report/README.md is stale: {b} is now {a}; run `headdesign run`"
+
+
+def test_report_comparison_ignores_round_off_and_catches_physics():
+    _assert_same_report("error +8.60e-12, J = 0.02241 kg", "error -3.1e-13, J = 0.02241 kg")
+    with pytest.raises(AssertionError, match="0.02241 is now 0.02252"):
+        _assert_same_report("J = 0.02252 kg", "J = 0.02241 kg")
+    with pytest.raises(AssertionError, match="its text"):
+        _assert_same_report("J = 0.02241 g", "J = 0.02241 kg")
+
+
 def test_run_rebuilds_report_in_a_copy(root, tmp_path):
     studies = tmp_path / "studies"
     shutil.copytree(root / "studies", studies)
@@ -106,7 +130,7 @@ def test_run_rebuilds_report_in_a_copy(root, tmp_path):
     text = (tmp_path / "report" / "README.md").read_text()
     assert "Fig. 12 reproduced" in text and "N·mm" in text
     # The committed report is what the code generates (like `urdf --check`): rerun `headdesign run`.
-    assert text == (root / "report" / "README.md").read_text(), "report/README.md is stale: run `headdesign run`"
+    _assert_same_report(text, (root / "report" / "README.md").read_text())
     for f in ("fig12_tilt_torque.png", "romeo_neck_pitch.png", "tiago_pro_head_tilt.png"):
         assert (tmp_path / "report" / "figures" / f).is_file()
     assert (tmp_path / "urdf" / "bbcpd.urdf").read_text() == (root / "urdf" / "bbcpd.urdf").read_text()
