@@ -112,10 +112,16 @@ def test_nominal_values_agree_with_independent_pinocchio_calls(studies_copy, tmp
     p.write_text(text[:start] + text[end:])
     only, _ = _nominal(p, "low_cog")
     assert only["peak_torque[tilt]"].nominal == pytest.approx(float(np.max(np.abs(tau))), rel=1e-9)
-    # The torque-speed use at the end of the ramp: torque over the line at 60 deg/s (motoring).
-    w = math.radians(60.0)
-    avail = min(servo.stall_torque_Nm * (1 - w / servo.no_load_speed_rad_s), servo.max_torque_Nm)
-    assert only["torque_speed[tilt]"].nominal >= float(np.max(np.abs(tau))) / avail * (1 - 1e-9)
+    # The torque-speed use: the largest torque over the torque-speed line at that instant's speed
+    # (motoring: k_v (1 - |w|/w0), braking: k_v (1 + |w|/w0), capped by the current limit),
+    # from the torque study's samples.
+    w = tr.v_rad_s[:, tr.trajectory.column("tilt")]
+    motoring = tau * w >= 0
+    line = np.where(motoring, 1 - np.abs(w) / servo.no_load_speed_rad_s, 1 + np.abs(w) / servo.no_load_speed_rad_s)
+    avail = np.minimum(servo.stall_torque_Nm * line, servo.max_torque_Nm)
+    use = float(np.max(np.abs(tau) / avail))
+    assert 0.2 < use < 1.0  # the low-CoG tilt on the Fig. 12 run: heavy, within the line
+    assert only["torque_speed[tilt]"].nominal == pytest.approx(use, rel=1e-9)
 
 
 def test_rms_over_the_duty_cycle(studies_copy, tmp_path, bbcpd):

@@ -126,15 +126,25 @@ def test_pans_feel_no_torque_in_the_paper_run(design):
     assert res.peak_Nm["left_pan"] < 1e-12 and res.peak_Nm["right_pan"] < 1e-12
 
 
-def test_pan_torque_under_combined_motion(bbcpd):
-    """Tilting while panning couples the joints: the pans see reaction torques, symmetric
-    in magnitude for a symmetric motion."""
+def test_pan_torques_of_a_mirrored_vergence(bbcpd):
+    """Both pans turning mirror-wise (a vergence) with the tilt held at 40 deg: each pan's torque
+    is its link's inertia about its axis times its acceleration, the same magnitude on both
+    (the stacks are mirror images, their CoM on the axis: gravity does not act about it), with
+    J computed by hand from the boxes of the pose module and the camera."""
+    from headdesign.dynamics import build_saccade
+
     head = build_head_model(bbcpd)
-    tr = build_s_curve("left_pan", -0.5, 0.5, 3.0, 30.0, 300.0, joints=head.joint_names, hold_rad={"tilt": 0.7})
+    tr = build_saccade({"left_pan": (-0.5, 0.5), "right_pan": (0.5, -0.5)}, 3.0, 30.0, 300.0, joints=head.joint_names,
+                       hold_rad={"tilt": 0.7})
     res = compute_torque_study(head, tr)
-    assert res.peak_Nm["left_pan"] > 0
-    assert res.peak_Nm["right_pan"] < 1e-12  # right pan not moving, its link is symmetric about its axis
-    assert res.peak_Nm["tilt"] > 0  # gravity of the tilted load
+    left, right = res.torque("left_pan"), res.torque("right_pan")
+    np.testing.assert_allclose(np.abs(left), np.abs(right), rtol=1e-9, atol=1e-12)
+    c = bbcpd.catalogue
+    J = sum(comp.mass_kg * (comp.size_m[0] ** 2 + comp.size_m[1] ** 2) / 12 for comp in (c.pose_module, c.camera))
+    acc = res.a_rad_s2[:, tr.column("left_pan")]
+    np.testing.assert_allclose(left, J * acc, rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(left)) > 1e-3  # a real torque, not zeros
+    assert res.peak_Nm["tilt"] > 0.01  # the tilt holds the tilted load against gravity
 
 
 def test_load_properties_without_solids_fall_back_to_bodies(bbcpd):
