@@ -120,7 +120,7 @@ def test_nominal_values_agree_with_independent_pinocchio_calls(studies_copy, tmp
     line = np.where(motoring, 1 - np.abs(w) / servo.no_load_speed_rad_s, 1 + np.abs(w) / servo.no_load_speed_rad_s)
     avail = np.minimum(servo.stall_torque_Nm * line, servo.max_torque_Nm)
     use = float(np.max(np.abs(tau) / avail))
-    assert 0.2 < use < 1.0  # the low-CoG tilt on the Fig. 12 run: heavy, within the line
+    assert use > 1.0  # the low-CoG tilt on the Fig. 12 run asks more than the line gives (it fails torque_speed)
     assert only["torque_speed[tilt]"].nominal == pytest.approx(use, rel=1e-9)
 
 
