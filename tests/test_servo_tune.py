@@ -47,15 +47,23 @@ def test_bbcpd_meets_the_spec_in_the_nonlinear_model(pid_bbcpd):
     json.dumps(d)  # serialisable
 
 
-def test_selected_gains_re_simulated_independently(pid_bbcpd):
-    """Re-run the selected tilt gains through the batch simulator: same verdict."""
-    s = pid_bbcpd.servos["tilt"]
-    spec = s.selected.spec
-    for posture in spec.postures_rad:
-        cmd = step_command(spec.amplitude_rad, spec.duration_s, s.model.parameters.sample_period_s, posture, spec.t_step_s)
-        r = simulate(s.model.parameters, s.load, (s.selected.gains.kp, s.selected.gains.ki, s.selected.gains.kd), cmd)
-        m = compute_step_metrics(r.t_s, r.position_rad[:, 0], posture, spec)
-        assert m.meets(spec)
+def test_selected_gains_meet_the_spec_in_an_independent_integration(pid_bbcpd):
+    """The BBCPD's selected gains, run through the independent solve_ivp integration of the
+    continuous plant (tests/test_servo_independent.py, no code of the servo model), meet the
+    spec at every posture, settling within 5 ms of the model."""
+    from test_servo_independent import independent_response
+
+    for j, s in pid_bbcpd.servos.items():
+        g, spec, p = s.selected.gains, s.selected.spec, s.model.parameters
+        for posture in spec.postures_rad:
+            cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, posture, spec.t_step_s)
+            model = simulate(p, s.load, (g.kp, g.ki, g.kd), cmd)
+            integ0 = s.load.gravity_Nm(posture) / p.torque_per_duty_Nm / g.ki
+            ode = independent_response(p, s.load, (g.kp, g.ki, g.kd), cmd, model.position_rad[0, 0], integ0)
+            m = compute_step_metrics(model.t_s, ode, posture, spec)
+            assert m.meets(spec), f"{j} from {math.degrees(posture):g} deg: the tuned gains miss the spec in an independent integration"
+            assert m.settling_time_s == pytest.approx(compute_step_metrics(model.t_s, model.position_rad[:, 0], posture, spec).settling_time_s,
+                                                      abs=0.005)
 
 
 def test_low_cog_tilt_needs_different_gains(pid_bbcpd, pid_low_cog):

@@ -184,3 +184,33 @@ def test_mass_validity_is_held_to_the_varied_part(studies_copy):
             assert "more than solid material" in c["status"][k] and f"({solid_kg[depth]:.6g} kg)" in c["status"][k]
         seen.add((depth, mass))
     assert seen == {(0.060, 0.4), (0.060, 1.1), (0.053, 0.4), (0.053, 1.1)}
+
+
+def test_sweep_rows_equal_a_plain_rnea_loop_on_the_rebuilt_design(studies_copy, bbcpd):
+    """For points of a sweep, the tilt servo's peak torque in the table equals a loop of
+    ``pin.rnea`` over the motion's samples on that point's rebuilt design, plus the servo's own
+    terms (rotor inertia through the gear, viscous and Coulomb friction): no regressor, no batching."""
+    import pinocchio as pin
+
+    from headdesign.checks import load_sweep, run_sweep
+    from headdesign.dynamics import build_head_model
+
+    st = load_sweep(_small_sweep(studies_copy))
+    res = run_sweep(st, workers=1, progress=False)
+    c = res.columns
+    servo = st.servos["ht_s_4315"].parameters
+    checked = 0
+    for k in range(len(c["status"])):
+        if c["status"][k] != "ok" or c["servo"][k] != "ht_s_4315":
+            continue
+        d = bbcpd.with_values({a.path: float(c[a.path][k]) for a in st.axes})
+        head = build_head_model(d)
+        tr = st.motions["fig12"][0].build(head.joint_names)
+        t = tr.peak_times(1e-3)
+        q, v, a = tr.q(t), tr.v(t), tr.a(t)
+        i = tr.column("tilt")
+        tau = np.array([pin.rnea(head.model, head.data, q[n], v[n], a[n])[head.v_index("tilt")] for n in range(len(t))])
+        tau += servo.armature_kgm2 * a[:, i] + servo.viscous_friction_Nms_rad * v[:, i] + servo.coulomb_friction_Nm * np.sign(v[:, i])
+        assert c["peak_torque_Nm.tilt"][k] == pytest.approx(float(np.max(np.abs(tau))), rel=1e-6), k
+        checked += 1
+    assert checked >= 4
