@@ -70,12 +70,15 @@ def run_mutmut(src: Path, modules: list[str], children: int) -> tuple[dict[str, 
     config = "\n[tool.mutmut]\n" + f"source_paths = {modules!r}\n".replace("'", '"') + (
         'pytest_add_cli_args_test_selection = ["tests/"]\n'
         'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-m", "not slow"]\n'
-        'also_copy = ["headdesign/", "studies/", "urdf/", "report/", "README.md"]\n')
+        'also_copy = ["headdesign/", "studies/", "urdf/", "report/", "README.md", ".ci/", "benchmarks/"]\n')
     with open(src / "pyproject.toml", "a", encoding="utf-8") as f:
         f.write(config)
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(children)], cwd=src, env=env, check=True,
-                   stdout=subprocess.DEVNULL)
+    run = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(children)], cwd=src, env=env,
+                         capture_output=True, text=True)
+    if run.returncode:
+        tail = "\n".join((run.stdout + run.stderr).replace("\r", "\n").splitlines()[-15:])
+        raise SystemExit(f"mutmut failed (exit {run.returncode}):\n{tail}")
     out = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"], cwd=src, env=env, check=True,
                          capture_output=True, text=True).stdout
     per: dict[str, Counter] = {}
