@@ -45,6 +45,16 @@ MODULES = [
 """The review's physics and servo modules (model, torque, batch, inertia, assembly, servo model,
 tune, identify) in the package's layout by stage."""
 
+FAST_TESTS = [
+    "tests/test_inertia.py", "tests/test_design.py", "tests/test_urdf.py", "tests/test_model.py", "tests/test_torque.py",
+    "tests/test_batch.py", "tests/test_trajectory.py", "tests/test_fig12.py", "tests/test_geometry_independent.py",
+    "tests/test_servo_model.py", "tests/test_servo_independent.py", "tests/test_servo_move_bound.py",
+    "tests/test_servo_identify.py", "tests/test_frozen.py",
+]
+"""The tests each mutant is run against (those of them that cover it): the physics and servo
+tests, a few seconds all together. The CLI, report, envelope, sweep and tuning-study tests take
+minutes and are left out, so the score is a floor: a mutant only they would kill counts as alive."""
+
 SEMANTIC = {
     "drive torque cut by 30 %": ("headdesign/servo/_loop.py",
                                  '    w_drive = np.where(limited, p["gear_efficiency"] * N * Kt * p["current_limit_A"] * np.sign(i0), c.kv * u_eff)',
@@ -66,9 +76,10 @@ def checkout(rev: str, where: Path) -> Path:
     return where
 
 
-def run_mutmut(src: Path, modules: list[str], children: int) -> tuple[dict[str, Counter], list[str]]:
+def run_mutmut(src: Path, modules: list[str], tests: list[str], children: int) -> tuple[dict[str, Counter], list[str]]:
+    tests = [t for t in tests if (src / t).is_file()]
     config = "\n[tool.mutmut]\n" + f"source_paths = {modules!r}\n".replace("'", '"') + (
-        'pytest_add_cli_args_test_selection = ["tests/"]\n'
+        f"pytest_add_cli_args_test_selection = {tests!r}\n".replace("'", '"') +
         'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-m", "not slow"]\n'
         'also_copy = ["headdesign/", "studies/", "urdf/", "report/", "README.md", ".ci/", "benchmarks/"]\n')
     with open(src / "pyproject.toml", "a", encoding="utf-8") as f:
@@ -117,6 +128,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rev", default="HEAD", help="the commit whose code and tests are mutated (default HEAD)")
     ap.add_argument("--modules", nargs="*", help="module paths below the checkout (default: the physics and servo modules)")
+    ap.add_argument("--tests", nargs="*", help="test files to run the mutants against (default: the fast physics and servo tests)")
     ap.add_argument("--max-children", type=int, default=2)
     ap.add_argument("--semantic", action="store_true", help="run the three semantic mutations instead")
     ap.add_argument("--survivors", action="store_true", help="list the surviving mutants")
@@ -128,11 +140,12 @@ def main() -> int:
             return 0
         modules = [m if m.startswith("headdesign/") else f"headdesign/{m}" for m in (args.modules or MODULES)]
         t0 = time.perf_counter()
-        per, survivors = run_mutmut(src, modules, args.max_children)
+        per, survivors = run_mutmut(src, modules, args.tests or FAST_TESTS, args.max_children)
         wall = time.perf_counter() - t0
         shutil.rmtree(src / "mutants", ignore_errors=True)
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.rev], capture_output=True, text=True).stdout.strip()
-    print(f"mutation score at {rev} (mutmut, tests not marked slow), {wall / 60:.1f} min on {args.max_children} workers")
+    print(f"mutation score at {rev} (mutmut against {len(args.tests or FAST_TESTS)} test files, not the slow ones), "
+          f"{wall / 60:.1f} min on {args.max_children} workers")
     print(f"{'module':<42} {'mutants':>8} {'killed':>7} {'survived':>9} {'timeout':>8} {'other':>6} {'score':>7}")
     total = Counter()
     for mod in sorted(per):
