@@ -226,3 +226,17 @@ def test_rest_to_rest_end_angle_is_read(tmp_path):
                "--json", str(out), "--figure", str(tmp_path / "r.png"), "-q"])
     assert rc == 0
     assert "40" in json.loads(out.read_text())["joints"]["NeckPitch"]["torque_at_deg"]
+
+
+def test_ctrl_c_is_one_line(monkeypatch, capsys):
+    import headdesign.cli.design_commands as dc
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dc, "write_urdfs", lambda *a, **k: interrupted(None))
+    from conftest import DESIGNS
+
+    assert main(["urdf", str(DESIGNS / "bbcpd.toml"), "-o", "/tmp/never-written-by-this-test"]) == 130
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "interrupted" in err

@@ -214,6 +214,9 @@ def main(argv=None) -> int:
         msg = one_line(e).replace("<memory>: ", "command line: ", 1) if e.file == "<memory>" else one_line(e)
         print(f"headdesign: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # Ctrl-C: every output is written whole or not at all (atomic renames)
+        print("headdesign: interrupted; no file is half-written (those reported as written are complete)", file=sys.stderr)
+        return 130
     except OSError as e:  # outputs and the files read say so themselves; this is what is left
         where = f"{e.filename}: " if e.filename else ""
         print(f"headdesign: {where}{e.strerror or e}", file=sys.stderr)
