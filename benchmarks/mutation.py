@@ -4,7 +4,7 @@ mutations a review made by hand. Not part of CI (it runs the tests once per muta
 Usage::
 
     pip install mutmut           # 3.x
-    python benchmarks/mutation.py [--rev REV] [--modules design/inertia.py ...] [--max-children N]
+    python benchmarks/mutation.py [--rev REV] [--groups design dynamics servo] [--modules design/inertia.py ...] [--max-children N]
     python benchmarks/mutation.py --semantic [--rev REV]
 
 The checkout at ``REV`` (default: the working tree's HEAD commit) is copied to a temporary
@@ -34,26 +34,27 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-MODULES = [
-    "headdesign/dynamics/model.py", "headdesign/dynamics/torque.py", "headdesign/dynamics/load_properties.py",
-    "headdesign/dynamics/inertial_basis.py", "headdesign/dynamics/regressor.py",
-    "headdesign/design/inertia.py", "headdesign/design/assembly.py", "headdesign/design/components.py",
-    "headdesign/servo/parameters.py", "headdesign/servo/servo_load.py", "headdesign/servo/_loop.py",
-    "headdesign/servo/simulate.py", "headdesign/servo/linear.py", "headdesign/servo/step_metrics.py",
-    "headdesign/servo/tune.py", "headdesign/servo/identify.py",
-]
+GROUPS = {
+    "design": (["headdesign/design/inertia.py", "headdesign/design/assembly.py", "headdesign/design/components.py"],
+               ["tests/test_inertia.py", "tests/test_design.py", "tests/test_urdf.py", "tests/test_geometry_independent.py",
+                "tests/test_torque.py", "tests/test_fig12.py", "tests/test_frozen.py"]),
+    "dynamics": (["headdesign/dynamics/model.py", "headdesign/dynamics/torque.py", "headdesign/dynamics/load_properties.py",
+                  "headdesign/dynamics/inertial_basis.py", "headdesign/dynamics/regressor.py"],
+                 ["tests/test_model.py", "tests/test_torque.py", "tests/test_batch.py", "tests/test_trajectory.py",
+                  "tests/test_fig12.py", "tests/test_geometry_independent.py", "tests/test_urdf.py"]),
+    "servo": (["headdesign/servo/parameters.py", "headdesign/servo/servo_load.py", "headdesign/servo/_loop.py",
+               "headdesign/servo/simulate.py", "headdesign/servo/linear.py", "headdesign/servo/step_metrics.py",
+               "headdesign/servo/tune.py", "headdesign/servo/identify.py"],
+              ["tests/test_servo_model.py", "tests/test_servo_independent.py", "tests/test_servo_move_bound.py",
+               "tests/test_servo_identify.py", "tests/test_servo_tune_units.py", "tests/test_frozen.py"]),
+}
 """The review's physics and servo modules (model, torque, batch, inertia, assembly, servo model,
-tune, identify) in the package's layout by stage."""
+tune, identify) in the package's layout by stage, each group with the tests of its stage that
+run in seconds. The CLI, report, envelope, sweep and tuning-study tests take minutes and are left
+out (and, for the design modules, the servo tests, which only load the shipped designs), so the
+score is a floor: a mutant only they would kill counts as alive."""
 
-FAST_TESTS = [
-    "tests/test_inertia.py", "tests/test_design.py", "tests/test_urdf.py", "tests/test_model.py", "tests/test_torque.py",
-    "tests/test_batch.py", "tests/test_trajectory.py", "tests/test_fig12.py", "tests/test_geometry_independent.py",
-    "tests/test_servo_model.py", "tests/test_servo_independent.py", "tests/test_servo_move_bound.py",
-    "tests/test_servo_identify.py", "tests/test_frozen.py",
-]
-"""The tests each mutant is run against (those of them that cover it): the physics and servo
-tests, a few seconds all together. The CLI, report, envelope, sweep and tuning-study tests take
-minutes and are left out, so the score is a floor: a mutant only they would kill counts as alive."""
+MODULES = [m for mods, _ in GROUPS.values() for m in mods]
 
 SEMANTIC = {
     "drive torque cut by 30 %": ("headdesign/servo/_loop.py",
@@ -127,24 +128,38 @@ def semantic(src: Path) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rev", default="HEAD", help="the commit whose code and tests are mutated (default HEAD)")
-    ap.add_argument("--modules", nargs="*", help="module paths below the checkout (default: the physics and servo modules)")
-    ap.add_argument("--tests", nargs="*", help="test files to run the mutants against (default: the fast physics and servo tests)")
+    ap.add_argument("--groups", nargs="*", choices=list(GROUPS), help="module groups to mutate (default: all)")
+    ap.add_argument("--modules", nargs="*", help="only these module paths below the checkout")
+    ap.add_argument("--tests", nargs="*", help="test files to run the mutants against (default: the group's)")
     ap.add_argument("--max-children", type=int, default=2)
     ap.add_argument("--semantic", action="store_true", help="run the three semantic mutations instead")
     ap.add_argument("--survivors", action="store_true", help="list the surviving mutants")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory(prefix="headdesign-mutation-") as tmp:
-        src = checkout(args.rev, Path(tmp) / "src")
-        if args.semantic:
-            semantic(src)
-            return 0
-        modules = [m if m.startswith("headdesign/") else f"headdesign/{m}" for m in (args.modules or MODULES)]
-        t0 = time.perf_counter()
-        per, survivors = run_mutmut(src, modules, args.tests or FAST_TESTS, args.max_children)
-        wall = time.perf_counter() - t0
-        shutil.rmtree(src / "mutants", ignore_errors=True)
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.rev], capture_output=True, text=True).stdout.strip()
-    print(f"mutation score at {rev} (mutmut against {len(args.tests or FAST_TESTS)} test files, not the slow ones), "
+    with tempfile.TemporaryDirectory(prefix="headdesign-mutation-") as tmp:
+        if args.semantic:
+            semantic(checkout(args.rev, Path(tmp) / "src"))
+            return 0
+        wanted = {m if m.startswith("headdesign/") else f"headdesign/{m}" for m in args.modules} if args.modules else None
+        per: dict[str, Counter] = {}
+        survivors: list[str] = []
+        t0 = time.perf_counter()
+        for name in args.groups or list(GROUPS):
+            modules, tests = GROUPS[name]
+            modules = [m for m in modules if wanted is None or m in wanted]
+            if not modules:
+                continue
+            src = checkout(args.rev, Path(tmp) / name)
+            modules = [m for m in modules if (src / m).is_file()]
+            t1 = time.perf_counter()
+            p, s = run_mutmut(src, modules, args.tests or tests, args.max_children)
+            print(f"[{name}: {sum(sum(c.values()) for c in p.values())} mutants in {(time.perf_counter() - t1) / 60:.1f} min]",
+                  file=sys.stderr, flush=True)
+            per.update(p)
+            survivors += s
+            shutil.rmtree(src, ignore_errors=True)
+        wall = time.perf_counter() - t0
+    print(f"mutation score at {rev} (mutmut, each group against its stage's fast tests, not the slow ones), "
           f"{wall / 60:.1f} min on {args.max_children} workers")
     print(f"{'module':<42} {'mutants':>8} {'killed':>7} {'survived':>9} {'timeout':>8} {'other':>6} {'score':>7}")
     total = Counter()
