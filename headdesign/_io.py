@@ -1,11 +1,14 @@
 """Atomic file output: write to a temporary file in the target folder, then rename.
 
 Nothing half-written is ever left behind: on any failure the temporary file is removed and
-the previous content (if any) stays in place.
+the previous content (if any) stays in place. A command with several outputs stages them all
+in an :class:`Outputs` and moves them into place together, only when every one of them could
+be written: either all appear, or none (and no folder is left created).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -14,7 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from .errors import OutputError
+from .errors import InputError, OutputError
 
 
 @contextmanager
@@ -84,3 +87,136 @@ def save_figure(fig, path: str | Path, dpi: int = 130) -> Path:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
     return Path(path)
+
+
+def _json_text(obj) -> str:
+    return json.dumps(_finite(obj), indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def check_writable(path: str | Path) -> None:
+    """Raise :class:`OutputError` if ``path`` cannot be written, without creating anything:
+    it must not be a folder, and its nearest existing ancestor must be a folder we can write."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(path, "", "cannot write: is a folder")
+    parent = path.parent
+    while not parent.exists():
+        if parent == parent.parent:
+            break
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise OutputError(path, "", f"cannot write: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(path, "", f"cannot write: no permission to write in {parent}")
+
+
+class Outputs:
+    """Every output of one command, staged in memory and moved into place together.
+
+    ``add_*`` render an output now (a figure to PNG bytes, an object to JSON) and keep it;
+    :meth:`commit` writes each to a temporary file beside its target, and renames them all onto
+    their targets only when every temporary file is written. On any failure the temporary files
+    and the folders this commit created are removed, and :class:`OutputError` names the path.
+    """
+
+    def __init__(self):
+        self._items: dict[Path, bytes] = {}
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    @property
+    def paths(self) -> list[Path]:
+        return list(self._items)
+
+    def add_bytes(self, path: str | Path, data: bytes) -> Path:
+        path = Path(path)
+        check_writable(path)
+        self._items[path] = bytes(data)
+        return path
+
+    def add_text(self, path: str | Path, text: str) -> Path:
+        return self.add_bytes(path, text.encode("utf-8"))
+
+    def add_json(self, path: str | Path, obj) -> Path:
+        """Indented strict JSON (non-finite numbers as null)."""
+        return self.add_text(path, _json_text(obj))
+
+    def add_figure(self, path: str | Path, fig, dpi: int = 130) -> Path:
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=dpi, format="png", bbox_inches="tight")
+        return self.add_bytes(path, buf.getvalue())
+
+    def commit(self) -> list[Path]:
+        """Write every staged output; all of them or none."""
+        created: list[Path] = []
+        temps: list[tuple[Path, Path]] = []
+        current = None
+        try:
+            for path, data in self._items.items():
+                current = path
+                missing = []
+                parent = path.parent
+                while not parent.exists():
+                    missing.append(parent)
+                    parent = parent.parent
+                for d in reversed(missing):
+                    d.mkdir()
+                    created.append(d)
+                tmp = _fresh_temp(path)
+                temps.append((tmp, path))
+                with open(tmp, "wb") as f:
+                    f.write(data)
+            for tmp, path in temps:
+                current = path
+                os.replace(tmp, path)
+        except OSError as e:
+            self._undo(temps, created)
+            raise OutputError(current, "", f"cannot write: {e.strerror or e}") from None
+        except BaseException:
+            self._undo(temps, created)
+            raise
+        return list(self._items)
+
+    @staticmethod
+    def _undo(temps, created) -> None:
+        for tmp, _ in temps:
+            _discard(tmp)
+        for d in reversed(created):
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+
+
+def _fresh_temp(path: Path) -> Path:
+    """A new, empty file beside ``path`` (mode 0666 less the umask), named so it is hidden."""
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {path}")
+
+
+def read_json(path: str | Path, cls: type[InputError] = InputError):
+    """Read strict JSON (no NaN or Infinity); every error one line naming the file."""
+    path = Path(path)
+
+    def refuse(name):
+        raise ValueError(f"{name} is not a JSON number")
+
+    try:
+        return json.loads(path.read_text(encoding="utf-8"), parse_constant=refuse)
+    except FileNotFoundError:
+        raise cls(path, "", "file not found") from None
+    except IsADirectoryError:
+        raise cls(path, "", "is a folder, not a JSON file") from None
+    except UnicodeDecodeError as e:
+        raise cls(path, "", f"not UTF-8 text: {e}") from None
+    except ValueError as e:  # json.JSONDecodeError is one
+        raise cls(path, "", f"not JSON: {e}") from None
+    except OSError as e:
+        raise cls(path, "", f"cannot read: {e.strerror or e}") from None

@@ -25,6 +25,17 @@ def read_toml(path: Path, cls: type[InputError] = DesignError) -> dict:
         raise cls(path, "", f"cannot read: {e.strerror or e}") from None
 
 
+def _finite(v, err) -> float:
+    """``v`` as a finite float; a TOML integer too large for one (400 digits) is an error too."""
+    try:
+        f = float(v)
+    except OverflowError:
+        raise err(f"too large: a number of {len(str(abs(int(v))))} digits") from None
+    if not math.isfinite(f):
+        raise err(f"must be finite, got {v}")
+    return f
+
+
 class Reader:
     """Typed, strict access to one TOML table; every error names file and field."""
 
@@ -55,9 +66,7 @@ class Reader:
         v = self.t[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.err(key, f"must be a number, got {v!r}")
-        if not math.isfinite(v):
-            raise self.err(key, f"must be finite, got {v}")
-        return float(v)
+        return _finite(v, lambda reason: self.err(key, reason))
 
     def int(self, key, default=_REQUIRED) -> int:
         if self._absent(key, default):
@@ -65,6 +74,8 @@ class Reader:
         v = self.t[key]
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.err(key, f"must be an integer, got {v!r}")
+        if abs(v) >= 2**63:
+            raise self.err(key, f"must be an integer of at most 63 bits, got one of {len(str(abs(v)))} digits")
         return v
 
     def str(self, key, default=_REQUIRED) -> str:
@@ -85,9 +96,7 @@ class Reader:
         for i, x in enumerate(v):
             if isinstance(x, bool) or not isinstance(x, (int, float)):
                 raise self.err(f"{key}[{i}]", f"must be a number, got {x!r}")
-            if not math.isfinite(x):
-                raise self.err(f"{key}[{i}]", f"must be finite, got {x}")
-            out.append(float(x))
+            out.append(_finite(x, lambda reason: self.err(f"{key}[{i}]", reason)))
         return tuple(out)
 
     def table(self, key, default=_REQUIRED) -> dict:

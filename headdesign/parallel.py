@@ -96,3 +96,57 @@ def _map_dask(fn, shared, chunks, scheduler, bar):
         return out
     finally:
         client.close()
+
+
+def available_memory_bytes() -> int:
+    """Memory this process may still use: the kernel's ``MemAvailable``, capped by the cgroup's
+    limit (``memory.max`` less ``memory.current``) in a container. ``HEADDESIGN_MEMORY_BYTES``
+    overrides both (to hold a CI job to less than the machine has)."""
+    env = os.environ.get("HEADDESIGN_MEMORY_BYTES")
+    if env:
+        try:
+            return max(0, int(env))
+        except ValueError:
+            raise InputError(None, "HEADDESIGN_MEMORY_BYTES", f"must be a number of bytes, got {env!r}") from None
+    avail = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    if avail is None and hasattr(os, "sysconf"):
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            avail = None
+    try:
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as f:
+            lim = f.read().strip()
+        with open("/sys/fs/cgroup/memory.current", encoding="ascii") as f:
+            cur = int(f.read().strip())
+        if lim != "max":
+            avail = min(avail if avail is not None else 2**62, int(lim) - cur)
+    except (OSError, ValueError):
+        pass
+    return int(avail) if avail is not None else 2**62
+
+
+def check_memory(estimate_bytes: float, file, field: str, what: str) -> None:
+    """Refuse, before it starts, a run whose memory estimate exceeds what the machine has."""
+    have = available_memory_bytes()
+    if estimate_bytes > have:
+        raise InputError(file, field, f"{what} needs about {_gib(estimate_bytes)} of memory (estimate), more than the "
+                                      f"{_gib(have)} available; reduce it")
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB" if n >= 2**28 else f"{n / 2**20:.3g} MiB"
+
+
+def note(msg: str, progress: bool = True) -> None:
+    """A progress line for a step that takes seconds, on a terminal only (stderr stays one line
+    of error, or empty, when it is captured)."""
+    if progress and sys.stderr.isatty():
+        print(msg, file=sys.stderr, flush=True)

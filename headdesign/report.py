@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from ._io import save_figure, write_text
+from ._io import Outputs
 from .checks import EnvelopeStudy, Fig12Study, SweepStudy, load_study, run_study
 from .design import LINKS, build_assembly, load_design
+from .errors import StudyError
 from .servo import IdentifyStudy, PidStudy, StepMetrics, verify
 
 
@@ -428,13 +429,16 @@ def sweep_section(res, study) -> ReportPiece:
     return ReportPiece("\n".join(L), {study.figure: res.plot()}, {f"data/{study.table}": res.to_csv()})
 
 
-def run_studies(studies_dir: str | Path = "studies", progress=None):
-    """Load every study in ``studies_dir`` (all validated first), then run them.
+def load_studies(studies_dir: str | Path) -> list:
+    """Load and validate every study file in ``studies_dir`` (``*.toml``); at least one."""
+    files = sorted(Path(studies_dir).glob("*.toml"))
+    if not files:
+        raise StudyError(None, "--studies", f"{studies_dir}: no study files (*.toml) in this folder")
+    return [load_study(f) for f in files]
 
-    Returns:
-        list of (study, result).
-    """
-    studies = [load_study(f) for f in sorted(Path(studies_dir).glob("*.toml"))]
+
+def run_loaded_studies(studies, progress=None) -> list:
+    """Run loaded studies in order; returns a list of (study, result)."""
     results = []
     for s in studies:
         if progress:
@@ -443,8 +447,26 @@ def run_studies(studies_dir: str | Path = "studies", progress=None):
     return results
 
 
+def run_studies(studies_dir: str | Path = "studies", progress=None):
+    """Load every study in ``studies_dir`` (all validated first), then run them.
+
+    Returns:
+        list of (study, result).
+    """
+    return run_loaded_studies(load_studies(studies_dir), progress)
+
+
 def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
-    """Write ``out_dir/README.md`` and its figures from computed results."""
+    """Write ``out_dir/README.md`` and its figures from computed results (all or nothing)."""
+    outputs = Outputs()
+    readme = stage_report(results, design_files, out_dir, outputs)
+    outputs.commit()
+    return readme
+
+
+def stage_report(results, design_files, out_dir: str | Path, outputs: Outputs) -> Path:
+    """Render the report (``out_dir/README.md``, its figures and data) into ``outputs``;
+    returns the README's path. Nothing is written until ``outputs`` is committed."""
     import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
@@ -479,8 +501,8 @@ def write_report(results, design_files, out_dir: str | Path = "report") -> Path:
     text = "\n".join(head) + "\n" + "\n".join(p.markdown for p in pieces) + "\n"
     for p in pieces:
         for name, fig in p.figures.items():
-            save_figure(fig, out_dir / "figures" / name)
+            outputs.add_figure(out_dir / "figures" / name, fig)
             plt.close(fig)
         for name, body in (p.files or {}).items():
-            write_text(out_dir / name, body)
-    return write_text(out_dir / "README.md", text)
+            outputs.add_text(out_dir / name, body)
+    return outputs.add_text(out_dir / "README.md", text)

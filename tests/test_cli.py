@@ -234,9 +234,16 @@ def test_ctrl_c_is_one_line(monkeypatch, capsys):
     def interrupted(args):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(dc, "write_urdfs", lambda *a, **k: interrupted(None))
+    monkeypatch.setattr(dc, "stage_urdfs", lambda *a, **k: interrupted(None))
     from conftest import DESIGNS
 
     assert main(["urdf", str(DESIGNS / "bbcpd.toml"), "-o", "/tmp/never-written-by-this-test"]) == 130
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "interrupted" in err
+
+
+def test_every_study_kind_names_the_command_that_runs_it():
+    from headdesign.checks import KINDS
+    from headdesign.cli._common import STUDY_COMMANDS
+
+    assert set(STUDY_COMMANDS) == set(KINDS)

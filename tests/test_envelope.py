@@ -33,7 +33,7 @@ def _fast_envelope(folder, extra="", design="bbcpd", tuning=False, samples=60):
             start = reqs.index(f"[requirements.{name}]")
             end = reqs.index("[requirements.", start + 1)
             reqs = reqs[:start] + reqs[end:]
-        head = head.replace('tuning = "pid.toml"', "")
+        head = head.replace('tuning = "gains/bbcpd_tuning.json"', "")
     head = head.replace("samples = 1000", f"samples = {samples}")
     if design != "bbcpd":
         head = head.replace("[designs.bbcpd]", f"[designs.{design}]").replace("designs/bbcpd.toml", f"designs/{design}.toml")
@@ -214,7 +214,7 @@ def test_a_rating_missing_from_the_servo_file_names_that_file(tmp_path, studies_
 
 def test_tuning_of_another_design_is_bad_input(tmp_path, studies_copy, capsys):
     p = studies_copy / "envelope.toml"
-    p.write_text(p.read_text().replace('tuning = "pid.toml"', 'tuning = "pid_low_cog.toml"'))
+    p.write_text(p.read_text().replace('tuning = "gains/bbcpd_tuning.json"', 'tuning = "pid_low_cog.toml"'))
     rc = main(["envelope", str(p), "--samples", "0", "--workers", "1"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "designs.bbcpd.tuning" in err

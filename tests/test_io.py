@@ -69,3 +69,41 @@ def test_read_and_write_errors_are_told_apart(tmp_path, capsys):
     rc = main(["urdf", str(DESIGNS / "bbcpd.toml"), "-o", str(blocker / "out")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "cannot write" in err and str(blocker / "out") in err
+
+
+def test_outputs_are_all_written_or_none(tmp_path):
+    """Two outputs, the second one's folder blocked by a file: neither appears, and no folder
+    the commit created is left behind; the first one's earlier content is kept."""
+    import matplotlib.pyplot as plt
+
+    from headdesign._io import Outputs
+    from headdesign.errors import OutputError
+
+    first = tmp_path / "a" / "new" / "one.json"
+    (tmp_path / "blocker").write_text("a file, not a folder")
+    out = Outputs()
+    out.add_json(first, {"x": float("inf")})
+    fig = plt.figure()
+    out.add_figure(tmp_path / "f.png", fig)
+    plt.close(fig)
+    out._items[tmp_path / "blocker" / "two.txt"] = b"x"  # passes the early check only because it skips it
+    with pytest.raises(OutputError, match="two.txt"):
+        out.commit()
+    assert not (tmp_path / "a").exists() and not (tmp_path / "f.png").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blocker"]
+    ok = Outputs()
+    ok.add_json(first, {"x": float("inf")})
+    assert ok.commit() == [first] and json.loads(first.read_text()) == {"x": None}
+
+
+def test_an_unwritable_output_is_refused_before_any_work(tmp_path):
+    from headdesign._io import Outputs, check_writable
+    from headdesign.errors import OutputError
+
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(OutputError, match="is a file, not a folder"):
+        check_writable(tmp_path / "file" / "sub" / "out.json")
+    with pytest.raises(OutputError, match="is a folder"):
+        Outputs().add_text(tmp_path, "x")
+    check_writable(tmp_path / "new" / "deeper" / "out.json")  # folders that do not exist yet are fine
+    assert not (tmp_path / "new").exists()

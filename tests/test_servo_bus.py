@@ -215,19 +215,19 @@ def test_record_cli_and_unknown_id(root, tmp_path, rmap, servo_model, capsys):
     with PtyServer(Emulator([s])) as srv:
         out = tmp_path / "log.csv"
         assert main(["servo", "record", "--port", srv.path, "--id", "2", "--step", "5", "--duration-s", "0.3", "-o", str(out),
-                     "--design", str(root / "studies/designs/bbcpd.toml"), "--register-map", str(servo_model.register_map), "-q"]) == 0
+                     "--design", str(root / "studies/designs/bbcpd.toml"), "--model", str(servo_model.path), "-q"]) == 0
         log = load_log(out)
         assert math.degrees(log.position_rad[-1]) == pytest.approx(5.0, abs=0.05)
         bad = tmp_path / "bad.csv"
         assert main(["servo", "record", "--port", srv.path, "--id", "7", "-o", str(bad),
-                     "--design", str(root / "studies/designs/bbcpd.toml"), "--register-map", str(servo_model.register_map)]) == 2
+                     "--design", str(root / "studies/designs/bbcpd.toml"), "--model", str(servo_model.path)]) == 2
         assert "no servo answers at ID 7" in capsys.readouterr().err and not bad.exists()
 
 
 def test_export_to_a_bus_with_a_missing_id_writes_nothing(root, tmp_path, rmap, servo_model, capsys):
     from headdesign.cli import main
 
-    tuning = {"design": "bbcpd", "servos": {j: {"Kp": 40.0, "Ki": 5.0, "Kd": 0.5, "firmware": {"Kp": 70.0, "Ki": 8.7, "Kd": 0.87},
+    tuning = {"schema_version": 1, "design": "bbcpd", "servos": {j: {"Kp": 40.0, "Ki": 5.0, "Kd": 0.5, "firmware": {"Kp": 70.0, "Ki": 8.7, "Kd": 0.87},
                                                  "servo_model": servo_model.path, "load": {"inertia_kgm2": 0.02}}
                                              for j in ("left_pan", "tilt", "right_pan")}}
     tf = tmp_path / "t.json"

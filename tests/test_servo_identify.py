@@ -11,6 +11,8 @@ import pytest
 from headdesign.servo import LogError, fit_servo_model, generate_logs, load_log, lumped, save_log
 from headdesign.servo import ServoLoad, load_servo_model
 
+from conftest import STUDIES
+
 
 @pytest.fixture(scope="module")
 def nominal(root):
@@ -97,6 +99,6 @@ def test_identify_cli_bad_log(tmp_path, capsys):
     from headdesign.cli import main
 
     p = _write(tmp_path, _rows(10))
-    assert main(["servo", "identify", str(p)]) == 2
+    assert main(["servo", "identify", str(p), "--nominal", str(STUDIES / "servos" / "ht_s_4315.toml")]) == 2
     err = capsys.readouterr().err
     assert "bad.csv: t_s: too few samples" in err and len(err.strip().splitlines()) == 1

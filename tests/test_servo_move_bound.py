@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from headdesign.servo import Gains, ServoLoad, compute_minimum_move_time, load_servo_model, simulate, step_command
+from headdesign.servo import ServoLoad, compute_minimum_move_time, load_servo_model
 
 from conftest import STUDIES
 

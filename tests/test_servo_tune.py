@@ -190,3 +190,31 @@ def test_tuning_hides_only_the_warnings_it_expects(root, monkeypatch):
     t = np.arange(1001) * 1e-3
     with pytest.warns(RuntimeWarning, match="a step_info warning"):
         compute_step_metrics(t, np.where(t < spec.t_step_s, 0.0, spec.amplitude_rad), 0.0, spec)
+
+
+def test_shipped_gains_are_what_the_pid_study_tunes(root, pid_bbcpd):
+    """studies/gains/bbcpd_tuning.json (what the envelope check evaluates) holds the gains
+    studies/pid.toml selects; refresh it with `headdesign tune studies/pid.toml --json
+    studies/gains/bbcpd_tuning.json --no-figures` when the tuning changes."""
+    from headdesign.servo import shipped_gains
+
+    shipped = shipped_gains(root / "studies" / "gains" / "bbcpd_tuning.json")
+    assert set(shipped) == set(pid_bbcpd.servos)
+    for j, s in pid_bbcpd.servos.items():
+        g, spec, model = shipped[j]
+        want = s.selected.gains
+        assert (g.kp, g.ki, g.kd) == pytest.approx((want.kp, want.ki, want.kd), rel=1e-9), j
+        assert spec == s.selected.spec and model == (root / "studies" / "servos" / "ht_s_4315.toml").resolve()
+
+
+def test_tuning_json_validates_against_its_schema_and_names_models_relative_to_itself(pid_bbcpd, tmp_path):
+    import jsonschema
+
+    from headdesign.servo.firmware import load_schema
+
+    doc = json.loads(json.dumps(pid_bbcpd.to_dict()))
+    jsonschema.validate(doc, load_schema("tuning"))
+    bad = json.loads(json.dumps(doc))
+    bad["servos"]["tilt"]["Kp"] = -1.0
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, load_schema("tuning"))

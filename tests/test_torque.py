@@ -12,7 +12,7 @@ from headdesign.design import build_assembly
 from headdesign.checks import compute_eq3_check
 from headdesign.dynamics import build_head_model
 from headdesign.dynamics import compute_load_properties, compute_torque_study, design_load_solids
-from headdesign.dynamics import build_ramp_cruise, build_s_curve
+from headdesign.dynamics import build_ramp_cruise
 
 
 def _paper_run(head):

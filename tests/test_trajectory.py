@@ -75,7 +75,7 @@ def test_csv_in_degrees(tmp_path):
     [
         (["t_s,tilt_deg", "0,0", "1,1"], "t_s"),  # too few samples
         (["t_s,tilt_deg", "0,0", "0.2,1", "0.1,2", "0.3,3", "0.4,4"], "t_s"),  # time not increasing
-        (["t_s,tilt_deg", "0,0", "0.1,nan", "0.2,2", "0.3,3"], "t_s"),  # NaN
+        (["t_s,tilt_deg", "0,0", "0.1,nan", "0.2,2", "0.3,3"], "tilt_deg"),  # NaN
         (["t_s,tilt", "0,0", "0.1,1", "0.2,2", "0.3,3"], "tilt"),  # no unit suffix
         (["time,tilt_deg", "0,0"], "t_s"),
         (["t_s,neck_deg", "0,0", "0.1,1", "0.2,2", "0.3,3"], "neck"),  # unknown joint

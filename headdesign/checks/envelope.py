@@ -28,8 +28,9 @@ import numpy as np
 from ..design import load_design
 from ..dynamics import build_inertial_basis
 from ..errors import StudyError
-from ..parallel import map_chunks
-from ..servo import compute_step_metrics, load_pid, simulate, step_command, tuned_gains
+from ..parallel import check_memory, map_chunks, note
+from .._io import read_json
+from ..servo import compute_step_metrics, load_pid, shipped_gains, simulate, step_command, tuned_gains
 from .envelope_file import DesignEntry, EnvelopeStudy
 from .envelope_result import EnvelopeResult, RequirementResult
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
@@ -42,9 +43,34 @@ def _evaluate_chunk(evaluator, chunk: ToleranceSamples) -> MotionMetrics:
     return evaluator(chunk.mass_scale, chunk.com_offset_m, chunk.assembly_offset_m)
 
 
+def nbytes(obj) -> int:
+    """Bytes of the arrays an object holds (dataclass fields, dicts, lists, arrays)."""
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes
+    if isinstance(obj, dict):
+        return sum(nbytes(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(nbytes(v) for v in obj)
+    if hasattr(obj, "__dataclass_fields__"):
+        return sum(nbytes(getattr(obj, f)) for f in obj.__dataclass_fields__)
+    return 8
+
+
+def memory_estimate_bytes(ev, basis, tol, n: int) -> float:
+    """Memory of ``n`` Monte Carlo samples, from the arrays a probe of 8 samples makes (its part
+    variations and the metrics evaluated on them), times 3: the chunks, their concatenation and
+    the requirement values computed from it."""
+    probe = sample_tolerances(basis, tol, 8, np.random.default_rng(tol.seed))
+    per_sample = (nbytes(probe) + nbytes(_evaluate_chunk(ev, probe))) / 9
+    return 3 * per_sample * (n + 1)
+
+
 def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True,
                  samples: int | None = None) -> EnvelopeResult:
-    """Evaluate every design of ``study``; ``samples`` overrides the file's Monte Carlo count."""
+    """Evaluate every design of ``study``; ``samples`` overrides the file's Monte Carlo count.
+
+    A run whose memory estimate (:func:`memory_estimate_bytes`) exceeds what the machine has
+    available is refused before its samples are drawn."""
     tol = study.tolerances
     n = tol.samples if samples is None else samples
     res = EnvelopeResult(study.title, str(study.path), n, tol.seed, {})
@@ -57,11 +83,13 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
                            for m in motions}
         terms = {j: ServoTerms.from_model(s, study.servos[s]) for j, s in entry.servos.items()}
         ev = build_evaluator(basis, motions, {"servos": terms}, study.dt_s)
+        check_memory(memory_estimate_bytes(ev, basis, tol, n), study.path if samples is None else None,
+                     "tolerances.samples" if samples is None else "--samples", f"{n} Monte Carlo samples of design {dname}")
         rng = np.random.default_rng(tol.seed)
         mc = sample_tolerances(basis, tol, n, rng)
         parts = map_chunks(_evaluate_chunk, ev, split_samples(mc, ev.designs_per_chunk()), scheduler, workers, label=f"envelope {dname}", progress=progress)
         raw = concat_metrics(parts)
-        steps = _step_metrics(study, entry, raw, design) if any(
+        steps = _step_metrics(study, entry, raw, design, progress) if any(
             r.kind.needs_tuning and (r.designs is None or dname in r.designs) for r in study.requirements) else {}
         post = ev.samples.posture_q[int(raw.servo_sets["servos"].holding_posture[0])] if entry.servos else None
         if post is not None:
@@ -88,18 +116,28 @@ def _evaluate_requirement(req: Requirement, dname, entry, study, raw, motions, s
     return out
 
 
-def _step_metrics(study: EnvelopeStudy, entry: DesignEntry, raw: MotionMetrics, design) -> dict:
+def _step_metrics(study: EnvelopeStudy, entry: DesignEntry, raw: MotionMetrics, design, progress: bool = False) -> dict:
     """Settling time and steady-state error of the tuned gains, at the nominal design and the
     first ``step_samples`` Monte Carlo samples (their loads: J, gravity), worst over the
     tuning spec's postures. ``{joint: {metric: (S,)}}``."""
-    pid = load_pid(entry.tuning)
-    if pid.design.resolve() != entry.file.resolve():
-        raise StudyError(study.path, f"designs.{entry.name}.tuning", f"{entry.tuning.name} tunes {pid.design}, not this design's {entry.file}")
-    gains = tuned_gains(pid)
+    if entry.tuning.suffix == ".json":  # the gains the team ships: evaluated, not re-derived
+        shipped_for = read_json(entry.tuning, StudyError).get("design")
+        if shipped_for not in (None, design.name):
+            raise StudyError(study.path, f"designs.{entry.name}.tuning", f"{entry.tuning.name} holds the gains of design {shipped_for!r}, not {design.name!r}")
+        gains = shipped_gains(entry.tuning)
+    else:
+        note(f"{study.path}: tuning the servos of {design.name} with {entry.tuning.name} (about 10 s; name the gains you ship in "
+             f"designs.{entry.name}.tuning to skip this)", progress)
+        pid = load_pid(entry.tuning)
+        if pid.design.resolve() != entry.file.resolve():
+            raise StudyError(study.path, f"designs.{entry.name}.tuning", f"{entry.tuning.name} tunes {pid.design}, not this design's {entry.file}")
+        gains = tuned_gains(pid)
     common = raw.design
     S = min(1 + study.tolerances.step_samples, common.value("total_mass_kg").size)
     out = {}
     for j, sname in entry.servos.items():
+        if j not in gains:
+            raise StudyError(study.path, f"designs.{entry.name}.tuning", f"{entry.tuning.name} has no gains for {j}")
         g, spec, servo_path = gains[j]
         model = study.servos[sname]
         if Path(model.path).resolve() != servo_path:

@@ -18,6 +18,7 @@ from .._frozen import freeze_fields
 from .._toml import Reader, read_toml
 from ..design import JOINTS
 from ..errors import StudyError
+from ..servo import shipped_gains
 from ._servo_table import read_servo_models
 from .motions import read_motions
 from .requirements import Requirement, read_requirements
@@ -111,7 +112,11 @@ def load_envelope(path: str | Path) -> EnvelopeStudy:
         tuning = er.str("tuning", default=None)
         tp = path.parent / tuning if tuning else None
         if tp is not None and not tp.is_file():
-            raise StudyError(path, f"designs.{name}.tuning", f"PID study {tp} not found")
+            raise StudyError(path, f"designs.{name}.tuning", f"{tp}: not found (a PID study, or the tuning or firmware JSON the team ships)")
+        if tp is not None and tp.suffix == ".json":
+            shipped_gains(tp)  # the whole document validated now, not after the Monte Carlo run
+        elif tp is not None and tp.suffix != ".toml":
+            raise StudyError(path, f"designs.{name}.tuning", f"{tp.name}: give a PID study (.toml) or a tuning or firmware JSON (.json)")
         designs[name] = DesignEntry(name, f, ds, tp)
     tol = read_tolerances(path, r.table("tolerances", default={}))
     reqs = read_requirements(path, r.table("requirements"), {n: d.servos for n, d in designs.items()}, servos,

@@ -38,6 +38,13 @@ from ..errors import DesignError, StudyError
 from .fig12_findings import compute_findings
 
 
+def _tolerance(fr) -> float:
+    tol = fr.float("tolerance", 0.02)
+    if not 0 < tol < 1:
+        raise StudyError(fr.file, "fit.tolerance", f"the largest relative error accepted, between 0 and 1; got {tol:g}")
+    return tol
+
+
 @dataclass(frozen=True)
 class Fig12Study:
     """A ``kind = "fig12"`` study: designs, the paper's run and numbers, the fit."""
@@ -106,11 +113,13 @@ def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
             raise StudyError(path, f"fit.parameters[{i}].lower", f"lower {lo} must be below upper {hi}")
         if not lo <= st <= hi:
             raise StudyError(path, f"fit.parameters[{i}].start", f"{st} is outside [{lo}, {hi}]")
+        if str(p.get("path", "")).endswith("mass_kg") and not lo > 0:
+            raise StudyError(path, f"fit.parameters[{i}].lower", f"a mass is > 0 kg: the bound {lo} lets the fit reach a massless or negative part")
         params.append(dict(path=pr_.str("path"), start=st, lower=lo, upper=hi,
                            design=pr_.str("design", default=None),
                            label=pr_.str("label", default=p["path"])))
     return Fig12Study(path, title, tuple(path.parent / d for d in designs), r.str("joint"), readout, profile,
-                      scales[unit], unit, paper, tuple(params), fr.float("tolerance", 0.02), figure)
+                      scales[unit], unit, paper, tuple(params), _tolerance(fr), figure)
 
 
 @dataclass

@@ -48,9 +48,7 @@ KINDS = {
 STUDY_KINDS = tuple(KINDS)
 
 
-def load_study(path: str | Path):
-    """Load and validate a study file of any kind; returns that kind's study dataclass."""
-    path = Path(path)
+def _kind(path: Path) -> tuple[str, dict]:
     doc = read_toml(path, StudyError)
     r = Reader(path, doc, "", StudyError)
     version = r.int("schema_version")
@@ -59,6 +57,18 @@ def load_study(path: str | Path):
     kind = r.str("kind")
     if kind not in KINDS:
         raise StudyError(path, "kind", f"unknown study kind {kind!r}; expected one of {', '.join(STUDY_KINDS)}")
+    return kind, doc
+
+
+def study_kind(path: str | Path) -> str:
+    """The ``kind`` of a study file (its version and kind checked, nothing else)."""
+    return _kind(Path(path))[0]
+
+
+def load_study(path: str | Path):
+    """Load and validate a study file of any kind; returns that kind's study dataclass."""
+    path = Path(path)
+    kind, doc = _kind(path)
     return KINDS[kind].load(path, doc)
 
 

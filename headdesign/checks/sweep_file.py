@@ -19,6 +19,7 @@ from .._frozen import freeze_fields
 from .._toml import Reader, read_toml
 from ..design import JOINTS, load_design
 from ..errors import DesignError, StudyError
+from ..parallel import check_memory
 from ._servo_table import read_servo_models
 from .motions import read_motions
 from .requirements import read_requirements
@@ -80,6 +81,7 @@ def load_sweep(path: str | Path) -> SweepStudy:
     raw_axes = doc.get("axes")
     if not isinstance(raw_axes, list) or not raw_axes:
         raise StudyError(path, "axes", "give at least one [[axes]] table: path and values, or start, stop, num")
+    _check_grid_memory(path, raw_axes, max(1, len(servos)))
     axes = []
     for i, a in enumerate(raw_axes):
         pre = f"axes[{i}]"
@@ -114,6 +116,23 @@ def load_sweep(path: str | Path) -> SweepStudy:
         raise StudyError(path, "dt_s", f"must be > 0, got {dt}")
     return SweepStudy(path, r.str("title", default=path.stem), dfile, servos, motions, tuple(axes), reqs,
                       r.str("figure", default=f"{path.stem}.png"), r.str("table", default=f"{path.stem}.csv"), dt)
+
+
+BYTES_PER_POINT_PER_SERVO = 3600
+"""Memory a sweep holds per grid point and servo choice (the point's part variations, its table
+rows, its share of the figure): the slope of the peak resident memory of the shipped sweep over
+grid sizes, measured by ``benchmarks/memory.py`` (7.0 kB per point with two servo choices)."""
+
+
+def _check_grid_memory(path, raw_axes, n_servos: int) -> None:
+    """Refuse a grid whose memory estimate exceeds what the machine has, before its axes are built."""
+    points = 1
+    for a in raw_axes:
+        if isinstance(a, dict):
+            n = a.get("num", len(a["values"]) if isinstance(a.get("values"), list) else 1)
+            if isinstance(n, int) and not isinstance(n, bool) and n > 0:
+                points *= n
+    check_memory(points * n_servos * BYTES_PER_POINT_PER_SERVO, path, "axes", f"a grid of {points:,} points with {n_servos} servo choice(s)")
 
 
 def classify_axis(design, p: str, values) -> Axis:

@@ -14,7 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError
-from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, pairs
+from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, non_negative_int, pairs, positive_int, scheduler_address
 from .check_commands import cmd_envelope, cmd_sweep
 from .design_commands import cmd_urdf
 from .report_commands import cmd_report, cmd_run
@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--readout-deg", type=numbers, help="comma-separated angles of the driven joint to read the torque at")
     t.add_argument("--json", metavar="OUT.json", help="write the result as JSON (SI)")
     t.add_argument("--figure", metavar="OUT.png", help="figure path (default: FIGURE_DIR/<study figure>)")
-    t.add_argument("--figure-dir", default="report/figures", help="folder for the figure (default: report/figures)")
+    t.add_argument("--figure-dir", help="folder for the figure (default: beside --json; none without --json or --figure)")
     common(t)
     t.set_defaults(func=cmd_torque)
 
@@ -87,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "both reported. Exit 1 when no gains meet the spec (the best ones are printed with their shortfall).")
     tu.add_argument("study", metavar="STUDY.toml")
     tu.add_argument("--json", metavar="OUT.json")
-    tu.add_argument("--figure-dir", default="report/figures")
+    tu.add_argument("--figure-dir", help="folder for the step and Bode figures (default: beside --json; none without it)")
+    tu.add_argument("--no-figures", action="store_true", help="write the JSON only (e.g. the gains a team ships, studies/gains/)")
     common(tu)
     tu.set_defaults(func=cmd_tune)
 
@@ -97,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Fit the servo model to closed-loop step logs (CSV: t_s, command_deg, position_deg[, current_A][, duty]; "
                                      "metadata lines '# kp = ...', '# ki', '# kd', '# load_inertia_kgm2', optional gravity).")
     si.add_argument("logs", nargs="+", metavar="LOG.csv")
-    si.add_argument("--nominal", default="studies/servos/ht_s_4315.toml", help="model to start from and hold unidentifiable parameters at")
+    si.add_argument("--nominal", required=True, metavar="MODEL.toml", help="servo model file to start from and hold unidentifiable parameters at")
     si.add_argument("--holdout", nargs="*", metavar="LOG.csv", help="logs kept out of the fit, for validation (NRMSE)")
     si.add_argument("--json", metavar="OUT.json")
     si.add_argument("-o", "--output", metavar="MODEL.toml", help="write the identified model file")
@@ -105,8 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     si.set_defaults(func=cmd_servo_identify)
     se = ssub.add_parser("emulate", help="a servo emulator on a pseudo-terminal (prints its path)")
     se.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal (the only transport)")
-    se.add_argument("--model", default="studies/servos/ht_s_4315.toml")
-    se.add_argument("--design", default="studies/designs/bbcpd.toml", help="the loads the emulated servos carry")
+    se.add_argument("--model", required=True, metavar="MODEL.toml", help="servo model file (it names its register map)")
+    se.add_argument("--design", required=True, metavar="DESIGN.toml", help="the loads the emulated servos carry")
     se.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
     se.add_argument("--truth-scale", type=pairs(float, "NAME=FACTOR"), help="hidden parameters: name=factor pairs applied to the model")
     se.add_argument("--faults", type=pairs(float, "NAME=VALUE"), help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
@@ -121,9 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--id", type=int, required=True)
     sr.add_argument("--step", type=float, default=20.0, help="step, deg")
     sr.add_argument("--duration-s", type=float, default=0.6)
-    sr.add_argument("--design", default="studies/designs/bbcpd.toml")
+    sr.add_argument("--model", required=True, metavar="MODEL.toml", help="the servo's model file (it names its register map)")
+    sr.add_argument("--design", required=True, metavar="DESIGN.toml")
     sr.add_argument("--joint", default="tilt", help="the joint the servo drives (its load goes into the log)")
-    sr.add_argument("--register-map", default="studies/servos/registers_sms_sts.toml")
+    sr.add_argument("--register-map", metavar="MAP.toml", help="register map (default: the one the model file names)")
     sr.add_argument("--baud", type=int, default=1_000_000)
     sr.add_argument("--virtual-dt-s", type=float, default=0.0, help="the emulator's virtual clock step (emulate --virtual-dt-s)")
     sr.add_argument("-o", "--output", required=True)
@@ -131,8 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     sr.set_defaults(func=cmd_servo_record)
 
     sl = ssub.add_parser("logs", help="synthetic step logs from a known model (for testing identification)")
-    sl.add_argument("--model", default="studies/servos/ht_s_4315.toml")
-    sl.add_argument("--design", default="studies/designs/bbcpd.toml")
+    sl.add_argument("--model", required=True, metavar="MODEL.toml")
+    sl.add_argument("--design", required=True, metavar="DESIGN.toml")
     sl.add_argument("--joint", default="tilt")
     sl.add_argument("--gains", type=numbers, default="40,5,0.5", help="Kp,Ki,Kd in SI (duty/rad, duty/(rad·s), duty·s/rad)")
     sl.add_argument("--amplitudes-deg", type=numbers, default="0.2,1,3,10,30")
@@ -157,8 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_export)
 
     def scale_out(sp):
-        sp.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU; 1 runs in this process)")
-        sp.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the chunks on this Dask scheduler instead (needs headdesign[dask])")
+        sp.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per CPU; 1 runs in this process)")
+        sp.add_argument("--scheduler", type=scheduler_address, metavar="tcp://HOST:PORT", help="run the chunks on this Dask scheduler instead (needs headdesign[dask])")
 
     ev = sub.add_parser("envelope", help="check designs against their requirements (Monte Carlo over tolerances); exit 1 on a failure",
                         description="Evaluate every design of an envelope file against its named requirements, over its motion set and "
@@ -167,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("envelope", metavar="ENVELOPE.toml")
     ev.add_argument("--junit", metavar="OUT.xml", help="write JUnit XML: a test case per requirement")
     ev.add_argument("--json", metavar="OUT.json", help="write the results as JSON (SI)")
-    ev.add_argument("--samples", type=int, help="Monte Carlo samples (default: the file's tolerances.samples)")
+    ev.add_argument("--samples", type=non_negative_int, help="Monte Carlo samples besides the nominal design (default: the file's tolerances.samples)")
     scale_out(ev)
     common(ev)
     ev.set_defaults(func=cmd_envelope)
@@ -175,25 +177,29 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="sweep design parameters: torques and servo feasibility per point (regressor-batched)",
                         description="Sweep design parameters over a grid; write a CSV table (one row per point and servo choice) and a figure.")
     sw.add_argument("sweep", metavar="SWEEP.toml")
-    sw.add_argument("-o", "--output", metavar="OUT.csv", help="table path (default: REPORT/data/<table of the file>)")
-    sw.add_argument("--figure", metavar="OUT.png", help="figure path (default: REPORT/figures/<figure of the file>)")
-    sw.add_argument("--report", default="report", help="folder for the default outputs (default: report)")
+    sw.add_argument("-o", "--output", metavar="OUT.csv", help="table path (or give --report: REPORT/data/<table of the file>)")
+    sw.add_argument("--figure", metavar="OUT.png", help="figure path (default: beside the table, or REPORT/figures/<figure of the file>)")
+    sw.add_argument("--report", help="a report folder for the outputs (data/ and figures/), e.g. report")
     sw.add_argument("--json", metavar="OUT.json", help="write a summary as JSON")
     scale_out(sw)
     common(sw)
     sw.set_defaults(func=cmd_sweep)
 
-    r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.")
-    r.add_argument("--studies", default="studies")
-    r.add_argument("--report", default="report")
+    where = ("default: the studies/ folder of the current folder or the nearest folder above it; the outputs go beside it "
+             "(report/, urdf/)")
+    r = sub.add_parser("report", help="run every study and rebuild the report", description="Run every study in STUDIES and rebuild REPORT/README.md and its figures.",
+                       epilog=where)
+    r.add_argument("--studies", help="the studies folder (default: see below)")
+    r.add_argument("--report", help="the report folder (default: report/ beside the studies folder)")
     common(r)
     r.set_defaults(func=cmd_report)
 
     rn = sub.add_parser("run", help="the main job: regenerate urdf/, run every study, rebuild report/",
-                        description="The main job: regenerate the URDFs of studies/designs, run every study in studies/, rebuild report/.")
-    rn.add_argument("--studies", default="studies")
-    rn.add_argument("--report", default="report")
-    rn.add_argument("--urdf-dir", default="urdf")
+                        description="The main job: regenerate the URDFs of studies/designs, run every study in studies/, rebuild report/.",
+                        epilog=where)
+    rn.add_argument("--studies", help="the studies folder (default: see below)")
+    rn.add_argument("--report", help="the report folder (default: report/ beside the studies folder)")
+    rn.add_argument("--urdf-dir", help="the URDF folder (default: urdf/ beside the studies folder)")
     common(rn)
     rn.set_defaults(func=cmd_run)
     return p

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -63,3 +64,100 @@ def pairs(cast=float, what: str = "NAME=VALUE"):
 
     parse.__name__ = f"{what} pairs"
     return parse
+
+
+COMMAND_LINE = "<command line>"
+"""The file name of a document built from flags (its errors are renamed to the flags)."""
+
+
+def as_flags(e, flags: dict[str, str]):
+    """An :class:`~headdesign.errors.InputError` raised on a document built from flags, with
+    its field renamed to the flag that gave it (the longest matching field prefix): one line
+    that names what the user typed. Errors of real files pass through unchanged."""
+    from ..errors import InputError
+
+    if Path(e.file).name != COMMAND_LINE:
+        return e
+    for field in sorted(flags, key=len, reverse=True):
+        if e.field == field or e.field.startswith(field + ".") or e.field.startswith(field + "["):
+            rest = e.field[len(field):].lstrip(".")
+            return InputError(None, flags[field], f"{rest}: {e.reason}" if rest else e.reason)
+    return InputError(None, e.field, e.reason)
+
+
+def figure_path(figure: str | None, json_path: str | None, name: str, figure_dir: str | None = None) -> Path | None:
+    """Where an ad-hoc run's figure goes: ``--figure``, else FIGURE_DIR/<name>, else beside
+    ``--json``; None when none is given (ad-hoc runs never write into the report)."""
+    if figure:
+        return Path(figure)
+    if figure_dir:
+        return Path(figure_dir) / name
+    if json_path:
+        return Path(json_path).parent / name
+    return None
+
+
+STUDY_COMMANDS = {"fig12": "torque", "torque": "torque", "pid": "tune", "envelope": "envelope", "sweep": "sweep",
+                  "identify": "report (it runs every study)"}
+"""Every study kind and the command that runs it."""
+
+
+def study_of_kind(path, kinds: tuple[str, ...], command: str):
+    """Load a study file, refusing (before any work, and before the stages are imported) one of
+    another kind, naming the command that runs it."""
+    from .._toml import Reader, read_toml
+    from ..errors import StudyError
+
+    path = Path(path)
+    doc = read_toml(path, StudyError)
+    r = Reader(path, doc, "", StudyError)
+    if r.int("schema_version") != 1:
+        raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
+    kind = r.str("kind")
+    if kind not in STUDY_COMMANDS:
+        raise StudyError(path, "kind", f"unknown study kind {kind!r}; expected one of {', '.join(STUDY_COMMANDS)}")
+    if kind not in kinds:
+        raise StudyError(path, "kind", f"a {kind!r} study; headdesign {command} runs {' or '.join(repr(k) for k in kinds)} studies "
+                                       f"(run this one with headdesign {STUDY_COMMANDS[kind]})")
+    from ..checks import load_study
+
+    return load_study(path)
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (argparse ``type=``)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def scheduler_address(text: str) -> str:
+    """A Dask scheduler address ``tcp://HOST:PORT`` (argparse ``type=``): checked before a
+    connection is tried, so a typo is one line, not a 20 s timeout."""
+    from urllib.parse import urlsplit
+
+    u = urlsplit(text)
+    try:
+        port = u.port
+    except ValueError:
+        port = None
+    if u.scheme not in ("tcp", "tls") or not u.hostname:
+        raise argparse.ArgumentTypeError(f"expected tcp://HOST:PORT (the address the Dask scheduler prints), got {text!r}")
+    if port is None:
+        raise argparse.ArgumentTypeError(f"no port in {text!r}: expected tcp://HOST:PORT (the address the Dask scheduler prints)")
+    return text
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (argparse ``type=``)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v

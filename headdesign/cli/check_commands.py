@@ -6,25 +6,28 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from ._common import EXIT_FAILED, EXIT_OK, say
+from ._common import EXIT_FAILED, EXIT_OK, say, study_of_kind
 
 
 def cmd_envelope(args) -> int:
-    from .._io import write_json, write_text
-    from ..checks import load_envelope, run_envelope
+    from .._io import Outputs, check_writable
 
-    study = load_envelope(args.envelope)
-    if args.samples is not None and args.samples < 0:
-        raise InputError(None, "--samples", f"must be >= 0, got {args.samples}")
+    study = study_of_kind(args.envelope, ("envelope",), "envelope")
+    for p in (args.json, args.junit):
+        if p:
+            check_writable(p)
+    from ..checks import run_envelope
+
     res = run_envelope(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet, samples=args.samples)
     if not args.quiet:
         print(res.table())
+    outputs = Outputs()
     if args.json:
-        write_json(args.json, res.to_dict())
-        say(f"wrote {args.json}", args.quiet)
+        outputs.add_json(args.json, res.to_dict())
     if args.junit:
-        write_text(args.junit, res.junit())
-        say(f"wrote {args.junit}", args.quiet)
+        outputs.add_text(args.junit, res.junit())
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     for r in res.failures():
         print(f"{study.path}: design {r.design}: requirement {r.id} not met: worst {r.worst * r.scale:.4g} {r.unit} > limit "
               f"{r.limit * r.scale:.4g} {r.unit} ({r.pass_fraction:.1%} of {r.samples} samples pass)", file=sys.stderr)
@@ -34,19 +37,24 @@ def cmd_envelope(args) -> int:
 def cmd_sweep(args) -> int:
     import matplotlib.pyplot as plt
 
-    from .._io import save_figure, write_json, write_text
-    from ..checks import load_sweep, run_sweep
+    from .._io import Outputs, check_writable
+    from ..checks import run_sweep
 
-    study = load_sweep(args.sweep)
+    study = study_of_kind(args.sweep, ("sweep",), "sweep")
     if args.output and not args.output.endswith(".csv"):
         raise InputError(None, "--output", f"the table is written as CSV; give a .csv path, got {args.output!r}")
-    res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    if not args.output and not args.report:
+        raise InputError(None, "-o/--report", "give the table's path (-o OUT.csv) or a report folder (--report)")
     table = Path(args.output) if args.output else Path(args.report) / "data" / study.table
-    figure = Path(args.figure) if args.figure else Path(args.report) / "figures" / study.figure
-    text = res.to_csv()
+    figure = Path(args.figure) if args.figure else (table.parent / study.figure if args.output else Path(args.report) / "figures" / study.figure)
+    for p in (table, figure, args.json):
+        if p:
+            check_writable(p)
+    res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    outputs = Outputs()
+    outputs.add_text(table, res.to_csv())
     fig = res.plot()
-    write_text(table, text)
-    save_figure(fig, figure)
+    outputs.add_figure(figure, fig)
     plt.close(fig)
     sm = res.summary()
     if not args.quiet:
@@ -54,8 +62,8 @@ def cmd_sweep(args) -> int:
               f"{sm['skipped_points']} not physical (skipped, reason in the table's status column)")
         for s, f in sm["feasible_fraction"].items():
             print(f"  feasible under {s}: {f:.1%}")
-        print(f"wrote {table}\nwrote {figure}")
     if args.json:
-        write_json(args.json, {"schema_version": 1, "title": res.title, "file": res.path, **sm})
-        say(f"wrote {args.json}", args.quiet)
+        outputs.add_json(args.json, {"schema_version": 1, "title": res.title, "file": res.path, **sm})
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     return EXIT_OK

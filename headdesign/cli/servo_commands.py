@@ -2,29 +2,32 @@
 
 from __future__ import annotations
 
-import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-from ..errors import StudyError
-from ._common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, say
+from ..errors import InputError
+from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind
 
 
 def cmd_tune(args) -> int:
     import matplotlib.pyplot as plt
 
-    from .._io import save_figure, write_json
-    from ..checks import load_study, run_study
-    from ..servo import Gains, PidStudy
+    from .._io import Outputs, check_writable
+    from ..checks import run_study
+    from ..servo import Gains
 
-    study = load_study(args.study)
-    if not isinstance(study, PidStudy):
-        raise StudyError(args.study, "kind", 'headdesign tune takes a kind = "pid" study')
+    study = study_of_kind(args.study, ("pid",), "tune")
+    names = (f"{Path(study.figure).stem}_steps.png", f"{Path(study.figure).stem}_bode.png")
+    figures = [None if args.no_figures else figure_path(None, args.json, n, args.figure_dir) for n in names]
+    for p in (args.json, *figures):
+        if p:
+            check_writable(p)
     res = run_study(study, progress=None if args.quiet else print)
     payload = res.to_dict()
-    figs = {f"{Path(study.figure).stem}_steps.png": res.plot_steps(), f"{Path(study.figure).stem}_bode.png": res.plot_bode()}
+    outputs = Outputs()
     if not args.quiet:
         print(f"{res.title} ({res.design}, {res.principle}); gains {Gains.UNITS}")
         for j, d in payload["servos"].items():
@@ -33,12 +36,18 @@ def cmd_tune(args) -> int:
                   f"{d['firmware']['Kp']:.4g}/{d['firmware']['Ki']:.4g}/{d['firmware']['Kd']:.4g}  settle {st['settling_time_s']:.3g} s  "
                   f"overshoot {st['overshoot_deg']:.4f} deg  PM {d['margins']['phase_deg']:.1f} deg  GM {d['margins']['gain_db']:.1f} dB  "
                   f"{'meets spec' if d['meets_spec'] else 'MISSES spec'}")
-    if args.json:
-        write_json(args.json, payload)
-        say(f"wrote {args.json}", args.quiet)
-    for name, fig in figs.items():
-        say(f"wrote {save_figure(fig, Path(args.figure_dir) / name)}", args.quiet)
-        plt.close(fig)
+    if args.json:  # the servo models' paths relative to the file, as every path inside a file is
+        here = Path(args.json).resolve().parent
+        for d in payload["servos"].values():
+            d["servo_model"] = Path(os.path.relpath(Path(d["servo_model"]).resolve(), here)).as_posix()
+        outputs.add_json(args.json, payload)
+    if any(figures):
+        for path, fig in zip(figures, (res.plot_steps(), res.plot_bode())):
+            if path:
+                outputs.add_figure(path, fig)
+            plt.close(fig)
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     if not res.meets_spec:
         for j, d in payload["servos"].items():
             if not d["meets_spec"]:
@@ -50,9 +59,12 @@ def cmd_tune(args) -> int:
 
 
 def cmd_servo_identify(args) -> int:
-    from .._io import write_json
-    from ..servo import fit_servo_model, load_log, load_servo_model, save_servo_model
+    from .._io import Outputs, check_writable
+    from ..servo import fit_servo_model, load_log, load_servo_model, servo_model_text
 
+    for p in (args.json, args.output):
+        if p:
+            check_writable(p)
     nominal = load_servo_model(args.nominal)
     logs = [load_log(p) for p in args.logs]
     holdout = [load_log(p) for p in (args.holdout or [])]
@@ -65,100 +77,188 @@ def cmd_servo_identify(args) -> int:
         print(f"  fit RMS {res.rms_counts:.3g} counts, Jacobian condition number {res.condition_number:.3g}")
         for k, v in res.validation_nrmse.items():
             print(f"  held-out {k}: NRMSE {v:.3%}")
+    outputs = Outputs()
     if args.json:
-        write_json(args.json, payload)
-        say(f"wrote {args.json}", args.quiet)
+        outputs.add_json(args.json, payload)
     if args.output:
-        say(f"wrote {save_servo_model(res.model, args.output)}", args.quiet)
+        outputs.add_text(args.output, servo_model_text(res.model, args.output))
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     return EXIT_OK
 
 
 def cmd_servo_logs(args) -> int:
+    from .._io import Outputs
     from ..design import load_design
     from ..dynamics import build_head_model
-    from ..servo import compute_servo_load, generate_logs, load_servo_model, save_log
+    from ..servo import compute_servo_load, generate_logs, load_servo_model, log_text
+    from ..servo.synthetic_logs import check_log_settings
 
     model = load_servo_model(args.model)
     head = build_head_model(load_design(args.design))
-    if args.joint not in head.joint_names:
-        raise StudyError("command line", "--joint", f"{args.joint!r} is not a joint of the design ({', '.join(head.joint_names)})")
+    check_joint(args.joint, head.joint_names, "--joint")
     load = compute_servo_load(head, args.joint)
     gains = args.gains
     amps = [math.radians(a) for a in args.amplitudes_deg]
-    if len(gains) != 3 or any(not math.isfinite(g) or g < 0 for g in gains):
-        raise StudyError("command line", "--gains", "expected Kp,Ki,Kd >= 0 (SI)")
-    if args.seed < 0:
-        raise StudyError("command line", "--seed", f"must be >= 0, got {args.seed}")
-    if not args.duration_s > 10 * model.parameters.sample_period_s:
-        raise StudyError("command line", "--duration-s", f"must be longer than 10 firmware samples, got {args.duration_s}")
-    if args.noise_counts < 0:
-        raise StudyError("command line", "--noise-counts", f"must be >= 0, got {args.noise_counts}")
+    check_log_settings(None, {"gains": "--gains", "amplitudes": "--amplitudes-deg", "noise": "--noise-counts", "seed": "--seed",
+                              "duration": "--duration-s"}, gains, amps, args.noise_counts, args.seed, args.duration_s,
+                       model.parameters.sample_period_s)
+    outputs = Outputs()
+    paths = [Path(args.output) / f"{args.joint}_step_{amp:g}deg.csv" for amp in args.amplitudes_deg]
+    for p in paths:
+        from .._io import check_writable
+
+        check_writable(p)
     logs = generate_logs(model, load, gains, amps, duration_s=args.duration_s,
                          noise_rad=args.noise_counts * model.parameters.resolution_rad, with_current=args.current, seed=args.seed)
-    for amp, lg in zip(args.amplitudes_deg, logs, strict=True):
-        say(f"wrote {save_log(lg, Path(args.output) / f'{args.joint}_step_{amp:g}deg.csv')}", args.quiet)
+    for p, lg in zip(paths, logs, strict=True):
+        outputs.add_text(p, log_text(lg))
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     return EXIT_OK
+
+
+def check_joint(joint: str, joints, flag: str) -> None:
+    if joint not in joints:
+        raise InputError(None, flag, f"{joint!r} is not a joint of the design ({', '.join(joints)})")
+
+
+def check_ids(ids: dict | None, joints, flag: str = "--ids") -> dict:
+    """Bus IDs by joint, from ``--ids``: known joints, 0..253 (254 is broadcast), distinct."""
+    from ..servo.firmware import DEFAULT_IDS
+
+    if not ids:
+        return dict(DEFAULT_IDS)
+    seen = {}
+    for j, i in ids.items():
+        if j not in joints:
+            raise InputError(None, flag, f"{j}: not a servo of the design ({', '.join(joints)})")
+        if not 0 <= i <= 253:
+            raise InputError(None, flag, f"{j}: bus IDs are 0..253 (254 is broadcast), got {i}")
+        if i in seen:
+            raise InputError(None, flag, f"{j}: ID {i} is also {seen[i]}'s")
+        seen[i] = j
+    return dict(ids)
 
 
 def cmd_export(args) -> int:
-    from .._io import write_json
-    from ..design import load_design
-    from ..servo import ExportError, build_firmware_config
+    from .._io import Outputs, check_writable
+    from ..design import JOINTS, load_design
+    from ..servo import build_firmware_config, firmware_file_doc, load_register_map, load_servo_model, load_tuning
 
-    try:
-        tuning = json.loads(Path(args.tuning).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ExportError(args.tuning, "", "file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ExportError(args.tuning, "", f"not JSON: {e}") from None
-    design = load_design(args.design)
-    ids = args.ids or None
-    doc = build_firmware_config(tuning, design, args.tuning, ids=ids, baud_rate=args.baud)
+    if not args.output and not args.port:
+        raise InputError(None, "-o/--port", "give an output file, a port, or both")
     if args.output:
-        say(f"wrote {write_json(args.output, doc)}", args.quiet)
-    if args.port:
-        return write_to_port(doc, args.port, args.quiet)
-    if not args.output:
-        raise StudyError("command line", "-o/--port", "give an output file, a port, or both")
-    return EXIT_OK
+        check_writable(args.output)
+    tuning = load_tuning(args.tuning)
+    design = load_design(args.design)
+    ids = check_ids(args.ids, JOINTS)
+    for j, t in tuning["servos"].items():
+        if Path(t["servo_model"]).is_file():
+            model = load_servo_model(t["servo_model"])
+            if model.register_map is not None:
+                rmap = load_register_map(model.register_map)
+                if rmap.baud_rates and int(args.baud) not in rmap.baud_rates:
+                    raise InputError(None, "--baud", f"{args.baud} bit/s is not a rate of the {rmap.family} map "
+                                                     f"({', '.join(str(b) for b in sorted(rmap.baud_rates))})")
+    doc = build_firmware_config(tuning, design, args.tuning, ids=ids, baud_rate=args.baud)
+    outputs = Outputs()
+    if args.output:
+        outputs.add_json(args.output, firmware_file_doc(doc, args.output))
+    if not args.port:
+        for p in outputs.commit():
+            say(f"wrote {p}", args.quiet)
+        return EXIT_OK
+    # The port is opened and every servo pinged before anything is written; the file is
+    # written with what was sent, after the servos.
+    return write_to_port(doc, args.port, args.quiet, outputs)
 
 
-def write_to_port(doc, port, quiet) -> int:
-    """Write a firmware configuration to the servos on ``port``; one line per servo."""
+def write_to_port(doc, port, quiet, outputs=None) -> int:
+    """Write a firmware configuration to the servos on ``port``; one line per servo. The
+    staged ``outputs`` (the firmware file) are committed once the servos have been written."""
     from ..servo import Bus, BusError, load_register_map, write_firmware
 
     rmap = load_register_map(doc["bus"]["register_map"])
     try:
         bus = Bus(port, rmap, baudrate=doc["bus"]["baud_rate"])
     except BusError as e:
-        raise StudyError("command line", "--port", e.reason) from None
+        raise InputError(None, "--port", e.reason) from None
     with bus:
         missing = [s["id"] for s in doc["servos"] if not bus.ping(s["id"])]
         if missing:
-            raise StudyError("command line", "--port", f"no servo answers at ID(s) {', '.join(map(str, missing))} on {port}; nothing written")
+            raise InputError(None, "--port", f"no servo answers at ID(s) {', '.join(map(str, missing))} on {port}; nothing written")
         outcomes = write_firmware(bus, doc)
+    for p in (outputs.commit() if outputs is not None else []):
+        say(f"wrote {p}", quiet)
     for o in outcomes:
         say(f"servo {o.servo_id} ({o.joint}): {o.status}" + (f" — {o.error}" if o.error else ""), quiet and o.status == "configured")
     return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
 
 
+FAULT_PROBABILITIES = ("drop", "corrupt", "bad_checksum", "late", "reset_mid_write", "collision")
+
+
+def _faults(given: dict | None, seed: int):
+    from ..servo import Faults
+
+    out = {}
+    for k, v in (given or {}).items():
+        if k in FAULT_PROBABILITIES:
+            if not 0.0 <= v <= 1.0:
+                raise InputError(None, "--faults", f"{k}: a probability per request, 0..1, got {v:g}")
+        elif k == "late_s":
+            if not (v > 0 and math.isfinite(v)):
+                raise InputError(None, "--faults", f"late_s: the delay of a late reply, > 0 s, got {v:g}")
+        else:
+            raise InputError(None, "--faults", f"{k}: unknown fault; expected {', '.join(FAULT_PROBABILITIES)} or late_s")
+        out[k] = v
+    return Faults(**out, seed=seed)
+
+
+def _truth(model, given: dict | None):
+    """The model with its hidden parameters scaled by ``--truth-scale`` (checked like a model file)."""
+    from dataclasses import fields, replace
+
+    if not given:
+        return model
+    p = model.parameters
+    names = [f.name for f in fields(p)]
+    for k, v in given.items():
+        if k not in names:
+            raise InputError(None, "--truth-scale", f"{k}: not a parameter of the servo model ({', '.join(names)})")
+        if not (v > 0 and math.isfinite(v)):
+            raise InputError(None, "--truth-scale", f"{k}: a factor > 0, got {v:g}")
+    try:
+        return replace(model, parameters=replace(p, **{k: type(getattr(p, k))(getattr(p, k) * v) for k, v in given.items()}))
+    except InputError as e:
+        raise InputError(None, "--truth-scale", f"the scaled model is not physical: {e.field}: {e.reason}") from None
+
+
+def _non_negative(value: float, flag: str) -> None:
+    if not (value >= 0 and math.isfinite(value)):
+        raise InputError(None, flag, f"must be a finite number >= 0, got {value:g}")
+
+
 def cmd_servo_emulate(args) -> int:
-    from dataclasses import replace
-
-    from ..design import load_design
+    from ..design import JOINTS, load_design
     from ..dynamics import build_head_model
-    from ..servo import EmulatedServo, Emulator, Faults, PtyServer, compute_servo_load, load_register_map, load_servo_model
+    from ..servo import EmulatedServo, Emulator, PtyServer, compute_servo_load, load_register_map, load_servo_model
 
-    model = load_servo_model(args.model)
-    truth = args.truth_scale or {}
-    if truth:
-        p = model.parameters
-        model = replace(model, parameters=replace(p, **{k: getattr(p, k) * v for k, v in truth.items()}))
+    if not args.pty:
+        raise InputError(None, "--pty", "the emulator serves on a pseudo-terminal only: give --pty")
+    _non_negative(args.duration_s, "--duration-s")
+    _non_negative(args.virtual_dt_s, "--virtual-dt-s")
+    if args.seed < 0:
+        raise InputError(None, "--seed", f"must be >= 0, got {args.seed}")
+    faults = _faults(args.faults, args.seed)
+    ids = check_ids(args.ids, JOINTS)
+    model = _truth(load_servo_model(args.model), args.truth_scale)
+    if model.register_map is None:
+        raise InputError(model.path, "register_map", "the servo model names no register map file")
     rmap = load_register_map(model.register_map)
     head = build_head_model(load_design(args.design))
-    ids = args.ids or {"left_pan": 1, "tilt": 2, "right_pan": 3}
     servos = [EmulatedServo(i, rmap, model, compute_servo_load(head, j)) for j, i in ids.items()]
-    faults = Faults(**(args.faults or {}), seed=args.seed)
     with PtyServer(Emulator(servos, faults, virtual_dt_s=args.virtual_dt_s or None)) as srv:
         print(srv.path, flush=True)
         deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf
@@ -172,19 +272,41 @@ def cmd_servo_emulate(args) -> int:
 
 
 def cmd_servo_record(args) -> int:
+    from .._io import Outputs, check_writable
     from ..design import load_design
     from ..dynamics import build_head_model
-    from ..servo import Bus, BusError, compute_servo_load, load_register_map, record_step, save_log
+    from ..servo import Bus, BusError, compute_servo_load, load_register_map, load_servo_model, log_text, record_step
 
-    rmap = load_register_map(args.register_map)
-    load = compute_servo_load(build_head_model(load_design(args.design)), args.joint)
+    if not 0 <= args.id <= 253:
+        raise InputError(None, "--id", f"bus IDs are 0..253 (254 is broadcast), got {args.id}")
+    if not (math.isfinite(args.step) and args.step != 0):
+        raise InputError(None, "--step", f"a finite, non-zero step in deg, got {args.step:g}")
+    if not (args.duration_s > 0 and math.isfinite(args.duration_s)):
+        raise InputError(None, "--duration-s", f"must be > 0 s, got {args.duration_s:g}")
+    _non_negative(args.virtual_dt_s, "--virtual-dt-s")
+    check_writable(args.output)
+    model = load_servo_model(args.model)
+    if args.register_map:
+        rmap = load_register_map(args.register_map)
+    elif model.register_map is not None:
+        rmap = load_register_map(model.register_map)
+    else:
+        raise InputError(model.path, "register_map", "the servo model names no register map file; give --register-map")
+    head = build_head_model(load_design(args.design))
+    check_joint(args.joint, head.joint_names, "--joint")
+    load = compute_servo_load(head, args.joint)
     try:
         with Bus(args.port, rmap, baudrate=args.baud, virtual_dt_s=args.virtual_dt_s or None) as bus:
             if not bus.ping(args.id):
                 raise BusError(args.id, "id", f"no servo answers at ID {args.id} on {args.port}")
-            log = record_step(bus, args.id, math.radians(args.step), args.duration_s, load)
+            log = record_step(bus, args.id, math.radians(args.step), args.duration_s, load, progress=not args.quiet)
     except BusError as e:
-        print(f"headdesign: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT if e.register in ("port", "id") else EXIT_FAILED
-    say(f"wrote {save_log(log, args.output)}", args.quiet)
+        if e.register == "id" or (e.register == "port" and "cannot open" in e.reason):
+            raise InputError(None, "--port" if e.register == "port" else "--id", e.reason) from None
+        print(f"headdesign: {e}; nothing written", file=sys.stderr)
+        return EXIT_FAILED
+    outputs = Outputs()
+    outputs.add_text(args.output, log_text(log))
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     return EXIT_OK

@@ -3,57 +3,114 @@ given by flags."""
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
-from ..errors import StudyError
-from ._common import EXIT_FAILED, EXIT_OK, say
+from .._io import check_writable
+from ..errors import InputError
+from ._common import COMMAND_LINE, EXIT_FAILED, EXIT_OK, as_flags, figure_path, say, study_of_kind
+
+
+FLAGS = {
+    "model": "--urdf/--design/--example-robot-data", "model.design": "--design", "model.urdf": "--urdf",
+    "model.example_robot_data": "--example-robot-data", "model.joints": "--joints", "model.lock_deg": "--lock",
+    "profile.hold_deg": "--lock", "profile.joint": "--drive", "profile.kind": "--profile", "profile.start_deg": "--start-deg",
+    "profile.end_deg": "--end-deg", "profile.speed_deg_s": "--speed-deg-s", "profile.accel_time_s": "--accel-time-s",
+    "profile.accel_deg_s2": "--accel-deg-s2", "profile.jerk_deg_s3": "--jerk-deg-s3", "profile.path": "--csv",
+    "profile": "--start-deg/--end-deg", "readout.joint": "--drive", "readout.angles_deg": "--readout-deg", "urdf": "--urdf",
+}
+"""Each field of a torque study and the flag that sets it on the command line."""
+
+
+def _adhoc_doc(args) -> dict:
+    """The torque study the flags describe, as the document a study file would hold: the same
+    validator reads both (relative paths are relative to the current folder)."""
+    given = {k: v for k, v in (("design", args.design), ("urdf", args.urdf), ("example_robot_data", args.example_robot_data)) if v}
+    model = dict(given)
+    lock = {k: v for k, v in (args.lock or {}).items()}
+    profile = {"kind": args.profile}
+    if args.design:  # a design's model has its three joints: --lock holds the others, --joints does not apply
+        if args.joints:
+            model["joints"] = list(args.joints)
+        if lock:
+            profile["hold_deg"] = lock
+    else:
+        if args.joints:
+            model["joints"] = list(args.joints)
+        if lock:
+            model["lock_deg"] = lock
+    drive = args.drive or (args.joints[0] if args.joints else "tilt" if args.design else None)
+    if drive is not None:
+        profile["joint"] = drive
+    if args.profile == "csv":
+        if not args.csv:
+            raise InputError(None, "--csv", "the csv profile needs --csv FILE")
+        profile["path"] = args.csv
+    else:
+        profile.update(start_deg=args.start_deg, end_deg=args.end_deg, speed_deg_s=args.speed_deg_s)
+        if args.profile == "ramp_cruise":
+            profile["accel_time_s"] = args.accel_time_s
+        else:
+            profile["accel_deg_s2"] = args.accel_deg_s2
+            if args.profile == "s_curve":
+                profile["jerk_deg_s3"] = args.jerk_deg_s3
+    name = Path(args.urdf or args.design or args.example_robot_data or "model").stem
+    doc = {"schema_version": 1, "kind": "torque", "title": f"{name}: {drive or 'first joint'}, {args.profile}",
+           "figure": f"{name}_torque.png", "model": model, "profile": profile}
+    if args.readout_deg:
+        doc["readout"] = {"angles_deg": list(args.readout_deg), **({"joint": drive} if drive else {})}
+    return doc
 
 
 def _adhoc_study(args):
-    """A TorqueStudy from command-line flags (no study file)."""
-    from ..dynamics import ProfileSpec, TorqueStudy, UrdfSource
+    """A TorqueStudy from command-line flags, through the study file's validator."""
+    from ..dynamics import load_torque_study
 
-    given = [x for x in (args.urdf, args.design, args.example_robot_data) if x]
-    if len(given) != 1:
-        raise StudyError(None, "--urdf/--design/--example-robot-data", "give a study file, or exactly one model source")
-    joints = args.joints or None
-    lock = {name: math.radians(deg) for name, deg in (args.lock or {}).items()}
-    src = UrdfSource(design=Path(args.design) if args.design else None, urdf=Path(args.urdf) if args.urdf else None,
-                     example_robot_data=args.example_robot_data, joints=joints, lock_rad=lock)
-    head, _ = src.load()
-    drive = args.drive or head.joint_names[0]
-    if drive not in head.joint_names:
-        raise StudyError(None, "--drive", f"{drive!r} is not a studied joint ({', '.join(head.joint_names)})")
-    rad = math.radians
-    kind = args.profile
-    params = dict(start_rad=rad(args.start_deg), end_rad=rad(args.end_deg), speed_rad_s=rad(args.speed_deg_s))
-    if kind == "ramp_cruise":
-        params.update(accel_time_s=args.accel_time_s, overrun_s=0.0)
-    elif kind in ("trapezoid", "s_curve"):
-        params.update(accel_rad_s2=rad(args.accel_deg_s2))
-        if kind == "s_curve":
-            params.update(jerk_rad_s3=rad(args.jerk_deg_s3))
-    elif kind == "csv":
-        if not args.csv:
-            raise StudyError(None, "--csv", "the csv profile needs --csv FILE")
-        params = dict(path=Path(args.csv))
-    profile = ProfileSpec(kind, drive, params, {})
-    readout = args.readout_deg or ()
-    name = Path(args.urdf or args.design or args.example_robot_data).stem
-    return TorqueStudy(Path(f"{name}.toml"), f"{name}: {drive}, {kind}", src, profile, drive, readout, f"{name}_torque.png")
+    if not (args.urdf or args.design or args.example_robot_data):
+        raise InputError(None, "--urdf/--design/--example-robot-data", "give a study file, or exactly one model source")
+    doc = _adhoc_doc(args)
+    here = Path.cwd() / COMMAND_LINE
+    study = load_torque_study(here, doc)
+    if study.profile.joint is None and study.profile.kind in ("ramp_cruise", "trapezoid", "s_curve"):
+        raise InputError(None, "--drive", "name the joint the profile drives")
+    return study
+
+
+def _first_joint(args) -> str:
+    from ..dynamics import UrdfSource
+
+    src = UrdfSource(urdf=Path(args.urdf) if args.urdf else None, example_robot_data=args.example_robot_data)
+    return src.load()[0].joint_names[0]
 
 
 def cmd_torque(args) -> int:
     import matplotlib.pyplot as plt
 
-    from .._io import save_figure, write_json
-    from ..checks import Fig12Study, load_study, run_study
+    from .._io import Outputs
+    from ..checks import Fig12Study, run_study
 
-    study = load_study(args.study) if args.study else _adhoc_study(args)
-    result = run_study(study)
-    figure = Path(args.figure) if args.figure else Path(args.figure_dir) / study.figure
+    if args.study:
+        if args.urdf or args.design or args.example_robot_data or args.joints or args.lock:
+            flag = next(f for f, v in (("--urdf", args.urdf), ("--design", args.design), ("--example-robot-data", args.example_robot_data),
+                                       ("--joints", args.joints), ("--lock", args.lock)) if v)
+            raise InputError(None, flag, f"the study file {args.study} names its own model; give the file or the flags, not both")
+        study = study_of_kind(args.study, ("torque", "fig12"), "torque")
+    else:
+        try:
+            if not args.drive and not args.joints and not args.design and (args.urdf or args.example_robot_data):
+                args.drive = _first_joint(args)
+            study = _adhoc_study(args)
+        except InputError as e:
+            raise as_flags(e, FLAGS) from None
+    figure = figure_path(args.figure, args.json, study.figure, args.figure_dir)
+    outputs = Outputs()
+    for p in (args.json, figure):
+        if p:
+            check_writable(p)  # before the computation, not after it
+    try:
+        result = run_study(study)
+    except InputError as e:
+        raise as_flags(e, FLAGS) from None
     payload = result.to_dict()  # everything is computed before anything is written
     if isinstance(study, Fig12Study):
         fig = result.plot()
@@ -64,11 +121,12 @@ def cmd_torque(args) -> int:
         _print_torque(result, args.quiet)
         ok = True
     if args.json:
-        write_json(args.json, payload)
-        say(f"wrote {args.json}", args.quiet)
-    save_figure(fig, figure)
+        outputs.add_json(args.json, payload)
+    if figure:
+        outputs.add_figure(figure, fig)
     plt.close(fig)
-    say(f"wrote {figure}", args.quiet)
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
     if not ok:
         print(f"{study.path}: fit: the model misses the paper's numbers by more than {result.tolerance:.0%} "
               f"(largest {result.fit['max_abs_relative_error']:.2%})", file=sys.stderr)

@@ -15,7 +15,7 @@ physical checks), :mod:`~.assembly` (placing the parts; layout feasibility), :mo
 from .assembly import COLORS, LINKS, Assembly, JointSpec, Part, build_assembly, check_layout, stack_reaches
 from .components import COMPONENTS, BracedFrame, Camera, Catalogue, Component, PoseModule, Servo, TransmissionFrame
 from .description import JOINTS, PRINCIPLES, Design, JointLimits, Layout
-from .design_file import SCHEMA_VERSION, find_design_files, load_design
+from .design_file import SCHEMA_VERSION, find_design_files, load_design, load_designs
 from .inertia import Solid, check_inertia_tensor, check_spatial_inertia, compose, split_by_plane
 from .urdf import build_robot, build_urdf, check_urdf_dir, check_urdf_round_trip, urdf_path, write_urdf
 
@@ -24,6 +24,6 @@ __all__ = [
     "Assembly", "BracedFrame", "Camera", "Catalogue", "Component", "Design", "JointLimits", "JointSpec", "Layout", "Part",
     "PoseModule", "Servo", "Solid", "TransmissionFrame",
     "build_assembly", "build_robot", "build_urdf", "check_inertia_tensor", "check_layout", "check_spatial_inertia",
-    "check_urdf_dir", "check_urdf_round_trip", "compose", "find_design_files", "load_design", "split_by_plane",
+    "check_urdf_dir", "check_urdf_round_trip", "compose", "find_design_files", "load_design", "load_designs", "split_by_plane",
     "stack_reaches", "urdf_path", "write_urdf",
 ]

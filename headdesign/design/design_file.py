@@ -13,6 +13,7 @@ files are in degrees (``range_deg``), because that is how engineers and the pape
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import fields
 from pathlib import Path
@@ -35,12 +36,16 @@ def load_design(path: str | Path) -> Design:
     """
     path = Path(path)
     doc = read_toml(path)
+    if "name" not in doc and "assembly" not in doc and set(doc) & set(COMPONENTS):
+        raise DesignError(path, "", "is a component catalogue, not a design file (a design names it in its catalogue field)")
     r = Reader(path, doc)
     r.allow({"schema_version", "name", "description", "catalogue", "assembly", "layout", "joints"})
     version = r.int("schema_version")
     if version != SCHEMA_VERSION:
         raise DesignError(path, "schema_version", f"unsupported version {version}; this headdesign reads {SCHEMA_VERSION}")
     name = r.str("name")
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise DesignError(path, "name", f"must be letters, digits, '_', '-' or '.' (it names the URDF file), got {name!r}")
     description = r.str("description", default="")
 
     # The catalogue: a file name, a table {file = ..., <component> = {overrides}}, or inline tables.
@@ -187,6 +192,18 @@ def find_design_files(directory: str | Path) -> list[Path]:
             with open(p, "rb") as f:
                 if "assembly" in tomllib.load(f):
                     out.append(p)
-        except (OSError, tomllib.TOMLDecodeError):
+        except (OSError, ValueError):  # unreadable, not UTF-8, not TOML
             out.append(p)  # let load_design report it properly
     return out
+
+
+def load_designs(paths) -> list[Design]:
+    """Load several design files; each must have its own ``name`` (it names the URDF)."""
+    designs, seen = [], {}
+    for p in paths:
+        d = load_design(p)
+        if d.name in seen:
+            raise DesignError(p, "name", f"{d.name!r} is also the name of {seen[d.name]}; each design needs its own (its URDF is <name>.urdf)")
+        seen[d.name] = p
+        designs.append(d)
+    return designs

@@ -7,14 +7,19 @@ The same :class:`RobotModel` wraps a head design's generated URDF and any foreig
 from __future__ import annotations
 
 import importlib.metadata
+import math
+import os
+import sys
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from ..design import build_urdf
-from ..errors import StudyError
+from ..design import build_urdf, check_inertia_tensor
+from ..errors import InertiaError, StudyError
 
 
 @dataclass
@@ -127,15 +132,84 @@ def build_head_model(design) -> RobotModel:
 
 def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[str, float] | None = None) -> RobotModel:
     """Load any URDF file and keep only ``joints`` free; the others are locked at their neutral
-    value (or at ``q_lock[name]``, in rad). Meshes are not loaded: dynamics need none."""
+    value (or at ``q_lock[name]``, in rad). Meshes are not loaded: dynamics need none.
+
+    The file is held to the physical checks of our own designs first (:func:`check_urdf_file`).
+    """
+    path = Path(path)
+    check_urdf_file(path)
+    with captured_stderr() as said:
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except Exception as e:  # Pinocchio raises ValueError/RuntimeError for malformed URDFs
+            detail = " ".join((said() or str(e)).split())
+            raise StudyError(path, "", f"Pinocchio cannot read it: {detail}") from None
+    return _finish(model, model.name or path.stem, joints, file=path, q_lock=q_lock)
+
+
+@contextmanager
+def captured_stderr():
+    """Collect what C++ libraries (urdfdom) and Python write on file descriptor 2 while the
+    block runs; yields a function returning it. Nothing reaches the terminal."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        text: list[str] = []
+        try:
+            yield lambda: "".join(text)
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text.append(tmp.read().decode("utf-8", "replace"))
+
+
+def check_urdf_file(path: str | Path) -> None:
+    """Raise :class:`StudyError` unless a URDF file parses (yourdfpy) and is physical: every
+    link's inertial has a finite mass > 0 (or is a massless frame: mass and inertia all 0) and a finite, positive-definite inertia tensor whose
+    principal moments satisfy the triangle inequality (the checks of our own designs), and every
+    moving joint a finite unit axis. Fields are ``links.<name>.inertial.*`` and
+    ``joints.<name>.axis``."""
+    import yourdfpy
+
     path = Path(path)
     if not path.is_file():
-        raise StudyError(path, "urdf", "file not found")
-    try:
-        model = pin.buildModelFromUrdf(str(path))
-    except Exception as e:  # Pinocchio raises ValueError/RuntimeError for malformed URDFs
-        raise StudyError(path, "urdf", f"Pinocchio cannot read it: {e}") from None
-    return _finish(model, model.name or path.stem, joints, file=path, q_lock=q_lock)
+        raise StudyError(path, "", "file not found" if not path.exists() else "not a file")
+    with captured_stderr() as said:
+        try:
+            urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
+        except Exception as e:  # lxml's XMLSyntaxError, yourdfpy's own errors, ...
+            raise StudyError(path, "", f"not a URDF: {' '.join(str(e).split()) or type(e).__name__}") from None
+    robot = urdf.robot
+    if robot is None or not robot.links:
+        raise StudyError(path, "", f"not a URDF: no <robot> with links ({' '.join(said().split())[:200]})")
+    for link in robot.links:
+        inertial = link.inertial
+        if inertial is None:
+            continue
+        where = f"links.{link.name}.inertial"
+        m = inertial.mass
+        I = np.asarray(inertial.inertia, dtype=float)
+        if m == 0 and not np.any(I):
+            continue  # a massless frame (URDF convention: a link that only carries a frame)
+        if m is None or not math.isfinite(m) or m <= 0:
+            raise StudyError(path, f"{where}.mass", f"must be a finite mass > 0 kg (or 0 with a zero inertia, a frame), got {m}")
+        for (a, b), name in zip(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)), ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")):
+            if not math.isfinite(I[a, b]):
+                raise StudyError(path, f"{where}.inertia.{name}", f"must be finite, got {I[a, b]}")
+        try:
+            check_inertia_tensor(I, f"{where}.inertia", path, rtol=1e-6)
+        except InertiaError as e:
+            raise StudyError(path, e.field, e.reason) from None
+    for joint in robot.joints:
+        if joint.type not in ("revolute", "continuous", "prismatic"):
+            continue
+        ax = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+        n = float(np.linalg.norm(ax)) if np.all(np.isfinite(ax)) else math.nan
+        if not abs(n - 1.0) <= 1e-6:
+            raise StudyError(path, f"joints.{joint.name}.axis", f"must be a finite unit vector, got {ax.tolist()} (norm {n:.6g})")
 
 
 def example_robot_urdf(relative: str) -> Path:
@@ -151,9 +225,9 @@ def example_robot_urdf(relative: str) -> Path:
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError:
-        raise StudyError(None, "urdf", "example-robot-data is not installed: pip install example-robot-data") from None
+        raise StudyError(None, "example_robot_data", "example-robot-data is not installed: pip install example-robot-data") from None
     wanted = "robots/" + relative.lstrip("/")
     for f in dist.files or []:
         if str(f).replace("\\", "/").endswith(wanted):
             return Path(dist.locate_file(f))
-    raise StudyError(None, "urdf", f"example-robot-data has no {wanted}")
+    raise StudyError(None, "example_robot_data", f"example-robot-data has no {wanted}")

@@ -34,6 +34,8 @@ class ProfileSpec:
     params: dict
     hold_rad: dict
     file: str | None = None
+    prefix: str = "profile."
+    """Where the table sits in its file (``profile.``, ``motions.<name>.``): errors name it."""
 
     def __post_init__(self):
         freeze_fields(self)
@@ -62,7 +64,8 @@ class ProfileSpec:
             return build_spline(p["t_s"], q, joints, "waypoints", self.file)
         except StudyError as e:
             if e.file == "<memory>":
-                raise StudyError(self.file, e.field, e.reason) from None
+                field = self.prefix + e.field.removeprefix("profile.") if e.field.startswith("profile.") else e.field
+                raise StudyError(self.file, field, e.reason) from None
             raise
 
 
@@ -110,10 +113,17 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
             vals = Reader(file, qt, f"{prefix}q_deg.", StudyError).vector(jn, len(t))
             q[jn] = [rad(v) for v in vals]
         params = dict(t_s=list(t), q_rad=q)
+    for key in ("speed_deg_s", "accel_time_s", "accel_deg_s2", "jerk_deg_s3"):
+        if key in r.t and not r.float(key) > 0:
+            raise StudyError(file, f"{prefix}{key}", f"must be > 0, got {r.float(key):g}")
+    if "overrun_s" in r.t and r.float("overrun_s") < 0:
+        raise StudyError(file, f"{prefix}overrun_s", f"must be >= 0, got {r.float('overrun_s'):g}")
+    if kind in ("trapezoid", "s_curve") and r.float("end_deg") == r.float("start_deg", 0.0):
+        raise StudyError(file, f"{prefix}end_deg", "equals start_deg: the move would not move")
     joint = r.str("joint", default=None)
     if kind in ("ramp_cruise", "trapezoid", "s_curve") and joint is None:
         raise StudyError(file, f"{prefix}joint", "missing: name the joint the profile drives")
-    return ProfileSpec(kind, joint, params, hold, str(file) if file else None)
+    return ProfileSpec(kind, joint, params, hold, str(file) if file else None, prefix)
 
 
 def read_profile_study(path: Path, r: Reader) -> tuple[str, str, ProfileSpec]:

@@ -77,7 +77,12 @@ def load_torque_study(path: Path, doc: dict) -> TorqueStudy:
     lock_t = mr.table("lock_deg", default={})
     lock = {k: math.radians(Reader(path, lock_t, "model.lock_deg.", StudyError).float(k)) for k in lock_t}
     if "design" in mr.t and (joints or lock):
-        raise StudyError(path, "model.joints" if joints else "model.lock_deg", "applies to a URDF; a design's model always has tilt, left_pan, right_pan")
+        what = ", ".join(joints or lock)
+        raise StudyError(path, "model.joints" if joints else "model.lock_deg",
+                         f"{what}: applies to a URDF; a design's model always has tilt, left_pan, right_pan (hold them with profile.hold_deg)")
+    for j in lock:
+        if joints and j in joints:
+            raise StudyError(path, f"model.lock_deg.{j}", "is one of model.joints: a studied joint cannot be locked")
     src = UrdfSource(
         design=(path.parent / mr.str("design")) if "design" in mr.t else None,
         urdf=(path.parent / mr.str("urdf")) if "urdf" in mr.t else None,
@@ -93,7 +98,12 @@ def load_torque_study(path: Path, doc: dict) -> TorqueStudy:
 
 def run_torque_study(study: TorqueStudy):
     """Run a ``kind = "torque"`` study; returns a :class:`~headdesign.dynamics.torque.TorqueResult`."""
-    head, design = study.source.load()
+    try:
+        head, design = study.source.load()
+    except StudyError as e:
+        if e.field in ("joints", "lock", "example_robot_data"):  # the URDF has no such joint (or file): the study's field is wrong
+            raise StudyError(study.path, "model." + {"joints": "joints", "lock": "lock_deg"}.get(e.field, e.field), e.reason) from None
+        raise
     if study.readout_joint is not None and study.readout_joint not in head.joint_names:
         raise StudyError(study.path, "readout.joint", f"{study.readout_joint!r} is not a studied joint ({', '.join(head.joint_names)})")
     traj = study.profile.build(head.joint_names)

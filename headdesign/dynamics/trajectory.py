@@ -290,12 +290,18 @@ def load_csv(path: str | Path, joints=None, hold_rad=None) -> Trajectory:
             cols.append(h[:-4]), scale.append(math.pi / 180)
         else:
             raise StudyError(path, h, "joint columns must end in _rad or _deg")
-    try:
-        data = np.array([[float(x) for x in r] for r in rows[1:]], dtype=float)
-    except ValueError as e:
-        raise StudyError(path, "", f"non-numeric value: {e}") from None
-    if data.shape[1] != len(header):
-        raise StudyError(path, "", f"rows have {data.shape[1]} values for {len(header)} columns")
+    data = np.empty((len(rows) - 1, len(header)))
+    for n, r in enumerate(rows[1:]):
+        line = n + 2
+        if len(r) != len(header):
+            raise StudyError(path, "line", f"line {line}: {len(r)} values for the {len(header)} columns of the header")
+        for k, x in enumerate(r):
+            try:
+                data[n, k] = float(x)
+            except ValueError:
+                raise StudyError(path, header[k], f"line {line}: not a number: {x!r}") from None
+            if not math.isfinite(data[n, k]):
+                raise StudyError(path, header[k], f"line {line}: must be finite, got {x!r}")
     joints = tuple(joints) if joints else tuple(cols)
     for c in cols:
         if c not in joints:

@@ -24,19 +24,22 @@ from .firmware import (
     count_to_joint,
     encoder_center,
     joint_to_count,
+    firmware_file_doc,
     load_firmware,
+    load_tuning,
+    shipped_gains,
     validate_firmware,
 )
 from .identify import CURRENT_FREE, POSITION_FREE, IdentificationResult, fit_servo_model, lumped
 from .identify_study import IdentifyStudy, IdentifyStudyResult, load_identify_study, run_identify_study
 from .linear import build_closed_loop_nlsys, build_loop_tf, build_pid_tf, build_plant_dtf, build_plant_tf, initial_state
-from .model_file import load_servo_model, save_servo_model
+from .model_file import load_servo_model, save_servo_model, servo_model_text
 from .parameters import RATINGS, FirmwareScale, ServoModel, ServoModelError, ServoParameters
 from .pid_study import PidResult, PidStudy, ServoTuning, load_pid, load_pid_study, run_pid_study, tuned_gains
 from .protocol import ProtocolError, RegisterMap, RegisterMapError, load_register_map
 from .servo_load import ServoLoad, compute_servo_load
 from .simulate import Gains, StepResponse, delay_command, simulate, step_command
-from .step_log import LogError, StepLog, load_log, save_log
+from .step_log import LogError, StepLog, load_log, log_text, save_log
 from .step_metrics import StepMetrics, StepSpec, compute_step_metrics
 from .synthetic_logs import generate_logs
 from .tune import TuneOutcome, check_robustness, compute_margins, compute_minimum_move_time, tune_optimizer, tune_paper_procedure, verify
@@ -51,7 +54,7 @@ __all__ = [
     "check_robustness", "compute_margins", "compute_minimum_move_time", "compute_servo_load", "compute_step_metrics",
     "count_to_joint", "delay_command", "encoder_center", "fit_servo_model", "generate_logs", "initial_state", "joint_to_count",
     "load_firmware", "load_identify_study", "load_log", "load_pid", "load_pid_study", "load_register_map", "load_servo_model",
-    "lumped", "record_step", "run_identify_study", "run_pid_study", "save_log", "save_servo_model", "simulate", "step_command",
-    "tune_optimizer", "tune_paper_procedure", "tuned_gains", "validate_firmware", "verify", "write_configuration",
+    "lumped", "record_step", "run_identify_study", "run_pid_study", "save_log", "save_servo_model", "servo_model_text", "log_text", "simulate", "step_command",
+    "tune_optimizer", "tune_paper_procedure", "tuned_gains", "shipped_gains", "load_tuning", "firmware_file_doc", "validate_firmware", "verify", "write_configuration",
     "write_firmware", "zoh_coefficients", "zoh_step",
 ]

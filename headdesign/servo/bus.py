@@ -17,11 +17,22 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+try:
+    from termios import error as _TermiosError
+except ImportError:  # not POSIX
+    _TermiosError = OSError
+
 import numpy as np
 
 from ..errors import HeadDesignError
 from . import protocol as P
 from .step_log import StepLog
+
+
+def _port_errors() -> tuple[type[BaseException], ...]:
+    import serial
+
+    return (OSError, _TermiosError, serial.SerialException)
 
 
 class BusError(HeadDesignError):
@@ -38,6 +49,8 @@ class Bus:
     def __init__(self, url: str, rmap: "P.RegisterMap", baudrate: int = 1_000_000, timeout_s: float = 0.05, retries: int = 3,
                  virtual_dt_s: float | None = None):
         import serial
+
+        self.url = url
 
         try:
             self.port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s)
@@ -69,6 +82,12 @@ class Bus:
 
     # transport ------------------------------------------------------------------------
     def _request(self, sid: int, packet: bytes, what: str, reply: bool = True) -> "P.Packet | None":
+        try:
+            return self._exchange(sid, packet, what, reply)
+        except _port_errors() as e:  # the adapter was unplugged, the pty closed: one line, not a traceback
+            raise BusError(sid, "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
+
+    def _exchange(self, sid: int, packet: bytes, what: str, reply: bool) -> "P.Packet | None":
         self.stats["requests"] += 1
         for attempt in range(self.retries + 1):
             if attempt:
@@ -240,15 +259,24 @@ def write_firmware(bus: Bus, doc: dict) -> list[Outcome]:
 
 
 def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, load=None, settle_s: float = 0.3,
-                poll_interval_s: float = 0.0):
+                poll_interval_s: float = 0.0, progress: bool = False):
     """Run a step test through the driver and log it in the format identification reads.
 
     Enables torque, waits ``settle_s`` at the present position, commands ``step_rad`` more and
     polls the present position every ``poll_interval_s`` (0: as fast as the bus allows) for
     ``duration_s``. The gains of the
     run are read from the servo's registers (SI); ``load`` (a ServoLoad) goes into the
-    metadata, as identification needs it.
+    metadata, as identification needs it. ``progress`` shows a bar of the elapsed bus time on
+    a terminal (a faulty line can take a minute per step).
     """
+    from tqdm import tqdm
+
+    with tqdm(total=round(settle_s + duration_s, 3), unit="s", desc=f"servo {sid} step", leave=False,
+              disable=None if progress else True, bar_format="{desc}: {bar} {n:.2f}/{total:.2f} s") as bar:
+        return _record_step(bus, sid, step_rad, duration_s, load, settle_s, poll_interval_s, bar)
+
+
+def _record_step(bus, sid, step_rad, duration_s, load, settle_s, poll_interval_s, bar):
     rmap = bus.rmap
     pos_reg = rmap.registers["present_position"]
     gains = tuple(rmap.registers[n].from_raw(bus.read(sid, n)) for n in ("p_gain", "i_gain", "d_gain"))
@@ -258,6 +286,7 @@ def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, lo
     t_settle = bus.now()
     while bus.now() - t_settle < settle_s:  # poll while it settles (this also runs a virtual clock)
         bus.read(sid, "present_position")
+        bar.update(min(bus.now() - t_settle, settle_s) - bar.n)
         if not bus.virtual_dt_s:
             time.sleep(0.001)
     goal = start + int(round(step_rad / pos_reg.scale))
@@ -277,6 +306,7 @@ def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, lo
         # The servo sampled somewhere between request and reply: stamp the middle (on a
         # virtual clock the request itself is the instant).
         t.append(((ta + bus.now()) / 2 if not bus.virtual_dt_s else bus.now()) - t_cmd), cmd.append(goal), pos.append(p)
+        bar.update(min(settle_s + t[-1], bar.total) - bar.n)
     t = np.array(t)
     keep = np.concatenate([[True], np.diff(t) > 0])
     scale = pos_reg.scale

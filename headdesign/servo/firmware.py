@@ -13,9 +13,11 @@ calibration of Sec. 4.2 sets ``zero_offset_rad``); a servo mounted reversed
 from __future__ import annotations
 
 import json
+import os
 from importlib import resources
 from pathlib import Path
 
+from .._io import read_json
 from ..design import build_assembly
 from ..errors import InputError
 from .model_file import load_servo_model
@@ -31,20 +33,37 @@ class ExportError(InputError):
     """A configuration cannot be built: out-of-range values, bad IDs, an inconsistent tuning."""
 
 
-def load_schema() -> dict:
-    """The JSON Schema of the firmware file."""
-    return json.loads(resources.files("headdesign").joinpath("schemas/firmware.schema.json").read_text(encoding="utf-8"))
+def load_schema(name: str = "firmware") -> dict:
+    """The JSON Schema of the firmware file (or of the ``tuning`` file)."""
+    return json.loads(resources.files("headdesign").joinpath(f"schemas/{name}.schema.json").read_text(encoding="utf-8"))
+
+
+def _validate(doc, file, name: str) -> None:
+    import jsonschema
+
+    schema = load_schema(name)
+    errors = sorted(jsonschema.validators.validator_for(schema)(schema).iter_errors(doc), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path))))
+    if errors:
+        e = errors[-1]  # the deepest: it names the field
+        where = ".".join(str(p) for p in e.absolute_path) or "(root)"
+        raise ExportError(file, where, f"does not match the {name} schema: {e.message}")
 
 
 def validate_firmware(doc: dict, file=None) -> None:
-    """Raise :class:`ExportError` unless ``doc`` validates against the schema."""
-    import jsonschema
+    """Raise :class:`ExportError` unless ``doc`` validates against the firmware schema."""
+    _validate(doc, file, "firmware")
 
-    try:
-        jsonschema.validate(doc, load_schema())
-    except jsonschema.ValidationError as e:
-        where = ".".join(str(p) for p in e.absolute_path) or "(root)"
-        raise ExportError(file, where, f"does not match the firmware schema: {e.message}") from None
+
+def load_tuning(path) -> dict:
+    """Read a tuning result (``headdesign tune --json``) and validate the whole document against
+    ``headdesign/schemas/tuning.schema.json`` before any of it is used; each servo's
+    ``servo_model`` is resolved relative to the file."""
+    path = Path(path)
+    doc = read_json(path, ExportError)
+    _validate(doc, path, "tuning")
+    for s in doc["servos"].values():
+        s["servo_model"] = str(path.parent / s["servo_model"])
+    return doc
 
 
 def encoder_center(params) -> int:
@@ -92,10 +111,11 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
             raise ExportError(tuning_file, f"ids.{joint}", "no bus ID for this servo")
         t = servos_in[joint]
         field = f"servos.{joint}"
-        try:
-            model = load_servo_model(t["servo_model"])
-        except KeyError:
-            raise ExportError(tuning_file, f"{field}.servo_model", "missing: the tuning file must name the servo model") from None
+        if "servo_model" not in t:
+            raise ExportError(tuning_file, f"{field}.servo_model", "missing: the tuning file must name the servo model")
+        if not Path(t["servo_model"]).is_file():
+            raise ExportError(tuning_file, f"{field}.servo_model", f"{t['servo_model']}: file not found (relative to the tuning file)")
+        model = load_servo_model(t["servo_model"])
         if model.register_map is None:
             raise ExportError(model.path, "register_map", "the servo model names no register map file")
         rmap = load_register_map(model.register_map)
@@ -145,7 +165,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
             "joint": joint,
             "id": ids[joint],
             "model": model.model,
-            "servo_model_file": str(model.path),
+            "servo_model_file": str(Path(model.path).resolve()),
             "drive_direction": js.drive_direction,
             "gains_firmware": fw,
             "gains_si": {k: float(t[k]) for k in ("Kp", "Ki", "Kd")},
@@ -160,9 +180,9 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
         "schema_version": SCHEMA_VERSION,
         "format": FORMAT,
         "design": design.name,
-        "tuning_file": str(tuning_file) if tuning_file else None,
+        "tuning_file": str(Path(tuning_file).resolve()) if tuning_file else None,
         "units": "SI (rad, rad/s, rad/s^2, N·m); gains_firmware in the servo model's firmware units; registers raw",
-        "bus": {"baud_rate": baud_rate, "register_map": str(rmap.path), "family": rmap.family},
+        "bus": {"baud_rate": baud_rate, "register_map": str(Path(rmap.path).resolve()), "family": rmap.family},
         "servos": out,
     }
     validate_firmware(doc, tuning_file)
@@ -170,14 +190,54 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
 
 
 def load_firmware(path) -> dict:
-    """Read and validate a firmware file."""
+    """Read and validate a firmware file; its paths (relative to it) resolved."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ExportError(path, "", "file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ExportError(path, "", f"not JSON: {e}") from None
+    doc = read_json(path, ExportError)
     validate_firmware(doc, path)
-    return doc
+    return _rebase(doc, lambda p: str((path.parent / p).resolve()))
+
+
+def firmware_file_doc(doc: dict, path) -> dict:
+    """The firmware document as written at ``path``: every path in it relative to the file."""
+    here = Path(path).resolve().parent
+    return _rebase(doc, lambda p: Path(os.path.relpath(Path(p).resolve(), here)).as_posix())
+
+
+def _rebase(doc: dict, move) -> dict:
+    import copy
+
+    out = copy.deepcopy(doc)
+    if out.get("tuning_file"):
+        out["tuning_file"] = move(out["tuning_file"])
+    out["bus"]["register_map"] = move(out["bus"]["register_map"])
+    for s in out["servos"]:
+        s["servo_model_file"] = move(s["servo_model_file"])
+    return out
+
+
+def shipped_gains(path) -> dict:
+    """The gains a team ships, from a tuning result (``headdesign tune --json``) or a firmware
+    file (``headdesign export -o``): ``{joint: (Gains, StepSpec, servo model path)}``.
+
+    A tuning result carries each servo's spec; a firmware file does not, and its gains are held
+    to the paper's (:class:`StepSpec` defaults: a 20 deg step within ±0.022 deg)."""
+    from .simulate import Gains
+    from .step_metrics import StepSpec
+
+    path = Path(path)
+    doc = read_json(path, ExportError)
+    out = {}
+    if isinstance(doc, dict) and doc.get("format") == FORMAT:
+        doc = load_firmware(path)
+        for s in doc["servos"]:
+            g = s["gains_si"]
+            out[s["joint"]] = (Gains(g["Kp"], g["Ki"], g["Kd"]), StepSpec(), Path(s["servo_model_file"]).resolve())
+        return out
+    doc = load_tuning(path)
+    for j, s in doc["servos"].items():
+        sp = s.get("spec")
+        spec = StepSpec() if sp is None else StepSpec(sp["amplitude_rad"], sp["band_rad"], sp["duration_s"], sp["hold_s"], sp["t_step_s"],
+                                                      sp["min_phase_margin_deg"], sp["min_gain_margin_db"], tuple(sp["postures_rad"]))
+        out[j] = (Gains(s["Kp"], s["Ki"], s["Kd"]), spec, Path(s["servo_model"]).resolve())
+    return out
 

@@ -11,14 +11,14 @@ import numpy as np
 
 from .._frozen import freeze_fields
 from .._toml import Reader
-from ..design import load_design
+from ..design import JOINTS, load_design
 from ..dynamics import build_head_model
-from ..errors import StudyError
+from ..errors import InputError, StudyError
 from .identify import IdentificationResult, fit_servo_model, lumped, simulate_logs
 from .model_file import load_servo_model
 from .parameters import ServoParameters
 from .servo_load import compute_servo_load
-from .synthetic_logs import generate_logs
+from .synthetic_logs import check_log_settings, generate_logs
 
 
 @dataclass(frozen=True)
@@ -52,19 +52,36 @@ def load_identify_study(path: Path, doc: dict) -> IdentifyStudy:
     value = dict(tr.get("value", {}))
     for k, v in {**scale, **value}.items():
         if k not in names:
-            raise StudyError(path, f"truth.{k}", "not a servo parameter")
+            raise StudyError(path, f"truth.{'scale' if k in scale else 'value'}.{k}", f"not a servo parameter ({', '.join(sorted(names))})")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            raise StudyError(path, f"truth.{k}", f"must be a number > 0, got {v!r}")
+            raise StudyError(path, f"truth.{'scale' if k in scale else 'value'}.{k}", f"must be a number > 0, got {v!r}")
     lg = Reader(path, r.table("logs"), "logs.", StudyError)
     lg.allow({"gains", "amplitudes_deg", "holdout_deg", "noise_counts", "seed"})
     gains = lg.vector("gains", 3)
     nominal = path.parent / r.str("nominal")
     if not nominal.is_file():
         raise StudyError(path, "nominal", f"servo model file {nominal} not found")
-    return IdentifyStudy(path, r.str("title", default=path.stem), nominal, path.parent / r.str("design"), r.str("joint"), scale, value,
-                         tuple(gains), tuple(math.radians(a) for a in lg.vector("amplitudes_deg", None)),
-                         tuple(math.radians(a) for a in lg.vector("holdout_deg", None, default=())), lg.float("noise_counts", 0.3),
-                         lg.int("seed", 0), r.float("tolerance", 0.05), r.str("figure", default=f"{path.stem}.png"))
+    amps = tuple(math.radians(a) for a in lg.vector("amplitudes_deg", None))
+    hold = tuple(math.radians(a) for a in lg.vector("holdout_deg", None, default=()))
+    noise, seed = lg.float("noise_counts", 0.3), lg.int("seed", 0)
+    fields = {"gains": "logs.gains", "amplitudes": "logs.amplitudes_deg", "noise": "logs.noise_counts", "seed": "logs.seed"}
+    try:
+        check_log_settings(path, fields, gains, amps, noise, seed)
+        if hold:
+            check_log_settings(path, {**fields, "amplitudes": "logs.holdout_deg"}, gains, hold, noise, seed)
+    except InputError as e:
+        raise StudyError(e.file, e.field, e.reason) from None
+    tolerance = r.float("tolerance", 0.05)
+    if not tolerance > 0:
+        raise StudyError(path, "tolerance", f"the largest relative error accepted, > 0; got {tolerance}")
+    design = path.parent / r.str("design")
+    if not design.is_file():
+        raise StudyError(path, "design", f"design file {design} not found")
+    joint = r.str("joint")
+    if joint not in JOINTS:
+        raise StudyError(path, "joint", f"{joint!r} is not a joint of a head design ({', '.join(JOINTS)})")
+    return IdentifyStudy(path, r.str("title", default=path.stem), nominal, design, joint, scale, value,
+                         tuple(gains), amps, hold, noise, seed, tolerance, r.str("figure", default=f"{path.stem}.png"))
 
 
 @dataclass

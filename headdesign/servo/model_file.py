@@ -49,8 +49,8 @@ def load_servo_model(path: str | Path) -> ServoModel:
             raise ServoModelError(path, f"firmware.{n}", f"must be > 0, got {v}")
         scale[n] = v
     bits = ft.int("register_bits", 16)
-    if not 1 <= bits <= 32:
-        raise ServoModelError(path, "firmware.register_bits", f"must be 1..32, got {bits}")
+    if bits not in (8, 16, 32):
+        raise ServoModelError(path, "firmware.register_bits", f"gain registers are whole bytes: 8, 16 or 32 bits, got {bits}")
     fw = FirmwareScale(scale["kp_unit"], scale["ki_unit"], scale["kd_unit"], bits, scale["register_scale"], ft.str("source", ""))
     prov = r.table("provenance", default={})
     rmap = r.str("register_map", default=None)
@@ -80,6 +80,12 @@ def load_servo_model(path: str | Path) -> ServoModel:
 def save_servo_model(model: ServoModel, path: str | Path) -> Path:
     """Write a servo model TOML (atomically, with tomlkit), with sources and provenance; the
     register map's path is written relative to the new file."""
+    return write_text(path, servo_model_text(model, path))
+
+
+def servo_model_text(model: ServoModel, path: str | Path) -> str:
+    """The TOML text of a servo model file to be written at ``path`` (the register map's path
+    is relative to it)."""
     import tomlkit
 
     doc = tomlkit.document()
@@ -116,4 +122,4 @@ def save_servo_model(model: ServoModel, path: str | Path) -> Path:
         else:
             prov[k] = str(v)
     doc["provenance"] = prov
-    return write_text(path, tomlkit.dumps(doc))
+    return tomlkit.dumps(doc)

@@ -157,6 +157,10 @@ class PidResult:
             d["load"] = {"inertia_kgm2": s.load.inertia_kgm2, "armature_kgm2": s.model.parameters.armature_kgm2,
                          "gravity_amplitude_Nm": s.load.gravity_amplitude_Nm, "gravity_phase_rad": s.load.gravity_phase_rad}
             d["servo_model"] = s.model.path
+            sp = s.selected.spec
+            d["spec"] = {"amplitude_rad": sp.amplitude_rad, "band_rad": sp.band_rad, "duration_s": sp.duration_s, "hold_s": sp.hold_s,
+                         "t_step_s": sp.t_step_s, "min_phase_margin_deg": sp.min_phase_margin_deg,
+                         "min_gain_margin_db": sp.min_gain_margin_db, "postures_rad": list(sp.postures_rad)}
             d["robustness"] = s.robustness
             d["tuners"] = {"paper": self._outcome_dict(s.procedure, s.model), "optimizer": self._outcome_dict(s.optimizer, s.model)}
             if s.printed_gains is not None:

@@ -7,6 +7,7 @@ are converted here, SI inside. See the README's "Step logs" for the format.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,7 +54,14 @@ class StepLog:
 def save_log(log: StepLog, path: str | Path) -> Path:
     """Write a log as CSV (degrees for angles, as bench tools show them) with metadata."""
     path = Path(path)
-    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
+    with atomic_path(path) as tmp:
+        tmp.write_text(log_text(log), encoding="utf-8", newline="")
+    return path
+
+
+def log_text(log: StepLog) -> str:
+    """The CSV text of a log, metadata lines first."""
+    with io.StringIO(newline="") as f:
         f.write(LOG_HEADER + "\n")
         for k in META_KEYS:
             if log.meta.get(k) is not None:
@@ -68,7 +76,11 @@ def save_log(log: StepLog, path: str | Path) -> Path:
             if log.duty is not None:
                 row.append(f"{log.duty[k]:.6g}")
             w.writerow(row)
-    return path
+        return f.getvalue()
+
+
+NUMERIC_META = ("kp", "ki", "kd", "load_inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad", "t_step_s")
+"""Metadata lines whose value is a number (anything after it on the line is a remark)."""
 
 
 def load_log(path: str | Path) -> StepLog:
@@ -84,9 +96,10 @@ def load_log(path: str | Path) -> StepLog:
         raise LogError(path, "", f"not UTF-8 text: {e}") from None
     for line in lines:
         if line.startswith("#"):
-            if "=" in line:
+            if "=" in line:  # "# kp = 40.0   (a remark)": the value is the first word, the rest a remark
                 k, _, v = line[1:].partition("=")
-                meta[k.strip()] = v.strip()
+                words = v.split()
+                meta[k.strip()] = words[0] if words and k.strip() in NUMERIC_META else v.strip()
             continue
         if line.strip():
             rows.append(line.strip())
@@ -104,17 +117,20 @@ def load_log(path: str | Path) -> StepLog:
     for h in header[3:]:
         if h not in ("current_A", "duty"):
             raise LogError(path, h, "unknown column; optional columns are current_A and duty")
-    try:
-        data = np.array([[float(x) for x in next(csv.reader([r]))] for r in rows[1:]], dtype=float)
-    except ValueError as e:
-        raise LogError(path, "", f"non-numeric value: {e}") from None
-    if data.ndim != 2 or data.shape[0] < 20:
-        raise LogError(path, "t_s", f"too few samples ({0 if data.ndim != 2 else data.shape[0]}); a step log needs at least 20")
-    if data.shape[1] != len(header):
-        raise LogError(path, "", f"rows have {data.shape[1]} values for {len(header)} columns")
-    if not np.all(np.isfinite(data)):
-        r, c = np.argwhere(~np.isfinite(data))[0]
-        raise LogError(path, header[c], f"NaN or infinite value in row {r + 1}")
+    data = np.empty((len(rows) - 1, len(header)))
+    for n, r in enumerate(rows[1:]):
+        cells = next(csv.reader([r]))
+        if len(cells) != len(header):
+            raise LogError(path, "line", f"sample {n + 1}: {len(cells)} values for the {len(header)} columns of the header")
+        for c, x in enumerate(cells):
+            try:
+                data[n, c] = float(x)
+            except ValueError:
+                raise LogError(path, header[c], f"sample {n + 1}: not a number: {x!r}") from None
+            if not math.isfinite(data[n, c]):
+                raise LogError(path, header[c], f"sample {n + 1}: must be finite, got {x!r}")
+    if data.shape[0] < 20:
+        raise LogError(path, "t_s", f"too few samples ({data.shape[0]}); a step log needs at least 20")
     t = data[:, 0]
     if np.any(np.diff(t) <= 0):
         k = int(np.argmax(np.diff(t) <= 0))
@@ -128,7 +144,7 @@ def load_log(path: str | Path) -> StepLog:
         if k not in meta:
             raise LogError(path, k, "missing metadata line '# %s = ...' (the fit needs the gains and load of the run)" % k)
     out_meta = dict(meta)
-    for k in ("kp", "ki", "kd", "load_inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad", "t_step_s"):
+    for k in NUMERIC_META:
         if k in meta:
             try:
                 out_meta[k] = float(meta[k])

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ..errors import InputError
 from .parameters import ServoModel
 from .servo_load import ServoLoad
 from .simulate import simulate, step_command
@@ -26,3 +29,20 @@ def generate_logs(model: ServoModel, load: ServoLoad, gains, amplitudes_rad, dur
                 "joint": load.joint, "servo_model": model.model, "t_step_s": 0.01}
         logs.append(StepLog(r.t_s, cmd, r.measured_rad[:, 0], cur if with_current else None, r.duty[:, 0], meta))
     return logs
+
+
+def check_log_settings(file, fields: dict, gains, amplitudes_rad, noise_counts: float, seed: int, duration_s: float | None = None,
+                       sample_period_s: float | None = None) -> None:
+    """The one check of what synthetic logs are made from, for a study's ``[logs]`` table and
+    ``headdesign servo logs`` alike: ``fields`` names each setting where it was given
+    (``logs.gains`` or ``--gains``). Raises :class:`InputError`."""
+    if len(gains) != 3 or any(not (math.isfinite(g) and g >= 0) for g in gains):
+        raise InputError(file, fields["gains"], f"three gains Kp, Ki, Kd >= 0 (SI), got {list(gains)}")
+    if not amplitudes_rad or any(not math.isfinite(a) or a == 0 for a in amplitudes_rad):
+        raise InputError(file, fields["amplitudes"], "non-zero, finite steps (a step of 0 has no response to fit)")
+    if not (math.isfinite(noise_counts) and noise_counts >= 0):
+        raise InputError(file, fields["noise"], f"encoder jitter in counts, >= 0, got {noise_counts}")
+    if seed < 0:
+        raise InputError(file, fields["seed"], f"must be >= 0, got {seed}")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 10 * (sample_period_s or 0.0)):
+        raise InputError(file, fields["duration"], f"must be longer than 10 firmware samples, got {duration_s}")

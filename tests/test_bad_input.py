@@ -1,0 +1,441 @@
+"""Every bad input: exit 2, one line on stderr naming the file (or flag) and the field, no
+traceback, and nothing created or changed (inputs included).
+
+Each case runs the installed ``headdesign`` in a fresh, empty folder outside the checkout, on a
+copy of ``studies/`` (and of any file the case makes) in a sibling folder, and snapshots both
+folders before and after. The cases cover every input kind (design and catalogue files, every
+study kind, servo model files and register maps, step logs, profile CSVs, foreign URDFs, tuning
+JSONs, flags) and every class of the issue: tracebacks, garbage accepted, partial outputs, lines
+that do not name the file or field, questionable values.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from conftest import STUDIES
+
+HEADDESIGN = str(Path(sys.executable).with_name("headdesign"))
+
+URDF = """<?xml version="1.0"?>
+<robot name="pt">
+  <link name="base"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="head"><inertial><origin xyz="0 0 0.05"/><mass value="{mass}"/>
+    <inertia ixx="{ixx}" iyy="0.002" izz="0.002" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="tilt" type="revolute"><parent link="base"/><child link="head"/><axis xyz="{axis}"/>
+    <limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+</robot>
+"""
+
+LOG = """# headdesign servo step log v1
+# kp = 40.0                      (SI gains of the run)
+# ki = 5.0
+# kd = 0.5
+# load_inertia_kgm2 = 0.0224     (the load the servo carried)
+t_s,command_deg,position_deg
+{rows}"""
+
+
+def _log(rows=None, header=None):
+    rows = rows or "\n".join(f"{k * 0.001:.6f},{0 if k < 10 else 5},{0 if k < 20 else 5}" for k in range(200))
+    text = LOG.format(rows=rows)
+    return text if header is None else text.replace("# kp = 40.0                      (SI gains of the run)", header)
+
+
+def _tuning(**servo_edits):
+    """A tuning JSON as ``headdesign tune --json`` writes it (the fields export reads)."""
+    s = {"Kp": 20.0, "Ki": 5.0, "Kd": 0.05, "units": "SI", "firmware": {"Kp": 34.9, "Ki": 8.7, "Kd": 0.087},
+         "servo_model": "studies/servos/ht_s_4315.toml", "load": {"inertia_kgm2": 0.001}, "meets_spec": True}
+    doc = {"schema_version": 1, "design": "bbcpd", "assembly": "center_symmetric", "meets_spec": True,
+           "servos": {j: dict(s) for j in ("left_pan", "tilt", "right_pan")}}
+    for k, v in servo_edits.items():
+        if v is None:
+            del doc["servos"]["tilt"][k]
+        else:
+            doc["servos"]["tilt"][k] = v
+    return json.dumps(doc)
+
+
+@dataclass
+class Case:
+    id: str
+    argv: list[str]
+    names: tuple[str, ...]
+    """What the one line must name: the file (or flag) and the field."""
+    edits: dict = field(default_factory=dict)
+    """``{path below the work folder: (old, new)}`` replaces text once; ``{path: text | bytes}`` writes a file."""
+    drop: tuple = ()
+    """Paths below the work folder removed before the run."""
+
+
+def C(id, argv, *names, edits=None, drop=()):
+    return Case(id, argv.split() if isinstance(argv, str) else argv, names, edits or {}, drop)
+
+
+D = "studies/designs/bbcpd.toml"
+CAT = "studies/designs/catalogue.toml"
+SM = "studies/servos/ht_s_4315.toml"
+RM = "studies/servos/registers_sms_sts.toml"
+PID = "studies/pid.toml"
+ENV = "studies/envelope.toml"
+SW = "studies/sweep.toml"
+ID = "studies/identify_synthetic.toml"
+FIG = "studies/fig12.toml"
+TQ = "studies/romeo_head.toml"
+
+
+def design_edit(old, new):
+    return {D: (old, new)}
+
+
+CASES = [
+    # ------------------------------------------------------------------ design files
+    C("design-missing", "urdf nope.toml -o out", "nope.toml", "file not found"),
+    C("design-directory", "urdf studies -o out", "studies", "directory"),
+    C("design-toml-syntax", f"urdf {D} -o out", "bbcpd.toml", "TOML", edits=design_edit('name = "bbcpd"', 'name = "bbcpd')),
+    C("design-not-utf8", f"urdf {D} -o out", "bbcpd.toml", "UTF-8", edits={D: b'name = "\xff\xfe"\n'}),
+    C("design-unknown-field", f"urdf {D} -o out", "bbcpd.toml", "colour", edits=design_edit('name = "bbcpd"', 'name = "bbcpd"\ncolour = 1')),
+    C("design-no-name", f"urdf {D} -o out", "bbcpd.toml", "name", edits=design_edit('name = "bbcpd"\n', "")),
+    C("design-name-number", f"urdf {D} -o out", "bbcpd.toml", "name", edits=design_edit('name = "bbcpd"', "name = 3")),
+    C("design-name-path", f"urdf {D} -o out", "bbcpd.toml", "name", edits=design_edit('name = "bbcpd"', 'name = "../evil"')),
+    C("design-schema-version", f"urdf {D} -o out", "bbcpd.toml", "schema_version", edits=design_edit("schema_version = 1", "schema_version = 2")),
+    C("design-catalogue-missing", f"urdf {D} -o out", "nope.toml", edits=design_edit('catalogue = "catalogue.toml"', 'catalogue = "nope.toml"')),
+    C("design-offset-string", f"urdf {D} -o out", "bbcpd.toml", "layout.pan_offset_m", edits=design_edit("pan_offset_m = 0.064", 'pan_offset_m = "wide"')),
+    C("design-offset-nan", f"urdf {D} -o out", "bbcpd.toml", "layout.pan_offset_m", edits=design_edit("pan_offset_m = 0.064", "pan_offset_m = nan")),
+    C("design-offset-negative", f"urdf {D} -o out", "bbcpd.toml", "layout.pan_offset_m", edits=design_edit("pan_offset_m = 0.064", "pan_offset_m = -0.064")),
+    C("design-offset-inf", f"urdf {D} -o out", "bbcpd.toml", "layout.pan_offset_m", edits=design_edit("pan_offset_m = 0.064", "pan_offset_m = inf")),
+    C("design-offset-huge-int", f"urdf {D} -o out", "bbcpd.toml", "layout.pan_offset_m", edits=design_edit("pan_offset_m = 0.064", "pan_offset_m = 1" + "0" * 18)),
+    C("design-range-reversed", f"urdf {D} -o out", "bbcpd.toml", "joints.tilt.range_deg", edits=design_edit("range_deg = [-100.0, 100.0]", "range_deg = [100.0, -100.0]")),
+    C("design-range-three", f"urdf {D} -o out", "bbcpd.toml", "joints.tilt.range_deg", edits=design_edit("range_deg = [-100.0, 100.0]", "range_deg = [-100.0, 0.0, 100.0]")),
+    C("design-range-beyond-servo", f"urdf {D} -o out", "bbcpd.toml", "joints.tilt.range_deg", edits=design_edit("range_deg = [-100.0, 100.0]", "range_deg = [-200.0, 100.0]")),
+    C("design-unknown-joint", f"urdf {D} -o out", "bbcpd.toml", "joints.neck", edits=design_edit("[joints.tilt]", "[joints.neck]\nrange_deg = [-1.0, 1.0]\n\n[joints.tilt]")),
+    C("design-principle", f"urdf {D} -o out", "bbcpd.toml", "assembly.principle", edits=design_edit('principle = "center_symmetric"', 'principle = "sideways"')),
+    C("design-layout-table", f"urdf {D} -o out", "bbcpd.toml", "layout", edits=design_edit("[layout]", "layout = 3\n[layout_]")),
+    C("design-is-catalogue", f"urdf {CAT} -o out", "catalogue.toml", "catalogue"),
+    C("design-same-name", f"urdf {D} studies/designs/low_cog.toml -o out", "low_cog.toml", "name",
+      edits={"studies/designs/low_cog.toml": ('name = "low_cog"', 'name = "bbcpd"')}),
+    C("design-output-is-file", f"urdf {D} -o {D}", "bbcpd.toml", "cannot write"),
+    # ------------------------------------------------------------------ catalogue
+    C("catalogue-mass-negative", f"urdf {D} -o out", "catalogue.toml", "camera.mass_kg", edits={CAT: ("mass_kg = 0.10", "mass_kg = -0.1")}),
+    C("catalogue-mass-zero", f"urdf {D} -o out", "catalogue.toml", "camera.mass_kg", edits={CAT: ("mass_kg = 0.10", "mass_kg = 0.0")}),
+    C("catalogue-mass-400-digits", f"urdf {D} -o out", "catalogue.toml", "camera.mass_kg", edits={CAT: ("mass_kg = 0.10", "mass_kg = " + "9" * 400)}),
+    C("catalogue-mass-over-solid", f"urdf {D} -o out", "catalogue.toml", "pose_module.mass_kg", edits={CAT: ("mass_kg = 1.009", "mass_kg = 1.3")}),
+    C("catalogue-size-two", f"urdf {D} -o out", "catalogue.toml", "camera.size_m", edits={CAT: ("size_m = [0.045, 0.040, 0.040]", "size_m = [0.045, 0.040]")}),
+    C("catalogue-size-negative", f"urdf {D} -o out", "catalogue.toml", "camera.size_m", edits={CAT: ("size_m = [0.045, 0.040, 0.040]", "size_m = [0.045, -0.040, 0.040]")}),
+    C("catalogue-density-zero", f"urdf {D} -o out", "catalogue.toml", "camera.density_kg_m3",
+      edits={CAT: ("density_kg_m3 = 2700.0                 # aluminium housing", "density_kg_m3 = 0.0 # aluminium housing")}),
+    C("catalogue-unknown-part", f"urdf {D} -o out", "catalogue.toml", "wheel", edits={CAT: ("[camera]", "[wheel]\nmass_kg = 1.0\n\n[camera]")}),
+    C("catalogue-unknown-field", f"urdf {D} -o out", "catalogue.toml", "camera.colour", edits={CAT: ("mass_kg = 0.10", "mass_kg = 0.10\ncolour = 2")}),
+    C("catalogue-missing-camera", f"urdf {D} -o out", "catalogue.toml", "camera", edits={CAT: ("[camera]", "[camera_]")}),
+    C("catalogue-counts-float", f"urdf {D} -o out", "catalogue.toml", "servo.encoder_counts",
+      edits={CAT: ("encoder_counts = 16384                 # 14 bits: 360/16384 = 0.022 deg, the paper's tolerance band\nsource = \"assumed: no",
+                   "encoder_counts = 16384.5\nsource = \"assumed: no")}),
+    C("catalogue-frame-bar", f"urdf {D} -o out", "catalogue.toml", "transmission_frame.bar_thickness_m",
+      edits={CAT: ("bar_thickness_m = 0.010", "bar_thickness_m = 0.5")}),
+    # ------------------------------------------------------------------ torque: flags and foreign URDFs
+    C("urdf-negative-mass", "torque --urdf pt.urdf --joints tilt", "pt.urdf", "head", "mass",
+      edits={"pt.urdf": URDF.format(mass="-1", ixx="0.002", axis="0 1 0")}),
+    C("urdf-zero-mass", "torque --urdf pt.urdf --joints tilt", "pt.urdf", "head", "mass",
+      edits={"pt.urdf": URDF.format(mass="0", ixx="0.002", axis="0 1 0")}),
+    C("urdf-nan-inertia", "torque --urdf pt.urdf --joints tilt", "pt.urdf", "head", "ixx",
+      edits={"pt.urdf": URDF.format(mass="0.5", ixx="nan", axis="0 1 0")}),
+    C("urdf-triangle", "torque --urdf pt.urdf --joints tilt", "pt.urdf", "head", "inertia",
+      edits={"pt.urdf": URDF.format(mass="0.5", ixx="0.01", axis="0 1 0")}),
+    C("urdf-zero-axis", "torque --urdf pt.urdf --joints tilt", "pt.urdf", "tilt", "axis",
+      edits={"pt.urdf": URDF.format(mass="0.5", ixx="0.002", axis="0 0 0")}),
+    C("urdf-not-xml", "torque --urdf pt.urdf --joints tilt", "pt.urdf", edits={"pt.urdf": "<robot name='x'><link"}),
+    C("urdf-not-a-robot", "torque --urdf pt.urdf --joints tilt", "pt.urdf", edits={"pt.urdf": "<html><body>hello</body></html>"}),
+    C("urdf-missing", "torque --urdf nope.urdf --joints tilt", "nope.urdf", "not found"),
+    C("urdf-unknown-joint", "torque --urdf pt.urdf --joints neck", "--joints", "neck",
+      edits={"pt.urdf": URDF.format(mass="0.5", ixx="0.002", axis="0 1 0")}),
+    C("torque-design-unknown-joint", f"torque --design {D} --joints neck", "--joints", "neck"),
+    C("torque-design-unknown-lock", f"torque --design {D} --lock neck=10", "--lock", "neck"),
+    C("torque-lock-nan", f"torque --design {D} --lock left_pan=nan", "--lock", "left_pan"),
+    C("torque-lock-studied", "torque --urdf pt.urdf --joints tilt --lock tilt=10", "--lock", "tilt",
+      edits={"pt.urdf": URDF.format(mass="0.5", ixx="0.002", axis="0 1 0")}),
+    C("torque-drive-unknown", f"torque --design {D} --drive neck", "--drive", "neck"),
+    C("torque-end-inf", f"torque --design {D} --end-deg inf", "--end-deg"),
+    C("torque-end-nan", f"torque --design {D} --end-deg nan", "--end-deg"),
+    C("torque-end-beyond-range", f"torque --design {D} --end-deg 170", "--end-deg", "tilt"),
+    C("torque-speed-zero", f"torque --design {D} --speed-deg-s 0", "--speed-deg-s"),
+    C("torque-speed-negative", f"torque --design {D} --speed-deg-s -60", "--speed-deg-s"),
+    C("torque-accel-time-negative", f"torque --design {D} --accel-time-s -1", "--accel-time-s"),
+    C("torque-readout-nan", f"torque --design {D} --readout-deg nan", "--readout-deg"),
+    C("torque-two-models", f"torque --design {D} --urdf pt.urdf --joints tilt", "--urdf", "--design",
+      edits={"pt.urdf": URDF.format(mass="0.5", ixx="0.002", axis="0 1 0")}),
+    C("torque-no-model", "torque --joints tilt", "--urdf"),
+    C("torque-csv-missing-flag", f"torque --design {D} --profile csv", "--csv"),
+    C("torque-csv-missing-file", f"torque --design {D} --profile csv --csv nope.csv", "nope.csv"),
+    C("torque-csv-no-time", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "t_s",
+      edits={"p.csv": "time,tilt_deg\n0,0\n1,10\n"}),
+    C("torque-csv-time-backwards", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "t_s",
+      edits={"p.csv": "t_s,tilt_deg\n0,0\n1,10\n0.5,20\n"}),
+    C("torque-csv-text-cell", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "tilt_deg",
+      edits={"p.csv": "t_s,tilt_deg\n0,0\n0.1,ten\n0.2,20\n0.3,30\n0.4,40\n"}),
+    C("torque-csv-nan-cell", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "tilt_deg",
+      edits={"p.csv": "t_s,tilt_deg\n0,0\n0.1,nan\n0.2,20\n0.3,30\n0.4,40\n"}),
+    C("torque-csv-unknown-joint", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "neck",
+      edits={"p.csv": "t_s,tilt_deg,neck_deg\n0,0,0\n0.1,1,1\n0.2,2,2\n"}),
+    C("torque-erd-missing", "torque --example-robot-data nope/urdf/nope.urdf --joints a", "--example-robot-data", "nope"),
+    C("torque-on-pid-study", f"torque {PID}", "pid.toml", "kind", "tune"),
+    C("torque-on-envelope-study", f"torque {ENV}", "envelope.toml", "kind", "envelope"),
+    C("torque-on-identify-study", f"torque {ID}", "identify_synthetic.toml", "kind"),
+    C("torque-study-and-flags", f"torque {TQ} --design {D}", "--design", "romeo_head.toml"),
+    C("torque-study-profile-joint", f"torque {TQ}", "romeo_head.toml", "profile.joint", edits={TQ: ('kind = "trapezoid"\njoint = "NeckPitch"', 'kind = "trapezoid"\njoint = "Neck"')}),
+    C("torque-study-model-both", f"torque {TQ}", "romeo_head.toml", "model",
+      edits={TQ: ('example_robot_data = "romeo_description/urdf/romeo.urdf"', 'example_robot_data = "romeo_description/urdf/romeo.urdf"\ndesign = "designs/bbcpd.toml"')}),
+    C("torque-partial-figure", f"torque {FIG} --json r.json --figure {D}/f.png", "f.png", "cannot write"),
+    C("torque-json-is-folder", f"torque --design {D} --json studies", "studies", "cannot write"),
+    # ------------------------------------------------------------------ fig12 study
+    C("fig12-unit", f"torque {FIG}", "fig12.toml", "paper.unit", edits={FIG: ('unit = "N·mm"', 'unit = "furlong"')}),
+    C("fig12-fit-path", f"torque {FIG}", "fig12.toml", "fit.parameters[0].path",
+      edits={FIG: ('path = "catalogue.transmission_frame.mass_kg"', 'path = "catalogue.transmission_frame.colour"')}),
+    C("fig12-fit-bounds", f"torque {FIG}", "fig12.toml", "fit.parameters[0]",
+      edits={FIG: ("start = 0.8, lower = 0.05, upper = 0.97", "start = 0.8, lower = 0.97, upper = 0.05")}),
+    C("fig12-tolerance-negative", f"torque {FIG}", "fig12.toml", "fit.tolerance", edits={FIG: ("tolerance = 0.02", "tolerance = -0.02")}),
+    C("fig12-design-missing", f"torque {FIG}", "nope.toml", edits={FIG: ('"designs/low_cog.toml"', '"designs/nope.toml"')}),
+    # ------------------------------------------------------------------ pid study
+    C("pid-kind", f"tune {PID}", "pid.toml", "kind", edits={PID: ('kind = "pid"', 'kind = "pidd"')}),
+    C("pid-on-torque-study", f"tune {TQ}", "romeo_head.toml", "kind", "torque"),
+    C("pid-band-negative", f"tune {PID}", "pid.toml", "spec.band_deg", edits={PID: ("band_deg = 0.022", "band_deg = -0.022")}),
+    C("pid-amplitude-zero", f"tune {PID}", "pid.toml", "spec.amplitude_deg", edits={PID: ("amplitude_deg = 20.0", "amplitude_deg = 0.0")}),
+    C("pid-hold-longer", f"tune {PID}", "pid.toml", "spec.hold_s", edits={PID: ("hold_s = 0.3", "hold_s = 3.0")}),
+    C("pid-unknown-servo", f"tune {PID}", "pid.toml", "servos.neck", edits={PID: ('tilt = "servos/ht_s_4315.toml"\n', 'tilt = "servos/ht_s_4315.toml"\nneck = "servos/ht_s_4315.toml"\n')}),
+    C("pid-servo-file-missing", f"tune {PID}", "nope.toml", edits={PID: ('tilt = "servos/ht_s_4315.toml"', 'tilt = "servos/nope.toml"')}),
+    C("pid-popsize-zero", f"tune {PID}", "pid.toml", "optimizer.popsize", edits={PID: ("popsize = 10", "popsize = 0")}),
+    C("pid-posture-joint", f"tune {PID}", "pid.toml", "spec.postures_deg", edits={PID: ("postures_deg = { tilt", "postures_deg = { neck")}),
+    C("pid-paper-gain-text", f"tune {PID}", "pid.toml", "paper_gains.tilt.Kp", edits={PID: ("tilt = { Kp = 0.60", 'tilt = { Kp = "fast"')}),
+    C("pid-partial-json", f"tune {PID} --json {D}/t.json", "t.json", "cannot write"),
+    # ------------------------------------------------------------------ servo model files
+    C("model-resistance-negative", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "parameters.resistance_ohm",
+      edits={SM: ("resistance_ohm = { value = 4.6", "resistance_ohm = { value = -4.6")}),
+    C("model-no-source", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "parameters.gear_ratio",
+      edits={SM: ('gear_ratio = { value = 345.0, source = "assumed: typical 1:345 spur train of 40-mm bus servos" }', "gear_ratio = { value = 345.0 }")}),
+    C("model-unknown-parameter", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "parameters.warp",
+      edits={SM: ("[parameters]", '[parameters]\nwarp = { value = 1.0, source = "x" }')}),
+    C("model-static-below-coulomb", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "static_friction_Nm",
+      edits={SM: ("static_friction_Nm = { value = 0.05", "static_friction_Nm = { value = 0.01")}),
+    C("model-counts-zero", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "parameters.encoder_counts",
+      edits={SM: ("encoder_counts = { value = 16384", "encoder_counts = { value = 0")}),
+    C("model-register-bits", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "firmware.register_bits",
+      edits={SM: ("register_bits = 16", "register_bits = 7")}),
+    C("model-rating-negative", f"servo logs --model {SM} --design {D} -o logs", "ht_s_4315.toml", "ratings.rated_torque_Nm",
+      edits={SM: ("rated_torque_Nm = { value = 1.4", "rated_torque_Nm = { value = -1.4")}),
+    C("model-register-map-missing", f"servo emulate --pty --model {SM} --design {D} --duration-s 0.1", "nope.toml",
+      edits={SM: ('register_map = "registers_sms_sts.toml"', 'register_map = "nope.toml"')}),
+    # ------------------------------------------------------------------ register maps
+    C("map-size-three", f"servo emulate --pty --model {SM} --design {D} --duration-s 0.1", "registers_sms_sts.toml", "registers.id.size",
+      edits={RM: ("address = 5\nsize = 1", "address = 5\nsize = 3")}),
+    C("map-overlap", f"servo emulate --pty --model {SM} --design {D} --duration-s 0.1", "registers_sms_sts.toml", "baud_rate",
+      edits={RM: ("address = 6\nsize = 1", "address = 5\nsize = 1")}),
+    C("map-missing-required", f"servo emulate --pty --model {SM} --design {D} --duration-s 0.1", "registers_sms_sts.toml", "id",
+      edits={RM: ("[registers.id]", "[registers.idx]")}),
+    C("map-area", f"servo emulate --pty --model {SM} --design {D} --duration-s 0.1", "registers_sms_sts.toml", "registers.id.area",
+      edits={RM: ('size = 1\narea = "eeprom"\naccess = "rw"\nsigned = false\nmin = 0\nmax = 253', 'size = 1\narea = "flash"\naccess = "rw"\nsigned = false\nmin = 0\nmax = 253')}),
+    # ------------------------------------------------------------------ step logs (servo identify)
+    C("log-missing", f"servo identify nope.csv --nominal {SM}", "nope.csv", "not found"),
+    C("log-no-kp", f"servo identify l.csv --nominal {SM}", "l.csv", "kp", edits={"l.csv": _log(header="# note = nothing")}),
+    C("log-kp-text", f"servo identify l.csv --nominal {SM}", "l.csv", "kp", edits={"l.csv": _log(header="# kp = fast")}),
+    C("log-kp-negative", f"servo identify l.csv --nominal {SM}", "l.csv", "kp", edits={"l.csv": _log(header="# kp = -40")}),
+    C("log-text-cell", f"servo identify l.csv --nominal {SM}", "l.csv", "position_deg", edits={"l.csv": _log(rows="0,0,0\n0.001,5,x\n0.002,5,5\n")}),
+    C("log-nan-cell", f"servo identify l.csv --nominal {SM}", "l.csv", "position_deg", edits={"l.csv": _log(rows="0,0,0\n0.001,5,nan\n0.002,5,5\n")}),
+    C("log-ragged", f"servo identify l.csv --nominal {SM}", "l.csv", "line", edits={"l.csv": _log(rows="0,0,0\n0.001,5\n0.002,5,5\n")}),
+    C("log-time-backwards", f"servo identify l.csv --nominal {SM}", "l.csv", "t_s", edits={"l.csv": _log(rows="0,0,0\n0.002,5,1\n0.001,5,5\n")}),
+    C("log-no-rows", f"servo identify l.csv --nominal {SM}", "l.csv", edits={"l.csv": _log(rows=" ")}),
+    C("log-not-utf8", f"servo identify l.csv --nominal {SM}", "l.csv", "UTF-8", edits={"l.csv": b"# kp = 4\xff\n"}),
+    C("log-no-position", f"servo identify l.csv --nominal {SM}", "l.csv", "position", edits={"l.csv": _log().replace("t_s,command_deg,position_deg", "t_s,command_deg,where")}),
+    C("log-holdout-missing", f"servo identify l.csv --nominal {SM} --holdout nope.csv", "nope.csv", edits={"l.csv": _log()}),
+    C("log-partial-output", f"servo identify l.csv --nominal {SM} --json j.json -o {D}/m.toml", "m.toml", "cannot write", edits={"l.csv": _log()}),
+    # ------------------------------------------------------------------ identify study
+    C("identify-gains-negative", "report --studies studies --report rep", "identify_synthetic.toml", "logs.gains",
+      edits={ID: ("gains = [40.0, 5.0, 0.5]", "gains = [-40.0, 5.0, 0.5]")}),
+    C("identify-noise-negative", "report --studies studies --report rep", "identify_synthetic.toml", "logs.noise_counts",
+      edits={ID: ("noise_counts = 0.3", "noise_counts = -0.3")}),
+    C("identify-tolerance-negative", "report --studies studies --report rep", "identify_synthetic.toml", "tolerance",
+      edits={ID: ("tolerance = 0.05", "tolerance = -0.05")}),
+    C("identify-truth-unknown", "report --studies studies --report rep", "identify_synthetic.toml", "truth.scale.warp",
+      edits={ID: ("scale = { torque_constant_Nm_A = 1.08", "scale = { warp = 2.0, torque_constant_Nm_A = 1.08")}),
+    C("identify-joint", "report --studies studies --report rep", "identify_synthetic.toml", "joint",
+      edits={ID: ('joint = "tilt"', 'joint = "neck"')}),
+    # ------------------------------------------------------------------ tuning JSON (export)
+    C("export-list", f"export t.json --design {D} -o fw.json", "t.json", edits={"t.json": "[1, 2]"}),
+    C("export-kp-text", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt.Kp", edits={"t.json": _tuning(Kp="fast")}),
+    C("export-kp-missing", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt", "Kp", edits={"t.json": _tuning(Kp=None)}),
+    C("export-kp-negative", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt.Kp", edits={"t.json": _tuning(Kp=-1.0)}),
+    C("export-servo-number", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt",
+      edits={"t.json": json.dumps({"schema_version": 1, "design": "bbcpd", "servos": {"left_pan": 1, "tilt": 2, "right_pan": 3}})}),
+    C("export-model-missing", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt.servo_model", edits={"t.json": _tuning(servo_model="nope.toml")}),
+    C("export-not-json", f"export t.json --design {D} -o fw.json", "t.json", "JSON", edits={"t.json": "{kp: 1"}),
+    C("export-schema-version", f"export t.json --design {D} -o fw.json", "t.json", "schema_version",
+      edits={"t.json": _tuning().replace('"schema_version": 1', '"schema_version": 7')}),
+    C("export-wrong-design", "export t.json --design studies/designs/low_cog.toml -o fw.json", "t.json", "design", edits={"t.json": _tuning()}),
+    C("export-id-range", f"export t.json --design {D} -o fw.json --ids tilt=999", "--ids", "tilt", edits={"t.json": _tuning()}),
+    C("export-id-unknown-joint", f"export t.json --design {D} -o fw.json --ids neck=4", "--ids", "neck", edits={"t.json": _tuning()}),
+    C("export-id-duplicate", f"export t.json --design {D} -o fw.json --ids left_pan=1,tilt=1,right_pan=3", "--ids", "tilt", edits={"t.json": _tuning()}),
+    C("export-baud", f"export t.json --design {D} -o fw.json --baud 12345", "--baud", edits={"t.json": _tuning()}),
+    C("export-port-missing", f"export t.json --design {D} -o fw.json --port /dev/nonexistent-port", "--port", edits={"t.json": _tuning()}),
+    C("export-no-output", f"export t.json --design {D}", "-o", edits={"t.json": _tuning()}),
+    # ------------------------------------------------------------------ envelope files
+    C("envelope-samples-huge", f"envelope {ENV}", "envelope.toml", "tolerances.samples", "memory", edits={ENV: ("samples = 1000", "samples = 1000000000")}),
+    C("envelope-samples-negative", f"envelope {ENV}", "envelope.toml", "tolerances.samples", edits={ENV: ("samples = 1000", "samples = -1")}),
+    C("envelope-requirement-unknown", f"envelope {ENV}", "envelope.toml", "requirements.beauty", edits={ENV: ("[requirements.total_mass]", "[requirements.beauty]\nmax_kg = 1.0\n\n[requirements.total_mass]")}),
+    C("envelope-margin-negative", f"envelope {ENV}", "envelope.toml", "requirements.peak_torque.margin", edits={ENV: ("margin = 0.8                     # at most 80 % of the rated", "margin = -0.8 # at most 80 % of the rated")}),
+    C("envelope-mass-tol-negative", f"envelope {ENV}", "envelope.toml", "tolerances.mass_rel", edits={ENV: ("mass_rel = { default = 0.05 }", "mass_rel = { default = -0.05 }")}),
+    C("envelope-design-missing", f"envelope {ENV}", "nope.toml", edits={ENV: ('file = "designs/bbcpd.toml"', 'file = "designs/nope.toml"')}),
+    C("envelope-servo-unknown", f"envelope {ENV}", "envelope.toml", "designs.bbcpd.servos.tilt", edits={ENV: ('servos = { tilt = "ht_s_4315"', 'servos = { tilt = "ht_s_9999"')}),
+    C("envelope-motion-kind", f"envelope {ENV}", "envelope.toml", "motions.fig12.kind", edits={ENV: ('kind = "ramp_cruise"', 'kind = "wobble"')}),
+    C("envelope-motion-joint", f"envelope {ENV}", "envelope.toml", "motions.fig12.joint", edits={ENV: ('joint = "tilt"', 'joint = "neck"')}),
+    C("envelope-samples-flag-negative", f"envelope {ENV} --samples -1", "--samples"),
+    C("envelope-samples-flag-huge", f"envelope {ENV} --samples 2000000000", "--samples", "memory"),
+    C("envelope-workers-negative", f"envelope {ENV} --workers -3", "--workers"),
+    C("envelope-scheduler-no-port", f"envelope {ENV} --scheduler tcp://127.0.0.1", "--scheduler", "port"),
+    C("envelope-scheduler-scheme", f"envelope {ENV} --scheduler http://127.0.0.1:8786", "--scheduler"),
+    C("envelope-partial-junit", f"envelope {ENV} --json e.json --junit {D}/e.xml", "e.xml", "cannot write"),
+    C("envelope-on-sweep", f"envelope {SW}", "sweep.toml", "kind", "sweep"),
+    C("envelope-tuning-missing", f"envelope {ENV}", "nope.toml", edits={ENV: ('tuning = "gains/bbcpd_tuning.json"', 'tuning = "nope.toml"')}),
+    C("envelope-tuning-json-bad", f"envelope {ENV}", "t.json", "servos.tilt", edits={ENV: ('tuning = "gains/bbcpd_tuning.json"', 'tuning = "../t.json"'), "t.json": _tuning(Kp="fast")}),
+    # ------------------------------------------------------------------ sweep files
+    C("sweep-num-huge", f"sweep {SW} -o s.csv", "sweep.toml", "axes", "memory", edits={SW: ("num = 41", "num = 100000000")}),
+    C("sweep-num-zero", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].num", edits={SW: ("num = 41", "num = 0")}),
+    C("sweep-path-unknown", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].path", edits={SW: ('path = "catalogue.pose_module.mass_kg"', 'path = "catalogue.pose_module.colour"')}),
+    C("sweep-path-text-field", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].path", edits={SW: ('path = "catalogue.pose_module.mass_kg"', 'path = "catalogue.pose_module.source"')}),
+    C("sweep-stop-nan", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].stop", edits={SW: ("stop = 1.2", "stop = nan")}),
+    C("sweep-partial-figure", f"sweep {SW} -o s.csv --figure {D}/f.png", "f.png", "cannot write"),
+    C("sweep-on-envelope", f"sweep {ENV}", "envelope.toml", "kind", "envelope"),
+    # ------------------------------------------------------------------ emulator, recorder, synthetic logs
+    C("emulate-truth-unknown", f"servo emulate --pty --model {SM} --design {D} --truth-scale bogus=2", "--truth-scale", "bogus"),
+    C("emulate-truth-negative", f"servo emulate --pty --model {SM} --design {D} --truth-scale resistance_ohm=-1", "--truth-scale", "resistance_ohm"),
+    C("emulate-fault-unknown", f"servo emulate --pty --model {SM} --design {D} --faults bogus=0.1", "--faults", "bogus"),
+    C("emulate-fault-probability", f"servo emulate --pty --model {SM} --design {D} --faults drop=2", "--faults", "drop"),
+    C("emulate-ids-range", f"servo emulate --pty --model {SM} --design {D} --ids tilt=999", "--ids", "tilt"),
+    C("emulate-ids-joint", f"servo emulate --pty --model {SM} --design {D} --ids neck=1", "--ids", "neck"),
+    C("emulate-virtual-dt-negative", f"servo emulate --pty --model {SM} --design {D} --virtual-dt-s -1", "--virtual-dt-s"),
+    C("emulate-duration-negative", f"servo emulate --pty --model {SM} --design {D} --duration-s -1", "--duration-s"),
+    C("emulate-no-pty", f"servo emulate --model {SM} --design {D}", "--pty"),
+    C("record-id-range", f"servo record --port /dev/nonexistent --id 300 --model {SM} --design {D} -o r.csv", "--id"),
+    C("record-port-missing", f"servo record --port /dev/nonexistent --id 2 --model {SM} --design {D} -o r.csv", "--port"),
+    C("record-step-nan", f"servo record --port /dev/nonexistent --id 2 --step nan --model {SM} --design {D} -o r.csv", "--step"),
+    C("record-duration-zero", f"servo record --port /dev/nonexistent --id 2 --duration-s 0 --model {SM} --design {D} -o r.csv", "--duration-s"),
+    C("record-joint", f"servo record --port /dev/nonexistent --id 2 --joint neck --model {SM} --design {D} -o r.csv", "--joint", "neck"),
+    C("logs-amplitude-nan", f"servo logs --model {SM} --design {D} --amplitudes-deg nan -o logs", "--amplitudes-deg"),
+    C("logs-amplitude-zero", f"servo logs --model {SM} --design {D} --amplitudes-deg 0 -o logs", "--amplitudes-deg"),
+    C("logs-gains-two", f"servo logs --model {SM} --design {D} --gains 1,2 -o logs", "--gains"),
+    C("logs-noise-negative", f"servo logs --model {SM} --design {D} --noise-counts -1 -o logs", "--noise-counts"),
+    C("logs-joint", f"servo logs --model {SM} --design {D} --joint neck -o logs", "--joint", "neck"),
+    C("logs-output-is-file", f"servo logs --model {SM} --design {D} -o {D}", "bbcpd.toml", "cannot write"),
+    # ------------------------------------------------------------------ report / run
+    C("report-studies-missing", "report --studies nope --report rep", "nope"),
+    C("report-studies-empty", "report --studies empty --report rep", "empty", edits={"empty/README": "nothing here"}),
+    C("run-non-utf8-design", "run --studies studies --report rep --urdf-dir u", "x.toml", "UTF-8", edits={"studies/designs/x.toml": b"name = \"\xff\"\n"}),
+    C("run-same-name", "run --studies studies --report rep --urdf-dir u", "low_cog.toml", "name",
+      edits={"studies/designs/low_cog.toml": ('name = "low_cog"', 'name = "bbcpd"')}),
+    C("run-unknown-kind", "run --studies studies --report rep --urdf-dir u", "odd.toml", "kind",
+      edits={"studies/odd.toml": 'schema_version = 1\nkind = "dance"\ntitle = "x"\n'}),
+    C("run-bad-study-late", "run --studies studies --report rep --urdf-dir u", "tiago_pro_head.toml", "profile.speed_deg_s",
+      edits={"studies/tiago_pro_head.toml": ("speed_deg_s = 90.0", "speed_deg_s = -90.0")}),
+    # ------------------------------------------------------------------ flags (argparse)
+    C("flag-unknown", "urdf --colour red x.toml", "--colour", "--help"),
+    C("flag-missing-required", "export", "TUNING.json", "--help"),
+    C("flag-not-int", f"envelope {ENV} --workers many", "--workers"),
+    C("flag-no-command", "", "COMMAND"),
+    C("flag-unknown-command", "dance", "dance"),
+    C("flag-pairs", f"servo emulate --pty --model {SM} --design {D} --ids tilt", "--ids", "JOINT=ID"),
+]
+
+
+def _snapshot(*dirs: Path) -> dict:
+    out = {}
+    for d in dirs:
+        for p in sorted(d.rglob("*")):
+            key = str(p.relative_to(d.parent))
+            if p.is_symlink() or not p.is_file():
+                out[key] = ("dir" if p.is_dir() else "other", p.stat().st_mode if p.exists() else None)
+            else:
+                st = p.stat()
+                out[key] = (hashlib.sha256(p.read_bytes()).hexdigest(), st.st_mode, st.st_mtime_ns)
+    return out
+
+
+def _prepare(tmp: Path, case: Case) -> tuple[Path, Path]:
+    work, here = tmp / "work", tmp / "elsewhere"
+    here.mkdir()
+    shutil.copytree(STUDIES, work / "studies")
+    for rel in case.drop:
+        (work / rel).unlink()
+    for rel, e in case.edits.items():
+        p = work / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(e, tuple):
+            text = p.read_text(encoding="utf-8")
+            assert text.count(e[0]) == 1, f"{case.id}: {e[0]!r} is not in {rel} exactly once"
+            p.write_text(text.replace(e[0], e[1]), encoding="utf-8")
+        elif isinstance(e, bytes):
+            p.write_bytes(e)
+        else:
+            p.write_text(e, encoding="utf-8")
+    return work, here
+
+
+NOT_PATH_FLAGS = {"--example-robot-data", "--port", "--scheduler"}
+PATH_FLAGS = {"-o", "--output", "--design", "--urdf", "--csv", "--json", "--figure", "--junit", "--model", "--nominal",
+              "--holdout", "--studies", "--report", "--urdf-dir", "--figure-dir"}
+EXTENSIONS = (".csv", ".json", ".toml", ".urdf", ".xml", ".png")
+
+
+def _argv(case: Case, work: Path) -> list[str]:
+    """Paths below the work folder made absolute (the command runs elsewhere); the rest as given."""
+    out = []
+    for prev, a in zip(["", *case.argv], case.argv):
+        is_path = (prev not in NOT_PATH_FLAGS and not a.startswith(("-", "/")) and "://" not in a
+                   and ("/" in a or a.endswith(EXTENSIONS) or (work / a).exists() or prev in PATH_FLAGS))
+        out.append(str(work / a) if is_path else a)
+    return out
+
+
+def _run(case: Case, tmp: Path) -> dict:
+    """Run one case in its own folder; what the test asserts on."""
+    work, here = _prepare(tmp, case)
+    before = _snapshot(work, here)
+    argv = _argv(case, work)
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    r = subprocess.run([HEADDESIGN, *argv], cwd=here, capture_output=True, text=True, timeout=300, env=env)
+    after = _snapshot(work, here)
+    return {"argv": argv, "rc": r.returncode, "stdout": r.stdout, "stderr": r.stderr,
+            "changed": sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))}
+
+
+@pytest.fixture(scope="module")
+def outcomes(tmp_path_factory):
+    """Every case, run four at a time (each is a process that mostly imports): {id: outcome}."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        futures = {c.id: pool.submit(_run, c, tmp_path_factory.mktemp(c.id)) for c in CASES}
+        return {k: f.result() for k, f in futures.items()}
+
+
+def test_the_cases_are_many_and_distinct():
+    assert len(CASES) >= 120
+    assert len({c.id for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(case, outcomes):
+    r = outcomes[case.id]
+    err = r["stderr"].strip().splitlines()
+    where = f"headdesign {' '.join(r['argv'])}\nstdout: {r['stdout'][-800:]}\nstderr: {r['stderr'][-2000:]}"
+    assert r["rc"] == 2, where
+    assert "Traceback" not in r["stderr"], where
+    assert len(err) == 1, where
+    for name in case.names:
+        assert name in err[0], f"the line does not name {name!r}:\n{where}"
+    assert not r["changed"], f"written or changed: {r['changed']}\n{where}"
