@@ -129,6 +129,10 @@ def check_ids(ids: dict | None, joints, flag: str = "--ids") -> dict:
 
     if not ids:
         return dict(DEFAULT_IDS)
+    for j in ids:
+        if j not in joints:
+            raise InputError(None, flag, f"{j}: not a servo of the design ({', '.join(joints)})")
+    ids = {**{j: i for j, i in DEFAULT_IDS.items() if j not in ids}, **ids}  # the others keep their default IDs
     seen = {}
     for j, i in ids.items():
         if j not in joints:

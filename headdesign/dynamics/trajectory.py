@@ -275,8 +275,13 @@ def load_csv(path: str | Path, joints=None, hold_rad=None) -> Trajectory:
     path = Path(path)
     if not path.is_file():
         raise StudyError(path, "", "file not found")
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    except UnicodeDecodeError as e:
+        raise StudyError(path, "", f"not UTF-8 text: {e}") from None
+    except (OSError, csv.Error) as e:
+        raise StudyError(path, "", f"cannot read: {getattr(e, 'strerror', None) or e}") from None
     if len(rows) < 2:
         raise StudyError(path, "", "needs a header line and samples")
     header = [h.strip() for h in rows[0]]
