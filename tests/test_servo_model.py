@@ -180,3 +180,36 @@ def test_register_values(servo):
     assert regs == {"Kp": 575, "Ki": 11300, "Kd": 50}
     too_big = fw.to_registers(*fw.from_firmware(1.0, 2.0**fw.register_bits, 0.0))
     assert too_big["Ki"] is None and too_big["Kp"] == 100
+
+
+def test_servo_load_of_a_pendulum_is_its_closed_form():
+    """A rigid pendulum on a revolute y joint, its CoM at (x, z) = (0.03, -0.08) m: the inertia
+    about the axis is I_yy + m(x² + z²) (parallel axes), the holding torque m·g·(x cos θ − z sin θ)
+    = A sin(θ + φ) with A = m·g·√(x² + z²) — and the load's gravity_Nm equals Pinocchio's
+    generalised gravity at any angle, not only at the two it was identified from."""
+    import pinocchio as pin
+
+    from headdesign.dynamics import build_model_from_xml
+    from headdesign.servo import compute_servo_load
+
+    m, x, z, Iyy = 0.7, 0.03, -0.08, 2e-3
+    xml = f"""<robot name="pendulum">
+      <link name="base"/>
+      <link name="arm"><inertial><origin xyz="{x} 0 {z}"/><mass value="{m}"/>
+        <inertia ixx="{Iyy}" iyy="{Iyy}" izz="{Iyy}" ixy="0" ixz="0" iyz="0"/></inertial></link>
+      <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/>
+        <limit lower="-3" upper="3" effort="10" velocity="5"/></joint></robot>"""
+    head = build_model_from_xml(xml)
+    load = compute_servo_load(head, "j")
+    g0 = float(np.linalg.norm(head.model.gravity.linear))
+    assert load.inertia_kgm2 == pytest.approx(Iyy + m * (x**2 + z**2), rel=1e-12)
+    assert load.gravity_amplitude_Nm == pytest.approx(m * g0 * math.hypot(x, z), rel=1e-12)
+    assert "pendulum" in load.source and load.joint == "j"
+    for th in np.linspace(-2.5, 2.5, 7):
+        q = np.array([th])
+        want = float(pin.computeGeneralizedGravity(head.model, head.data, q)[0])
+        assert float(load.gravity_Nm(th)) == pytest.approx(want, abs=1e-12)
+    assert compute_servo_load(head, "j", source="bench").source == "bench"
+    flat = build_model_from_xml(xml.replace(f'xyz="{x} 0 {z}"', 'xyz="0 0 0"'))
+    fl = compute_servo_load(flat, "j")
+    assert fl.gravity_amplitude_Nm < 1e-12 and fl.gravity_phase_rad == 0.0

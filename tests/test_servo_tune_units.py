@@ -291,3 +291,77 @@ def test_optimizer_gains_meet_the_spec_on_every_perturbed_model(servo):
     assert o.trace["robust"] is True and 1 <= o.trace["generations"] <= 6
     assert all(check_robustness(servo, LOAD, o.gains, SPEC).values())
     assert _metrics(servo, (o.gains.kp, o.gains.ki, o.gains.kd)).meets(SPEC)
+
+
+# ---------------------------------------------------------------- edges of the procedure and the bound
+def test_paper_procedure_at_the_ends_of_its_ranges(servo):
+    """Ranges where no Kp overshoots keep the top of the range; ranges where every Kp
+    overshoots keep the bottom; a Ki range where nothing fluctuates keeps its top. The traces
+    are the scans: the grid and the metric at each gain, re-simulated here at two of them."""
+    low = tune_paper_procedure(servo, LOAD, SPEC, kp_range=(1e-3, 1e-2), ki_range=(1e-4, 1e-3), kd_range=(1e-5, 1e-3), n_grid=5)
+    assert low.gains.kp == pytest.approx(1e-2, rel=1e-12) and low.gains.ki == pytest.approx(1e-3, rel=1e-12)
+    high = tune_paper_procedure(servo, LOAD, SPEC, kp_range=(2e3, 5e3), n_grid=5)
+    assert high.gains.kp == pytest.approx(2e3, rel=1e-12)
+    scan = low.trace["kp_scan"]
+    assert scan["values"] == pytest.approx(np.geomspace(1e-3, 1e-2, 5).tolist(), rel=1e-12)
+    for i in (0, 4):
+        assert scan["overshoot_deg"][i] == pytest.approx(math.degrees(_metrics(servo, (scan["values"][i], 0.0, 0.0)).overshoot_rad), abs=1e-12)
+    ki_scan = low.trace["ki_scan"]
+    assert ki_scan["values"][0] == 0.0 and ki_scan["values"][1:] == pytest.approx(np.geomspace(1e-4, 1e-3, 5).tolist(), rel=1e-12)
+    assert ki_scan["fluctuation_deg"][2] == pytest.approx(
+        math.degrees(_metrics(servo, (low.gains.kp, ki_scan["values"][2], 0.0)).fluctuation_rad), abs=1e-12)
+    kd_scan = low.trace["kd_scan"]
+    assert kd_scan["values"][0] == 0.0 and len(kd_scan["meets_time_spec"]) == 6
+
+
+def test_batch_settling_is_the_worst_over_postures_and_variants(servo):
+    """A candidate that settles everywhere (its worst settling time is finite and the largest of
+    the one-by-one runs), and a P-only one that settles where gravity vanishes (θ = −φ) but not
+    where it pulls (a steady error g/(Kp·k_v) beyond the band): worst is inf and unsettled, even
+    though the last posture settles. A step later than the default: the command's timing matters."""
+    load = ServoLoad("pan", 1.0e-3, 0.2, 0.3)
+    spec = replace(SPEC, duration_s=1.0, postures_rad=(1.2, -0.3), t_step_s=0.03)
+    tuned = tune_optimizer(servo, load, spec, maxiter=10, popsize=8, robust=False)
+    assert tuned.meets_spec
+    good = (tuned.gains.kp, tuned.gains.ki, tuned.gains.kd)
+    weak = (good[0], 0.0, 0.0)
+    w = _batch_metrics(servo, load, [good[0], weak[0]], [good[1], weak[1]], [good[2], weak[2]], spec)
+
+    def one(gains, post):
+        p = servo.parameters
+        cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, post, spec.t_step_s)
+        r = simulate(p, load, gains, cmd)
+        return compute_step_metrics(r.t_s, r.position_rad[:, 0], post, spec)
+
+    ms = [one(good, post) for post in spec.postures_rad]
+    assert all(m.settled for m in ms) and w["settled"][0]
+    assert w["settling_time_s"][0] == pytest.approx(max(m.settling_time_s for m in ms), abs=1e-12)
+    weak_ms = [one(weak, post) for post in spec.postures_rad]
+    assert [m.settled for m in weak_ms] == [False, True]
+    assert not w["settled"][1] and w["settling_time_s"][1] == math.inf
+
+
+def test_minimum_move_time_cruises_at_the_no_load_speed(servo):
+    """A long move of a light, flat load reaches the no-load speed: accelerate to it, cruise,
+    brake — the trapezoid's closed form (distances v²/2a at each end, the rest at v)."""
+    from headdesign.servo import compute_minimum_move_time
+
+    p = servo.parameters
+    load = ServoLoad("left_pan", 1e-4)
+    J = load.inertia_kgm2 + p.armature_kgm2
+    a1, a2 = (p.max_torque_Nm - p.coulomb_friction_Nm) / J, (p.max_torque_Nm + p.coulomb_friction_Nm) / J
+    v, d = p.no_load_speed_rad_s, math.radians(90)
+    assert v**2 / (2 * a1) + v**2 / (2 * a2) < d  # long enough to cruise
+    want = v / a1 + v / a2 + (d - v**2 / (2 * a1) - v**2 / (2 * a2)) / v
+    assert compute_minimum_move_time(servo, load, 0.0, d) == pytest.approx(want, rel=1e-12)
+    assert compute_minimum_move_time(servo, load, 0.3, -d) == pytest.approx(want, rel=1e-12)  # either direction
+
+
+def test_minimum_move_time_is_infinite_when_the_servo_cannot_start(servo):
+    """Gravity against the move larger than the current-limited torque everywhere on the way."""
+    from headdesign.servo import compute_minimum_move_time
+
+    p = servo.parameters
+    load = ServoLoad("tilt", 0.02, 5 * p.max_torque_Nm, math.pi / 2)  # 5 T_max·cos(θ): uphill from 0 for small moves
+    assert compute_minimum_move_time(servo, load, 0.0, math.radians(5)) == math.inf
+    assert compute_minimum_move_time(servo, replace(load, gravity_amplitude_Nm=0.5 * p.max_torque_Nm), 0.0, math.radians(5)) < math.inf
