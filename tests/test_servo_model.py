@@ -213,3 +213,40 @@ def test_servo_load_of_a_pendulum_is_its_closed_form():
     flat = build_model_from_xml(xml.replace(f'xyz="{x} 0 {z}"', 'xyz="0 0 0"'))
     fl = compute_servo_load(flat, "j")
     assert fl.gravity_amplitude_Nm < 1e-12 and fl.gravity_phase_rad == 0.0
+
+
+@pytest.mark.parametrize("name, value, ok", [
+    ("resistance_ohm", 0.0, False), ("resistance_ohm", -1.0, False), ("resistance_ohm", float("nan"), False),
+    ("supply_voltage_V", True, False), ("sample_period_s", 1e-9, True),
+    ("viscous_friction_Nms_rad", 0.0, True), ("viscous_friction_Nms_rad", -1e-9, False), ("latency_s", -1e-9, False),
+    ("gear_efficiency", 1.0, True), ("gear_efficiency", 0.0, False), ("gear_efficiency", 1.0 + 1e-12, False),
+    ("pwm_deadband", 0.999, True), ("pwm_deadband", 1.0, False),
+    ("encoder_counts", 2, True), ("encoder_counts", 1, False), ("encoder_counts", 2.5, False),
+    ("static_friction_Nm", 0.04, True), ("static_friction_Nm", 0.0399, False),  # Coulomb friction is 0.04
+])
+def test_a_parameter_out_of_its_range_names_its_field(servo, name, value, ok):
+    """Each parameter's physical range, at its boundary: the error names the parameter and says
+    why (a servo model with a zero resistance or a gear that makes energy is refused)."""
+    from dataclasses import replace
+
+    from headdesign.servo import ServoModelError
+
+    p = servo.parameters
+    assert p.coulomb_friction_Nm == 0.04
+    if ok:
+        assert getattr(replace(p, **{name: value}), name) == value
+        return
+    with pytest.raises(ServoModelError) as e:
+        replace(p, **{name: value})
+    assert e.value.field == f"parameters.{name}" and e.value.file == "<memory>"
+    assert ("must be" in e.value.reason) and (repr(value) in e.value.reason or str(value) in e.value.reason or name == "static_friction_Nm")
+
+
+def test_gain_registers_hold_what_fits(servo):
+    """Register = firmware gain x scale, rounded; 0 .. 2^bits − 1 fit, one more does not."""
+    from dataclasses import replace
+
+    fw = replace(servo.firmware, kp_unit=1.0, ki_unit=1.0, kd_unit=1.0, register_bits=8, register_scale=1.0)
+    assert fw.to_registers(255.0, 0.0, 0.4) == {"Kp": 255, "Ki": 0, "Kd": 0}
+    assert fw.to_registers(256.0, -1.0, 1.6) == {"Kp": None, "Ki": None, "Kd": 2}
+    assert fw.from_firmware(*fw.to_firmware(3.0, 4.0, 5.0).values()) == (3.0, 4.0, 5.0)
