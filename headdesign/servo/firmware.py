@@ -62,7 +62,7 @@ def load_tuning(path) -> dict:
     doc = read_json(path, ExportError)
     _validate(doc, path, "tuning")
     for s in doc["servos"].values():
-        s["servo_model"] = str(path.parent / s["servo_model"])
+        s["servo_model"] = str((path.parent / s["servo_model"]).resolve())
     return doc
 
 
@@ -113,9 +113,12 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
         field = f"servos.{joint}"
         if "servo_model" not in t:
             raise ExportError(tuning_file, f"{field}.servo_model", "missing: the tuning file must name the servo model")
-        if not Path(t["servo_model"]).is_file():
+        model_path = Path(t["servo_model"])
+        if not model_path.is_absolute() and tuning_file is not None:  # a path inside a file is relative to that file
+            model_path = Path(tuning_file).parent / model_path
+        if not model_path.is_file():
             raise ExportError(tuning_file, f"{field}.servo_model", f"{t['servo_model']}: file not found (relative to the tuning file)")
-        model = load_servo_model(t["servo_model"])
+        model = load_servo_model(model_path)
         if model.register_map is None:
             raise ExportError(model.path, "register_map", "the servo model names no register map file")
         rmap = load_register_map(model.register_map)
