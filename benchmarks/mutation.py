@@ -22,7 +22,9 @@ tests fail for each (the target: at least three, saying what is wrong).
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import random
 import re
 import shutil
 import subprocess
@@ -77,7 +79,22 @@ def checkout(rev: str, where: Path) -> Path:
     return where
 
 
-def run_mutmut(src: Path, modules: list[str], tests: list[str], children: int) -> tuple[dict[str, Counter], list[str]]:
+def all_mutants(src: Path, env: dict) -> list[str]:
+    """Every mutant's name: mutmut generates them, then refuses a filter that matches none."""
+    subprocess.run([sys.executable, "-m", "mutmut", "run", "__no_such_mutant__"], cwd=src, env=env, capture_output=True, text=True)
+    return sorted(k for f in (src / "mutants").rglob("*.meta") for k in json.loads(f.read_text())["exit_code_by_key"])
+
+
+def sample_mutants(names: list[str], per_module: int, seed: int = 0) -> list[str]:
+    """``per_module`` mutants drawn at random (seeded) from each module's."""
+    by_mod: dict[str, list[str]] = {}
+    for n in names:
+        by_mod.setdefault(n.split(".x_")[0].split(".xǁ")[0], []).append(n)
+    rng = random.Random(seed)
+    return sorted(x for ns in by_mod.values() for x in rng.sample(ns, min(per_module, len(ns))))
+
+
+def run_mutmut(src: Path, modules: list[str], tests: list[str], children: int, sample: int = 0) -> tuple[dict[str, Counter], list[str]]:
     tests = [t for t in tests if (src / t).is_file()]
     config = "\n[tool.mutmut]\n" + f"source_paths = {modules!r}\n".replace("'", '"') + (
         f"pytest_add_cli_args_test_selection = {tests!r}\n".replace("'", '"') +
@@ -86,7 +103,8 @@ def run_mutmut(src: Path, modules: list[str], tests: list[str], children: int) -
     with open(src / "pyproject.toml", "a", encoding="utf-8") as f:
         f.write(config)
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    run = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(children)], cwd=src, env=env,
+    chosen = sample_mutants(all_mutants(src, env), sample) if sample else []
+    run = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(children), *chosen], cwd=src, env=env,
                          capture_output=True, text=True)
     if run.returncode:
         tail = "\n".join((run.stdout + run.stderr).replace("\r", "\n").splitlines()[-15:])
@@ -95,9 +113,10 @@ def run_mutmut(src: Path, modules: list[str], tests: list[str], children: int) -
                          capture_output=True, text=True).stdout
     per: dict[str, Counter] = {}
     survivors = []
+    keep = set(chosen)
     for line in out.splitlines():
         m = re.match(r"\s*(headdesign\.[\w.]+?)\.(x_|xǁ)\S*__mutmut_\d+: (.+)$", line)
-        if m:
+        if m and (not keep or line.split(":")[0].strip() in keep):
             per.setdefault(m.group(1), Counter())[m.group(3).strip()] += 1
             if m.group(3).strip() != "killed":
                 survivors.append(line.strip())
@@ -132,6 +151,7 @@ def main() -> int:
     ap.add_argument("--modules", nargs="*", help="only these module paths below the checkout")
     ap.add_argument("--tests", nargs="*", help="test files to run the mutants against (default: the group's)")
     ap.add_argument("--max-children", type=int, default=2)
+    ap.add_argument("--sample", type=int, default=0, metavar="N", help="run N mutants drawn at random from each module (default: all)")
     ap.add_argument("--semantic", action="store_true", help="run the three semantic mutations instead")
     ap.add_argument("--survivors", action="store_true", help="list the surviving mutants")
     args = ap.parse_args()
@@ -152,14 +172,15 @@ def main() -> int:
             src = checkout(args.rev, Path(tmp) / name)
             modules = [m for m in modules if (src / m).is_file()]
             t1 = time.perf_counter()
-            p, s = run_mutmut(src, modules, args.tests or tests, args.max_children)
+            p, s = run_mutmut(src, modules, args.tests or tests, args.max_children, args.sample)
             print(f"[{name}: {sum(sum(c.values()) for c in p.values())} mutants in {(time.perf_counter() - t1) / 60:.1f} min]",
                   file=sys.stderr, flush=True)
             per.update(p)
             survivors += s
             shutil.rmtree(src, ignore_errors=True)
         wall = time.perf_counter() - t0
-    print(f"mutation score at {rev} (mutmut, each group against its stage's fast tests, not the slow ones), "
+    what = f"{args.sample} mutants drawn per module" if args.sample else "every mutant"
+    print(f"mutation score at {rev} (mutmut, {what}, each group against its stage's fast tests, not the slow ones), "
           f"{wall / 60:.1f} min on {args.max_children} workers")
     print(f"{'module':<42} {'mutants':>8} {'killed':>7} {'survived':>9} {'timeout':>8} {'other':>6} {'score':>7}")
     total = Counter()
