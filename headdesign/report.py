@@ -372,6 +372,10 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
                           f"{_fmt(r.limit * r.scale)} {r.unit}", f"{r.margin:.1%}", f"{r.pass_fraction:.1%}", r.status])
         L.append(_table(["requirement", "nominal", "worst", "limit", "margin", "samples passing", "result"], table))
         L.append("")
+        if d in res.gains_from:
+            where, _, how = res.gains_from[d].partition(" (")
+            L.append(f"Settling time and steady-state error of the gains in `{where}` ({how}.")
+            L.append("")
         wp = res.worst_postures.get(d)
         if wp:
             L.append("Worst holding posture (nominal): " + ", ".join(f"{j} {_fmt(v, 3)}°" for j, v in wp.items()) + ".")
@@ -385,8 +389,9 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
              "I²R with I = τ/(η·N·K_t) at the worst posture of a grid over the joint ranges; static friction, which could "
              "hold part of the load for free, is ignored (conservative). Electrical energy integrates the positive part of "
              "I²R + K_t·N·ω·I: the supply takes no braking energy back. Assembly offsets move parts on their links, not "
-             "the joints. Settling time and steady-state error come from the tuned gains (the design's PID study) simulated "
-             "against each sample's load (J from CRBA, gravity A·sin(θ+φ)) for the nominal and the first "
+             "the joints. Settling time and steady-state error come from the gains the envelope file names for the design — the "
+             "tuning JSON the team ships (`headdesign tune --json`, evaluated as shipped; a test checks the BBCPD's equals what "
+             "`studies/pid.toml` selects) or a PID study tuned in the run — simulated against each sample's load (J from CRBA, gravity A·sin(θ+φ)) for the nominal and the first "
              "`step_samples` samples.")
     L.append("")
     return ReportPiece("\n".join(L), {})

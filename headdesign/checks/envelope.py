@@ -21,6 +21,7 @@ Units: limits carry their unit in the key (``max_W`` or ``max_mW``, ``max_s`` or
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +92,9 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
         raw = concat_metrics(parts)
         steps = _step_metrics(study, entry, raw, design, progress) if any(
             r.kind.needs_tuning and (r.designs is None or dname in r.designs) for r in study.requirements) else {}
+        if steps and entry.tuning is not None:
+            how = "shipped gains" if entry.tuning.suffix == ".json" else "tuned in this run"
+            res.gains_from[dname] = f"{os.path.relpath(entry.tuning, study.path.parent)} ({how})"
         post = ev.samples.posture_q[int(raw.servo_sets["servos"].holding_posture[0])] if entry.servos else None
         if post is not None:
             res.worst_postures[dname] = {j: math.degrees(float(post[i])) for i, j in enumerate(ev.joints)}
