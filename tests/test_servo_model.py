@@ -250,3 +250,64 @@ def test_gain_registers_hold_what_fits(servo):
     assert fw.to_registers(255.0, 0.0, 0.4) == {"Kp": 255, "Ki": 0, "Kd": 0}
     assert fw.to_registers(256.0, -1.0, 1.6) == {"Kp": None, "Ki": None, "Kd": 2}
     assert fw.from_firmware(*fw.to_firmware(3.0, 4.0, 5.0).values()) == (3.0, 4.0, 5.0)
+
+
+def test_step_command_in_closed_form():
+    from headdesign.servo import step_command
+
+    c = step_command(0.5, 0.01, 1e-3, start_rad=0.2, t_step_s=0.004)
+    assert len(c) == 11  # t = 0, 1 ms, ..., 10 ms
+    assert c.tolist() == [0.2] * 4 + [0.7] * 7  # the sample at exactly t_step has stepped
+
+
+def test_delay_command_per_column_and_at_the_ends():
+    """Column b sees the command ceil(latency_b / Ts) samples late; before the first sample it
+    sees the first command (the servo was settled there)."""
+    from headdesign.servo import delay_command
+
+    cmd = np.column_stack([np.arange(6.0), 10 + np.arange(6.0), 20 + np.arange(6.0)])
+    got = delay_command(cmd, np.array([0.0, 2.5e-3, 7e-3]), 1e-3)
+    assert got[:, 0].tolist() == [0, 1, 2, 3, 4, 5]
+    assert got[:, 1].tolist() == [10, 10, 10, 10, 11, 12]  # 2.5 ms -> 3 samples
+    assert got[:, 2].tolist() == [20] * 6  # later than the run: the first command throughout
+    assert delay_command([1, 2, 3], 1e-3, 1e-3).tolist() == [1.0, 1.0, 2.0]
+
+
+def test_simulate_starts_where_it_is_told_and_broadcasts_both_ways(servo):
+    """theta0 is where the servo rests before the run (not the first command); a single command
+    column drives a batch of gains, and a batch of commands a single gain set, each column as
+    if run alone; the returned command is the one given."""
+    load = ServoLoad("left_pan", 6e-4)
+    cmd = step_command(math.radians(2), 0.05, 1e-3, start_rad=0.1)
+    r = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmd, theta0_rad=0.3)
+    assert r.position_rad[0, 0] == pytest.approx(0.3, abs=1e-12)
+    np.testing.assert_array_equal(r.command_rad[:, 0], cmd)
+    kp = np.array([4.0, 8.0, 16.0])
+    batch = simulate(servo.parameters, load, (kp, 5.0, 0.05), cmd)
+    cmds = np.column_stack([cmd, cmd + 0.1, cmd - 0.2])
+    batch2 = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmds)
+    for b in range(3):
+        one = simulate(servo.parameters, load, (kp[b], 5.0, 0.05), cmd)
+        np.testing.assert_allclose(batch.position_rad[:, b], one.position_rad[:, 0], rtol=0, atol=1e-15)
+        one2 = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmds[:, b])
+        np.testing.assert_allclose(batch2.position_rad[:, b], one2.position_rad[:, 0], rtol=0, atol=1e-15)
+
+
+def test_encoder_jitter_has_the_asked_spread_and_its_own_generator(servo):
+    """The measured position is the true one plus Gaussian jitter, quantised: its error has the
+    spread sqrt(σ² + q²/12) and no bias; the same generator state repeats the run, another
+    does not; without jitter the measurement is the quantised truth."""
+    load = ServoLoad("left_pan", 6e-4)
+    cmd = np.zeros(4000)
+    q = servo.parameters.resolution_rad
+    sigma = 3 * q
+    r = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmd, noise_rad=sigma, rng=np.random.default_rng(7))
+    err = r.measured_rad[:, 0] - r.position_rad[:, 0]
+    assert np.std(err) == pytest.approx(math.sqrt(sigma**2 + q**2 / 12), rel=0.06)
+    assert abs(np.mean(err)) < 4 * sigma / math.sqrt(len(err))
+    again = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmd, noise_rad=sigma, rng=np.random.default_rng(7))
+    np.testing.assert_array_equal(again.measured_rad, r.measured_rad)
+    other = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmd, noise_rad=sigma, rng=np.random.default_rng(8))
+    assert not np.array_equal(other.measured_rad, r.measured_rad)
+    clean = simulate(servo.parameters, load, (8.0, 5.0, 0.05), cmd)
+    np.testing.assert_array_equal(clean.measured_rad, np.round(clean.position_rad / q) * q)
