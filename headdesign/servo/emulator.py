@@ -46,6 +46,10 @@ class Faults:
 class EmulatedServo:
     """One servo: register file, EEPROM store, and the moving model."""
 
+    MODEL_NUMBER = 777
+    """What the emulated servo answers at ``model_number``: the STS3215's (SMS_STS.h); the
+    HT-S-4315's is not public."""
+
     FACTORY_GAINS = (40.0, 5.0, 0.5)
     """Gains in the registers of a new servo, SI (duty/rad, duty/(rad·s), duty·s/rad)."""
 
@@ -64,8 +68,15 @@ class EmulatedServo:
         for name, v in {**init, **(defaults or {})}.items():
             if name in regs:
                 self._poke(regs[name], v)
+        # Factory values a new servo has: the full angle range and the full torque, its model number.
+        factory = {"min_angle_limit": "min", "max_angle_limit": "max", "max_torque": "max", "model_number": self.MODEL_NUMBER}
+        for name, v in factory.items():
+            if name in regs and name not in (defaults or {}):
+                self._poke(regs[name], getattr(regs[name], v) if isinstance(v, str) else v)
         # The servo's hidden truth: it starts at rest at its encoder centre.
         self.eeprom[:] = self.memory
+        self.pending: tuple[int, bytes] | None = None
+        """A REG_WRITE waiting for ACTION: (address, data)."""
         self.resets = 0
         self.clock = time.monotonic
         """Where the servo's time comes from: wall clock, or an emulator's virtual bus clock."""
@@ -77,6 +88,7 @@ class EmulatedServo:
         self.lock = threading.RLock()
         """Held by every method that reads or changes the servo: the pty server's thread and
         a test (or a power cycle) may call at the same time."""
+        self._reset_ram()
 
     # register file -------------------------------------------------------------------
     def _poke(self, reg, raw: int):
@@ -97,14 +109,21 @@ class EmulatedServo:
             return bytes(self.memory[address:address + length])
 
     def write(self, address: int, data: bytes, partial: bool = False) -> None:
-        """Write bytes; EEPROM-area bytes persist when unlocked. ``partial`` applies only the
-        first half and then resets the servo (an injected fault)."""
+        """Write bytes; read-only registers keep their values, goal positions are clamped to
+        the angle limits, EEPROM-area bytes persist when unlocked. ``partial`` applies only
+        the first half and then resets the servo (an injected fault)."""
         with self.lock:
             self.advance()
             n = len(data)
             if partial:
                 n = max(1, n // 2)
+            keep = {reg.name: bytes(self.memory[reg.address:reg.address + reg.size]) for reg in self.rmap.registers.values()
+                    if reg.access == "r" and reg.address < address + n and address < reg.address + reg.size}
             self.memory[address:address + n] = data[:n]
+            for name, old in keep.items():
+                reg = self.rmap.registers[name]
+                self.memory[reg.address:reg.address + reg.size] = old
+            self._clamp_goal()
             unlocked = self.peek("lock") == 0
             for reg in self.rmap.registers.values():
                 if reg.area == "eeprom" and address <= reg.address < address + n and unlocked:
@@ -112,19 +131,61 @@ class EmulatedServo:
             if partial:
                 self.power_cycle()
 
+    def action(self) -> None:
+        """ACTION: apply the pending REG_WRITE, if any (as one write)."""
+        with self.lock:
+            if self.pending is not None:
+                address, data = self.pending
+                self.pending = None
+                self.write(address, data)
+
     def power_cycle(self) -> None:
-        """RAM is lost; EEPROM-area registers come back from the EEPROM store."""
+        """RAM is lost; EEPROM-area registers come back from the EEPROM store, the torque limit
+        from the maximum torque, the goal is where the servo stands, the lock is set."""
         with self.lock:
             ram_defaults = bytearray(256)
             for reg in self.rmap.registers.values():
                 if reg.area == "eeprom":
                     ram_defaults[reg.address:reg.address + reg.size] = self.eeprom[reg.address:reg.address + reg.size]
             self.memory[:] = ram_defaults
-            self._poke(self.rmap.registers["lock"], 1)
-            if "present_position" in self.rmap.registers:
-                self._sync_position()
+            self._reset_ram()
             self.resets += 1
             self._t_last = None
+            self.pending = None
+
+    def _reset_ram(self) -> None:
+        regs = self.rmap.registers
+        self._poke(regs["lock"], 1)
+        if "torque_limit" in regs and "max_torque" in regs:
+            self._poke(regs["torque_limit"], self.peek("max_torque"))
+        for name, value in self._sensors().items():
+            if name in regs:
+                self._poke(regs[name], value)
+        if "present_position" in regs:
+            self._sync_position()
+            if "goal_position" in regs:
+                self._poke(regs["goal_position"], self.peek("present_position"))
+
+    def _sensors(self) -> dict[str, int]:
+        """Read-only registers a servo fills itself: the supply voltage, a room temperature."""
+        regs = self.rmap.registers
+        out = {}
+        if "present_voltage" in regs:
+            out["present_voltage"] = regs["present_voltage"].to_raw(self.model.parameters.supply_voltage_V)
+        if "present_temperature" in regs:
+            out["present_temperature"] = regs["present_temperature"].to_raw(25.0)
+        return out
+
+    def _clamp_goal(self) -> None:
+        """A goal beyond the angle limits is held at the limit (the firmware does the same)."""
+        regs = self.rmap.registers
+        if not all(n in regs for n in ("goal_position", "min_angle_limit", "max_angle_limit")):
+            return
+        lo, hi = self.peek("min_angle_limit"), self.peek("max_angle_limit")
+        if lo < hi:
+            g = self.peek("goal_position")
+            if not lo <= g <= hi:
+                self._poke(regs["goal_position"], min(max(g, lo), hi))
 
     # motion ---------------------------------------------------------------------------
     def _gains_si(self) -> Gains:
@@ -210,6 +271,19 @@ class Emulator:
                 if s is not None:
                     s.write(addr, bytes(body[k + 1:k + 1 + length]), partial=rng.random() < f.reset_mid_write)
             return None
+        if ins == P.SYNC_READ:  # each listed servo answers in turn, as if read one by one
+            addr, length = pkt.params[0], pkt.params[1]
+            out = b""
+            for i in pkt.params[2:]:
+                s = self._servo(i)
+                if s is not None:
+                    out += self._faulty(i, P.build_status(i, 0, s.read(addr, length)))
+            return out or None
+        if ins == P.ACTION:
+            for s in (list(self.servos.values()) if sid == P.BROADCAST_ID else [self._servo(sid)]):
+                if s is not None:
+                    s.action()
+            return None if sid == P.BROADCAST_ID or self._servo(sid) is None else self._faulty(sid, P.build_status(sid, 0))
         targets = list(self.servos.values()) if sid == P.BROADCAST_ID else [self._servo(sid)]
         if targets == [None]:
             return None
@@ -226,14 +300,21 @@ class Emulator:
                 if partial:
                     self.log.append(f"servo {sid} reset during a write")
                     return None
-            else:
-                error = 0x08  # instruction error
+            elif ins == P.REG_WRITE:
+                s.pending = (pkt.params[0], bytes(pkt.params[1:]))
+            else:  # the SCS protocol has no instruction-error bit: an instruction it does not know gets no reply
+                return None
         if sid == P.BROADCAST_ID:
             return None
+        return self._faulty(sid, P.build_status(sid, error, reply_params))
+
+    def _faulty(self, sid: int, reply: bytes) -> bytes | None:
+        """A reply with the injected faults applied (None: lost or delayed)."""
+        f, rng = self.faults, self.rng
         if rng.random() < f.drop:
             self.log.append(f"dropped reply to {sid}")
             return None
-        out = bytearray(P.build_status(sid, error, reply_params))
+        out = bytearray(reply)
         if rng.random() < f.bad_checksum:
             out[-1] ^= 0x5A
         if rng.random() < f.corrupt:
