@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from headdesign.servo.bus import Bus, BusError, record_step, write_configuration, write_firmware
+from headdesign.servo import protocol as P
 from headdesign.servo.emulator import EmulatedServo, Emulator, Faults, PtyServer
 from headdesign.servo import ServoLoad, load_servo_model
 from headdesign.servo.protocol import load_register_map
@@ -365,3 +366,74 @@ def test_the_servo_state_is_locked_against_other_threads(rmap, servo_model):
             assert not done.wait(0.2), "the server read the servo while another thread held it"
         t.join(2.0)
         assert done.is_set()
+
+
+@pytest.mark.parametrize("late_s", [0.03, 0.203, 0.25])
+def test_late_replies_across_the_timeout_and_guard_are_never_taken_for_another_request(rmap, servo_model, late_s):
+    """Replies delayed from inside the driver's 50 ms timeout to past the timeout plus its
+    150 ms guard (where a late reply used to be read as the next request's: "min_angle_limit:
+    read back 7000, wrote 5000", and an "unchanged" claim false, about one run in 36 on this machine):
+    every claim is true — "configured" means the power-cycled servo holds the configuration,
+    "unchanged" that it holds what it had."""
+    names = list(CONFIG["registers"])
+    strays = 0
+    for seed in range(4):
+        s = make_servo(2, rmap, servo_model)
+        original = _state(s, rmap, names)
+        with PtyServer(Emulator([s], Faults(late=0.15, late_s=late_s, seed=seed))) as srv, Bus(srv.path, rmap) as bus:
+            o = write_configuration(bus, CONFIG)
+            strays += bus.stats["stray_replies"]
+        s.power_cycle()
+        after = {n: v[1] for n, v in _state(s, rmap, names).items()}
+        if o.status == "configured":
+            assert after == CONFIG["registers"], (late_s, seed, o, after)
+        else:
+            assert o.status == "unchanged" and after == {n: v[1] for n, v in original.items()}, (late_s, seed, o, after)
+        assert s.peek("lock") == 1
+    if late_s > 0.2:  # replies that come after the guard met later requests, and were dropped
+        assert strays > 0
+
+
+class _StalePort:
+    """A port where the reply to each read arrives late: during the next request, just before
+    that request's own reply (the previous read was of the p_gain: 13039)."""
+
+    def __init__(self, memory: bytes, first_stale: bytes):
+        self.memory, self.queue, self.in_waiting, self.late = memory, b"", 0, first_stale
+
+    def reset_input_buffer(self):
+        self.queue = b""
+
+    def write(self, packet: bytes):
+        [req] = P.PacketParser().feed(packet)
+        addr, n = req.params[0], req.params[1]
+        reply = P.build_status(req.id, 0, self.memory[addr:addr + n])
+        self.queue += self.late + reply
+        self.late = P.build_status(req.id, 0, (13039).to_bytes(2, "little") + self.memory[addr + 2:addr + n])
+
+    def flush(self):
+        pass
+
+    def read(self, n):
+        out, self.queue = self.queue[:n], self.queue[n:]
+        return out
+
+    def close(self):
+        pass
+
+
+def test_a_stale_reply_of_the_same_register_size_is_not_taken(rmap):
+    from headdesign.servo.bus import READ_CONTEXTS
+
+    """The protocol numbers no request: a late 2-byte reply looks like the answer to any 2-byte
+    read. Reads ask for a length that differs from the previous reads', so the stale packet is
+    dropped and counted, and the real value is read — on every one of several reads in a row."""
+    memory = bytearray(256)
+    reg = rmap.registers["i_gain"]
+    memory[reg.address:reg.address + reg.size] = (37).to_bytes(2, "little")
+    bus = Bus("loop://", rmap)
+    # The late reply of the read before the first: it asked for the context before 0.
+    bus.port = _StalePort(bytes(memory), P.build_status(3, 0, (13039).to_bytes(2, "little") + bytes(READ_CONTEXTS - 1)))
+    for _ in range(6):
+        assert bus.read(3, "i_gain") == 37
+    assert bus.stats["stray_replies"] >= 6

@@ -11,7 +11,7 @@ from headdesign.servo import EmulatedServo, Emulator, PtyServer, ServoLoad, load
 
 from conftest import STUDIES
 
-sdk = pytest.importorskip("scservo_sdk")
+import scservo_sdk as sdk  # noqa: E402  (ftservo-python-sdk, a test dependency)
 
 
 @pytest.fixture(scope="module")

@@ -35,6 +35,11 @@ def _port_errors() -> tuple[type[BaseException], ...]:
     return (OSError, _TermiosError, serial.SerialException)
 
 
+READ_CONTEXTS = 4
+"""Consecutive reads ask for this many different lengths (see :meth:`Bus.read`): a reply later
+than the timeout is dropped unless it comes more than this many requests late."""
+
+
 class BusError(HeadDesignError):
     """A bus transaction failed: the servo, the register and why."""
 
@@ -59,8 +64,8 @@ class Bus:
         self.rmap = rmap
         self.timeout_s = timeout_s
         self.retries = retries
-        self.parser = P.PacketParser()
-        self.stats = {"requests": 0, "retries": 0, "timeouts": 0}
+        self.parser = P.PacketParser(status=True)
+        self.stats = {"requests": 0, "retries": 0, "timeouts": 0, "stray_replies": 0}
         self.virtual_dt_s = virtual_dt_s
         """With an emulator on a virtual clock: the same bus time per request (see Emulator)."""
         self.vclock = 0.0
@@ -81,19 +86,22 @@ class Bus:
         self.close()
 
     # transport ------------------------------------------------------------------------
-    def _request(self, sid: int, packet: bytes, what: str, reply: bool = True) -> "P.Packet | None":
+    def _request(self, sid: int, packet: bytes, what: str, reply: bool = True, length: int = 0) -> "P.Packet | None":
+        """Send a request; return its reply: from ``sid``, with ``length`` parameter bytes.
+        A status packet from another servo or of another length (the late reply of an earlier
+        request, a second device) is dropped, not taken for this request's."""
         try:
-            return self._exchange(sid, packet, what, reply)
+            return self._exchange(sid, packet, what, reply, length)
         except _port_errors() as e:  # the adapter was unplugged, the pty closed: one line, not a traceback
             raise BusError(sid, "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
 
-    def _exchange(self, sid: int, packet: bytes, what: str, reply: bool) -> "P.Packet | None":
+    def _exchange(self, sid: int, packet: bytes, what: str, reply: bool, length: int) -> "P.Packet | None":
         self.stats["requests"] += 1
         for attempt in range(self.retries + 1):
             if attempt:
                 self.stats["retries"] += 1
             self.port.reset_input_buffer()
-            self.parser = P.PacketParser()
+            self.parser = P.PacketParser(status=True)
             if self.virtual_dt_s:
                 self.vclock += self.virtual_dt_s
             self.port.write(packet)
@@ -105,8 +113,9 @@ class Bus:
                 data = self.port.read(max(1, self.port.in_waiting or 1))
                 for pkt in self.parser.feed(data):
                     # A half-duplex adapter (or loop://) echoes our own request: not a reply.
-                    if pkt.id == sid and bytes(pkt.raw) != packet:
+                    if pkt.id == sid and bytes(pkt.raw) != packet and len(pkt.params) == length:
                         return pkt
+                    self.stats["stray_replies"] += 1
             self.stats["timeouts"] += 1
             # A late reply must not be taken for the next request's: let the line go quiet.
             time.sleep(self.guard_s)
@@ -121,12 +130,17 @@ class Bus:
             return False
 
     def read(self, sid: int, name: str) -> int:
+        """One register. The read asks for 0-3 bytes more than the register has, a different
+        count on consecutive reads: the protocol numbers no request, so the reply's length is
+        what tells this read's reply from a late one to an earlier read of the same size."""
         reg = self._reg(sid, name)
-        pkt = self._checked(sid, name, self._request(sid, P.build_read(sid, (reg.address, reg.size)), name))
-        if len(pkt.params) != reg.size:
-            raise BusError(sid, name, f"reply has {len(pkt.params)} bytes, expected {reg.size}")
+        extra = self.stats["requests"] % READ_CONTEXTS
+        n = reg.size + extra if reg.address + reg.size + extra <= 256 else reg.size
+        pkt = self._checked(sid, name, self._request(sid, P.build_read(sid, (reg.address, n)), name, length=n))
+        if len(pkt.params) != n:
+            raise BusError(sid, name, f"reply has {len(pkt.params)} bytes, expected {n}")
         try:
-            return reg.decode(bytes(pkt.params))
+            return reg.decode(bytes(pkt.params[:reg.size]))
         except P.ProtocolError as e:  # a reply the map cannot decode is a bad reply, like any other
             raise BusError(sid, name, f"undecodable reply: {e}") from None
 

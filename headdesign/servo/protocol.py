@@ -62,6 +62,9 @@ BROADCAST_ID = 0xFE
 MAX_ID = 0xFD
 """Highest ID of a single servo (253)."""
 _MAX_LEN = 0xFF  # LEN is one byte: at most 253 parameters
+MAX_LENGTH = 250
+"""The longest LEN a packet may announce: the SDK's TXPACKET_MAX_LEN / RXPACKET_MAX_LEN; a
+header announcing more is a false one."""
 
 
 class Instruction(enum.IntEnum):
@@ -258,8 +261,12 @@ class PacketParser:
     :meth:`resync` to give up on the pending header.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, status: bool = False) -> None:
+        """``status``: the stream carries status packets (replies), held to the SDK's rules:
+        ID at most 0xFD, LEN at most 250, the error byte's top bit clear; anything else is a
+        false header, skipped like garbage."""
         self._buf = bytearray()
+        self.status = status
         self.checksum_errors = 0
         self.discarded_bytes = 0
 
@@ -305,7 +312,10 @@ class PacketParser:
             if sid == 0xFF:  # FF FF FF ...: the header starts one byte later
                 self._discard(1)
                 continue
-            if n < 2:
+            if n < 2 or n > MAX_LENGTH or (self.status and sid > MAX_ID):
+                self._discard(1)
+                continue
+            if self.status and len(buf) > 4 and buf[4] > 0x7F:
                 self._discard(1)
                 continue
             total = n + 4
