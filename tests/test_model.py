@@ -58,3 +58,111 @@ def test_missing_and_malformed_urdf(tmp_path):
     bad.write_text("<robot name='x'><link name='a'></robot>")
     with pytest.raises(StudyError, match="Pinocchio cannot read it"):
         load_urdf(bad)
+
+
+PENDULUM = """<?xml version="1.0"?>
+<robot name="pt">
+  <link name="base"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="frame"><inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="head"><inertial><origin xyz="0 0 0.05"/><mass value="{mass}"/>
+    <inertia ixx="{ixx}" iyy="{iyy}" izz="0.002" ixy="{ixy}" ixz="0" iyz="0"/></inertial></link>
+  <joint name="fix" type="fixed"><parent link="base"/><child link="frame"/><axis xyz="0 0 0"/></joint>
+  <joint name="tilt" type="revolute"><parent link="frame"/><child link="head"/><axis xyz="{axis}"/>
+    <limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+</robot>
+"""
+
+
+def _urdf(tmp_path, **kw):
+    values = {"mass": "0.5", "ixx": "0.002", "iyy": "0.002", "ixy": "0", "axis": "0 1 0", **kw}
+    p = tmp_path / "pt.urdf"
+    p.write_text(PENDULUM.format(**values))
+    return p
+
+
+@pytest.mark.parametrize("edit, field, words", [
+    ({"mass": "-1"}, "links.head.inertial.mass", "> 0"),
+    ({"mass": "0"}, "links.head.inertial.mass", "> 0"),
+    ({"mass": "nan"}, "links.head.inertial.mass", "> 0"),
+    ({"ixx": "nan"}, "links.head.inertial.inertia.ixx", "finite"),
+    ({"iyy": "inf"}, "links.head.inertial.inertia.iyy", "finite"),
+    ({"ixy": "nan"}, "links.head.inertial.inertia.ixy", "finite"),
+    ({"ixx": "0.01"}, "links.head.inertial.inertia", "triangle inequality"),
+    ({"ixx": "-0.002"}, "links.head.inertial.inertia", "positive definite"),
+    ({"axis": "0 0 0"}, "joints.tilt.axis", "unit vector"),
+    ({"axis": "0 2 0"}, "joints.tilt.axis", "unit vector"),
+    ({"axis": "0 nan 0"}, "joints.tilt.axis", "unit vector"),
+])
+def test_a_foreign_urdf_is_held_to_the_physics_of_our_designs(tmp_path, edit, field, words):
+    """Each of the checks our own designs pass, on a URDF nobody here wrote: the error names the
+    link or joint and what is wrong, before Pinocchio ever reads the file."""
+    from headdesign.dynamics.model import check_urdf_file
+
+    with pytest.raises(StudyError) as e:
+        check_urdf_file(_urdf(tmp_path, **edit))
+    assert e.value.field == field and words in e.value.reason and e.value.file.endswith("pt.urdf")
+    with pytest.raises(StudyError):
+        load_urdf(_urdf(tmp_path, **edit), ["tilt"])
+
+
+def test_a_physical_urdf_with_a_massless_frame_passes(tmp_path):
+    """A link whose inertial is all zeros is a frame (Romeo's `gaze`), not a bad mass; the
+    pendulum then loads, its mass that of the three links."""
+    from headdesign.dynamics.model import check_urdf_file
+
+    p = _urdf(tmp_path)
+    check_urdf_file(p)
+    head = load_urdf(p, ["tilt"])
+    assert head.joint_names == ("tilt",) and head.total_mass_kg == pytest.approx(1.5)
+    for rel in ("romeo_description/urdf/romeo.urdf", "tiago_pro_description/robots/tiago_pro.urdf"):
+        check_urdf_file(example_robot_urdf(rel))
+
+
+@pytest.mark.parametrize("text, words", [
+    ("<robot name='x'><link", "not a URDF"),
+    ("<html><body>hello</body></html>", "not a URDF"),
+    ("", "not a URDF"),
+])
+def test_what_is_not_a_urdf_is_one_line(tmp_path, capfd, text, words):
+    from headdesign.dynamics.model import check_urdf_file
+
+    p = tmp_path / "x.urdf"
+    p.write_text(text)
+    with pytest.raises(StudyError) as e:
+        load_urdf(p)
+    assert words in e.value.reason and e.value.field == "" and "\n" not in str(e.value)
+    assert capfd.readouterr().err == ""  # nothing from urdfdom or yourdfpy on the terminal
+    with pytest.raises(StudyError, match="not found"):
+        check_urdf_file(tmp_path / "missing.urdf")
+    with pytest.raises(StudyError, match="not a file"):
+        check_urdf_file(tmp_path)
+
+
+def test_captured_stderr_keeps_both_pythons_and_c_s_output(capfd):
+    import os
+    import sys
+
+    from headdesign.dynamics.model import captured_stderr
+
+    with captured_stderr() as said:
+        print("from python", file=sys.stderr)
+        os.write(2, b"from C\n")
+    assert sorted(said().splitlines()) == ["from C", "from python"]
+    print("after", file=sys.stderr)
+    assert capfd.readouterr().err == "after\n"
+
+
+def test_example_robot_data_misses_are_one_line(monkeypatch):
+    import importlib.metadata
+
+    with pytest.raises(StudyError) as e:
+        example_robot_urdf("nope/urdf/nope.urdf")
+    assert e.value.field == "example_robot_data" and "robots/nope/urdf/nope.urdf" in e.value.reason
+    assert example_robot_urdf("/romeo_description/urdf/romeo.urdf").name == "romeo.urdf"  # a leading / is tolerated
+
+    def missing(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", missing)
+    with pytest.raises(StudyError, match="not installed"):
+        example_robot_urdf("romeo_description/urdf/romeo.urdf")

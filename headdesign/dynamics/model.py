@@ -152,14 +152,17 @@ def captured_stderr():
     """Collect what C++ libraries (urdfdom) and Python write on file descriptor 2 while the
     block runs; yields a function returning it. Nothing reaches the terminal."""
     sys.stderr.flush()
-    saved = os.dup(2)
+    saved, saved_py = os.dup(2), sys.stderr
     with tempfile.TemporaryFile() as tmp:
         os.dup2(tmp.fileno(), 2)
+        sys.stderr = open(os.dup(tmp.fileno()), "w", encoding="utf-8", errors="replace", closefd=True)  # noqa: SIM115
         text: list[str] = []
         try:
             yield lambda: "".join(text)
         finally:
             sys.stderr.flush()
+            sys.stderr.close()
+            sys.stderr = saved_py
             os.dup2(saved, 2)
             os.close(saved)
             tmp.seek(0)
