@@ -152,3 +152,68 @@ def test_load_properties_without_solids_fall_back_to_bodies(bbcpd):
     L = compute_load_properties(head, "tilt")
     assert L.split_exact is False
     assert L.m_up_kg + L.m_down_kg == pytest.approx(L.mass_kg, rel=1e-12)
+
+
+def _pendulum(axis="0 1 0", com=(0.03, 0.02, -0.08), m=0.7, I=2e-3, second=None):
+    from headdesign.dynamics import build_model_from_xml
+
+    extra = ""
+    if second:  # a second body further along, below the axis, on its own fixed joint
+        extra = (f'<link name="tip"><inertial><origin xyz="{second[0]} {second[1]} {second[2]}"/><mass value="{second[3]}"/>'
+                 f'<inertia ixx="1e-5" iyy="1e-5" izz="1e-5" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+                 '<joint name="tipj" type="revolute"><parent link="arm"/><child link="tip"/><axis xyz="1 0 0"/>'
+                 '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+    xml = f"""<robot name="p"><link name="base"/>
+      <link name="arm"><inertial><origin xyz="{com[0]} {com[1]} {com[2]}"/><mass value="{m}"/>
+        <inertia ixx="{I}" iyy="{I}" izz="{I}" ixy="0" ixz="0" iyz="0"/></inertial></link>
+      <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="{axis}"/>
+        <limit lower="-3" upper="3" effort="10" velocity="5"/></joint>{extra}</robot>"""
+    return build_model_from_xml(xml)
+
+
+def test_load_properties_of_a_pendulum_in_closed_form():
+    """D is the CoM's distance from the axis (its component along the axis does not count), J
+    the parallel-axis inertia, the CoM height its component along 'up' perpendicular to the
+    axis; at another posture of the studied joint the CoM turns about the axis, D stays."""
+    m, com, I = 0.7, np.array([0.03, 0.02, -0.08]), 2e-3
+    head = _pendulum()
+    p = compute_load_properties(head, "j")
+    D = math.hypot(com[0], com[2])  # y, along the axis, is not a lever
+    assert p.mass_kg == pytest.approx(m) and p.D_m == pytest.approx(D, rel=1e-12)
+    assert p.J_kgm2 == pytest.approx(I + m * D**2, rel=1e-12) and p.Jc_kgm2 == pytest.approx(I, rel=1e-12)
+    assert p.com_height_m == pytest.approx(com[2], rel=1e-12)  # gravity along -z: up is +z
+    turned = compute_load_properties(head, "j", np.array([0.4]))
+    assert turned.D_m == pytest.approx(D, rel=1e-12)
+    # A rotation by 0.4 rad about +y takes (x, z) to (x cos + z sin, -x sin + z cos).
+    assert turned.com_height_m == pytest.approx(-com[0] * math.sin(0.4) + com[2] * math.cos(0.4), rel=1e-12)
+
+
+def test_load_split_above_and_below_the_axis():
+    """Two bodies, one above the axis and one below: the split puts each whole on its side,
+    with its height above (or depth below) the axis."""
+    head = _pendulum(com=(0.0, 0.0, 0.05), m=0.4, second=(0.0, 0.0, -0.12, 0.25))
+    p = compute_load_properties(head, "j", np.zeros(2))
+    assert p.m_up_kg == pytest.approx(0.4) and p.m_down_kg == pytest.approx(0.25)
+    assert p.r_up_m == pytest.approx(0.05) and p.r_down_m == pytest.approx(0.12)
+    none_below = compute_load_properties(_pendulum(com=(0.0, 0.0, 0.05)), "j")
+    assert none_below.m_down_kg == 0.0 and none_below.r_down_m == 0.0
+
+
+def test_up_is_perpendicular_to_an_oblique_or_vertical_axis():
+    from headdesign.dynamics.load_properties import _up_perpendicular
+
+    head = _pendulum()
+    a = np.array([0.0, 0.6, 0.8])  # oblique: up is +z with its part along a removed, normalised
+    want = np.array([0.0, 0.0, 1.0]) - a * 0.8
+    np.testing.assert_allclose(_up_perpendicular(head, a), want / np.linalg.norm(want), atol=1e-12)
+    for v in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0])):  # vertical: any unit perpendicular
+        u = _up_perpendicular(head, v)
+        assert abs(u @ v) < 1e-12 and np.linalg.norm(u) == pytest.approx(1.0)
+    import pinocchio as pin
+
+    sideways = _pendulum()
+    sideways.model.gravity = pin.Motion(np.array([-9.81, 0.0, 0.0]), np.zeros(3))  # gravity along -x: the x axis is vertical
+    for v in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.6, 0.8])):
+        u = _up_perpendicular(sideways, v)
+        assert abs(u @ v) < 1e-12 and np.linalg.norm(u) == pytest.approx(1.0)
+    np.testing.assert_allclose(_up_perpendicular(sideways, np.array([0.0, 0.6, 0.8])), [1.0, 0.0, 0.0], atol=1e-12)
