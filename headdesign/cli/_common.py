@@ -124,15 +124,25 @@ def study_of_kind(path, kinds: tuple[str, ...], command: str):
     return load_study(path)
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1 (argparse ``type=``)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
+def _int_at_least(lowest: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, got {text!r}") from None
+        if v < lowest:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, got {v}")
+        return v
+
+    parse.__name__ = f"integer >= {lowest}"
+    return parse
+
+
+positive_int = _int_at_least(1)
+"""An integer >= 1 (argparse ``type=``)."""
+
+non_negative_int = _int_at_least(0)
+"""An integer >= 0 (argparse ``type=``)."""
 
 
 def scheduler_address(text: str) -> str:
@@ -152,12 +162,3 @@ def scheduler_address(text: str) -> str:
     return text
 
 
-def non_negative_int(text: str) -> int:
-    """An integer >= 0 (argparse ``type=``)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v

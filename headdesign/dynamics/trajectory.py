@@ -25,6 +25,7 @@ import numpy as np
 from numpy.polynomial.legendre import leggauss
 from scipy.interpolate import CubicSpline, PPoly
 
+from .._csv import numeric_rows
 from ..errors import StudyError
 
 
@@ -295,18 +296,7 @@ def load_csv(path: str | Path, joints=None, hold_rad=None) -> Trajectory:
             cols.append(h[:-4]), scale.append(math.pi / 180)
         else:
             raise StudyError(path, h, "joint columns must end in _rad or _deg")
-    data = np.empty((len(rows) - 1, len(header)))
-    for n, r in enumerate(rows[1:]):
-        line = n + 2
-        if len(r) != len(header):
-            raise StudyError(path, "line", f"line {line}: {len(r)} values for the {len(header)} columns of the header")
-        for k, x in enumerate(r):
-            try:
-                data[n, k] = float(x)
-            except ValueError:
-                raise StudyError(path, header[k], f"line {line}: not a number: {x!r}") from None
-            if not math.isfinite(data[n, k]):
-                raise StudyError(path, header[k], f"line {line}: must be finite, got {x!r}")
+    data = numeric_rows(path, header, rows[1:], StudyError)
     joints = tuple(joints) if joints else tuple(cols)
     for c in cols:
         if c not in joints:

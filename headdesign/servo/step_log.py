@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._csv import numeric_rows
 from .._io import atomic_path
 from ..errors import InputError
 from .servo_load import ServoLoad
@@ -117,18 +118,7 @@ def load_log(path: str | Path) -> StepLog:
     for h in header[3:]:
         if h not in ("current_A", "duty"):
             raise LogError(path, h, "unknown column; optional columns are current_A and duty")
-    data = np.empty((len(rows) - 1, len(header)))
-    for n, r in enumerate(rows[1:]):
-        cells = next(csv.reader([r]))
-        if len(cells) != len(header):
-            raise LogError(path, "line", f"sample {n + 1}: {len(cells)} values for the {len(header)} columns of the header")
-        for c, x in enumerate(cells):
-            try:
-                data[n, c] = float(x)
-            except ValueError:
-                raise LogError(path, header[c], f"sample {n + 1}: not a number: {x!r}") from None
-            if not math.isfinite(data[n, c]):
-                raise LogError(path, header[c], f"sample {n + 1}: must be finite, got {x!r}")
+    data = numeric_rows(path, header, [next(csv.reader([r])) for r in rows[1:]], LogError)
     if data.shape[0] < 20:
         raise LogError(path, "t_s", f"too few samples ({data.shape[0]}); a step log needs at least 20")
     t = data[:, 0]

@@ -1,0 +1,26 @@
+"""Strict numeric CSV tables: every error names the file, the column and the sample."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InputError
+
+
+def numeric_rows(path, header: list[str], rows: list[list[str]], cls: type[InputError] = InputError) -> np.ndarray:
+    """The samples below a header as floats, (n, columns): each row as long as the header,
+    each cell a finite number; the first bad cell is an error naming its column and sample."""
+    data = np.empty((len(rows), len(header)))
+    for n, r in enumerate(rows):
+        if len(r) != len(header):
+            raise cls(path, "line", f"sample {n + 1}: {len(r)} values for the {len(header)} columns of the header")
+        for k, x in enumerate(r):
+            try:
+                data[n, k] = float(x)
+            except ValueError:
+                raise cls(path, header[k], f"sample {n + 1}: not a number: {x!r}") from None
+            if not math.isfinite(data[n, k]):
+                raise cls(path, header[k], f"sample {n + 1}: must be finite, got {x!r}")
+    return data
