@@ -48,7 +48,8 @@ GROUPS = {
                "headdesign/servo/simulate.py", "headdesign/servo/linear.py", "headdesign/servo/step_metrics.py",
                "headdesign/servo/tune.py", "headdesign/servo/identify.py"],
               ["tests/test_servo_model.py", "tests/test_servo_independent.py", "tests/test_servo_move_bound.py",
-               "tests/test_servo_identify.py", "tests/test_servo_tune_units.py", "tests/test_frozen.py"]),
+               "tests/test_servo_identify.py", "tests/test_servo_identify_units.py", "tests/test_servo_tune_units.py",
+               "tests/test_frozen.py"]),
 }
 """The review's physics and servo modules (model, torque, batch, inertia, assembly, servo model,
 tune, identify) in the package's layout by stage, each group with the tests of its stage that
