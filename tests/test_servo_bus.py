@@ -437,3 +437,36 @@ def test_a_stale_reply_of_the_same_register_size_is_not_taken(rmap):
     for _ in range(6):
         assert bus.read(3, "i_gain") == 37
     assert bus.stats["stray_replies"] >= 6
+
+
+def test_an_export_cut_during_the_eeprom_save_is_repaired_by_running_it_again(rmap, servo_model):
+    """The process dies after the first EEPROM write of the save (no rollback runs): the servo is
+    left unlocked, its EEPROM half old, half new. The same configuration written again leaves it
+    locked with the whole configuration saved — what survives a power cycle."""
+    names = list(CONFIG["registers"])
+    s = make_servo(2, rmap, servo_model)
+    original = {n: v[1] for n, v in _state(s, rmap, names).items()}
+
+    class Killed(BaseException):
+        pass
+
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        real_write, unlocked = bus.write, []
+
+        def dying_write(sid, name, raw):
+            real_write(sid, name, raw)
+            if name == "lock" and raw == 0:
+                unlocked.append(True)
+            elif unlocked and rmap.registers[name].area == "eeprom":
+                raise Killed  # SIGKILL: nothing after this line runs
+
+        bus.write = dying_write
+        with pytest.raises(Killed):
+            write_configuration(bus, CONFIG)
+    assert s.peek("lock") == 0
+    eeprom = {n: v[1] for n, v in _state(s, rmap, names).items()}
+    assert eeprom != original and eeprom != CONFIG["registers"]  # mixed
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        assert write_configuration(bus, CONFIG).status == "configured"
+    s.power_cycle()
+    assert {n: v[1] for n, v in _state(s, rmap, names).items()} == CONFIG["registers"] and s.peek("lock") == 1
