@@ -53,3 +53,9 @@ def design_dir(tmp_path) -> Path:
     d = tmp_path / "designs"
     shutil.copytree(DESIGNS, d)
     return d
+
+
+@pytest.fixture(autouse=True)
+def _state_dir(tmp_path_factory, monkeypatch):
+    """Bus journals (headdesign.servo.journal) go to a folder of the test run, not ~/.local/state."""
+    monkeypatch.setenv("HEADDESIGN_STATE_DIR", str(tmp_path_factory.getbasetemp() / "state"))

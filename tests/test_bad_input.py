@@ -325,6 +325,9 @@ CASES = [
     C("emulate-virtual-dt-negative", f"servo emulate --pty --model {SM} --design {D} --virtual-dt-s -1", "--virtual-dt-s"),
     C("emulate-duration-negative", f"servo emulate --pty --model {SM} --design {D} --duration-s -1", "--duration-s"),
     C("emulate-no-pty", f"servo emulate --model {SM} --design {D}", "--pty"),
+    C("recover-not-a-journal", "servo recover --port /dev/nonexistent --journal j.json", "j.json", "journal", edits={"j.json": "[1, 2]"}),
+    C("recover-journal-not-json", "servo recover --port /dev/nonexistent --journal j.json", "j.json", "JSON", edits={"j.json": "{"}),
+    C("recover-no-port", "servo recover", "--port"),
     C("record-id-range", f"servo record --port /dev/nonexistent --id 300 --model {SM} --design {D} -o r.csv", "--id"),
     C("record-port-missing", f"servo record --port /dev/nonexistent --id 2 --model {SM} --design {D} -o r.csv", "--port"),
     C("record-step-nan", f"servo record --port /dev/nonexistent --id 2 --step nan --model {SM} --design {D} -o r.csv", "--step"),
@@ -390,7 +393,7 @@ def _prepare(tmp: Path, case: Case) -> tuple[Path, Path]:
 
 
 NOT_PATH_FLAGS = {"--example-robot-data", "--port", "--scheduler"}
-PATH_FLAGS = {"-o", "--output", "--design", "--urdf", "--csv", "--json", "--figure", "--junit", "--model", "--nominal",
+PATH_FLAGS = {"--journal", "-o", "--output", "--design", "--urdf", "--csv", "--json", "--figure", "--junit", "--model", "--nominal",
               "--holdout", "--studies", "--report", "--urdf-dir", "--figure-dir"}
 EXTENSIONS = (".csv", ".json", ".toml", ".urdf", ".xml", ".png")
 

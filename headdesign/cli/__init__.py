@@ -18,7 +18,7 @@ from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line
 from .check_commands import cmd_envelope, cmd_sweep
 from .design_commands import cmd_urdf
 from .report_commands import cmd_report, cmd_run
-from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_tune
+from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_servo_recover, cmd_tune
 from .torque_commands import cmd_torque
 
 
@@ -132,6 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
     common(sr)
     sr.set_defaults(func=cmd_servo_record)
 
+    sv_r = ssub.add_parser("recover", help="complete an interrupted export from its journal",
+                           description="Find the servos an interrupted export (killed, Ctrl-C, the port gone) left in doubt, "
+                                       "from the bus's journal, and write their configuration again, verified. Exit 1 if any stays in doubt.")
+    sv_r.add_argument("--port", required=True)
+    sv_r.add_argument("--journal", metavar="FILE", help="the bus's journal (default: the one export keeps for this port)")
+    common(sv_r)
+    sv_r.set_defaults(func=cmd_servo_recover)
+
     sl = ssub.add_parser("logs", help="synthetic step logs from a known model (for testing identification)")
     sl.add_argument("--model", required=True, metavar="MODEL.toml")
     sl.add_argument("--design", required=True, metavar="DESIGN.toml")
@@ -155,6 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="bus IDs, e.g. left_pan=1,tilt=2,right_pan=3 (the default)")
     ex.add_argument("--baud", type=int, default=1_000_000)
     ex.add_argument("--port", help="also write the configuration to the servos on this port (pyserial URL: /dev/ttyUSB0, a pty, loop://)")
+    ex.add_argument("--journal", metavar="FILE", help="the bus's journal (default: ~/.local/state/headdesign/bus-<port>.journal.json)")
     common(ex)
     ex.set_defaults(func=cmd_export)
 

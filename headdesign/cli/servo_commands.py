@@ -175,28 +175,91 @@ def cmd_export(args) -> int:
         return EXIT_OK
     # The port is opened and every servo pinged before anything is written; the file is
     # written with what was sent, after the servos.
-    return write_to_port(doc, args.port, args.quiet, outputs)
+    return write_to_port(doc, args.port, args.quiet, outputs, args.journal)
 
 
-def write_to_port(doc, port, quiet, outputs=None) -> int:
-    """Write a firmware configuration to the servos on ``port``; one line per servo. The
-    staged ``outputs`` (the firmware file) are committed once the servos have been written."""
-    from ..servo import Bus, BusError, load_register_map, write_firmware
+class _Deferred:
+    """Ctrl-C and SIGTERM while servos are written: noted, acted on between two servos (the
+    one in flight finishes its transaction: verified, or rolled back)."""
 
-    rmap = load_register_map(doc["bus"]["register_map"])
+    def __init__(self):
+        self.signal = None
+
+    def __enter__(self):
+        import signal
+
+        self._old = {s: signal.signal(s, self._note) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _note(self, signum, frame):
+        self.signal = signum
+
+    def __exit__(self, *exc):
+        import signal
+
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+
+def _bus(port, rmap, baud):
+    from ..servo import Bus, BusError
+
     try:
-        bus = Bus(port, rmap, baudrate=doc["bus"]["baud_rate"])
+        return Bus(port, rmap, baudrate=baud)
     except BusError as e:
         raise InputError(None, "--port", e.reason) from None
-    with bus:
+
+
+def _say_outcomes(outcomes, quiet, prefix=""):
+    for o in outcomes:
+        say(f"{prefix}servo {o.servo_id} ({o.joint}): {o.status}" + (f" — {o.error}" if o.error else ""), quiet and o.status == "configured")
+
+
+def write_to_port(doc, port, quiet, outputs=None, journal_path=None) -> int:
+    """Write a firmware configuration to the servos on ``port``; one line per servo. What an
+    earlier, interrupted export left on this bus (its journal) is completed first. The staged
+    ``outputs`` (the firmware file) are committed once the servos have been written."""
+    from ..servo import Journal, default_journal, load_register_map, recover, write_firmware
+
+    rmap = load_register_map(doc["bus"]["register_map"])
+    journal = Journal(journal_path or default_journal(port))
+    with _bus(port, rmap, doc["bus"]["baud_rate"]) as bus:
         missing = [s["id"] for s in doc["servos"] if not bus.ping(s["id"])]
         if missing:
             raise InputError(None, "--port", f"no servo answers at ID(s) {', '.join(map(str, missing))} on {port}; nothing written")
-        outcomes = write_firmware(bus, doc)
+        with _Deferred() as stop:
+            earlier = recover(bus, journal)
+            _say_outcomes(earlier, quiet, "an interrupted export, completed: ")
+            if any(o.status != "configured" for o in earlier):
+                print(f"headdesign: {journal.path}: servos of an interrupted export are still in doubt; run headdesign servo recover",
+                      file=sys.stderr)
+                return EXIT_FAILED
+            outcomes = write_firmware(bus, doc, journal, stop)
     for p in (outputs.commit() if outputs is not None else []):
         say(f"wrote {p}", quiet)
-    for o in outcomes:
-        say(f"servo {o.servo_id} ({o.joint}): {o.status}" + (f" — {o.error}" if o.error else ""), quiet and o.status == "configured")
+    _say_outcomes(outcomes, quiet)
+    if stop():
+        print("headdesign: interrupted: the servo in flight finished its transaction; the others were not written", file=sys.stderr)
+        return 130
+    return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
+
+
+def cmd_servo_recover(args) -> int:
+    """Complete an interrupted export on ``--port`` from its journal."""
+    from ..servo import Journal, default_journal, load_register_map, recover
+
+    journal = Journal(args.journal or default_journal(args.port))
+    doc = journal.load()
+    if doc is None:
+        say(f"{journal.path}: no interrupted export on {args.port}", args.quiet)
+        return EXIT_OK
+    rmap = load_register_map(doc["register_map"])
+    with _bus(args.port, rmap, doc["baud_rate"]) as bus, _Deferred():
+        outcomes = recover(bus, journal)
+    _say_outcomes(outcomes, args.quiet)
     return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
 
 

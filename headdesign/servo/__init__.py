@@ -15,7 +15,8 @@ Modules: :mod:`~.parameters`, :mod:`~.model_file` (servo model files), :mod:`~.s
 """
 
 from ._loop import zoh_coefficients, zoh_step
-from .bus import Bus, BusError, Outcome, record_step, write_configuration, write_firmware
+from .bus import Bus, BusError, Outcome, record_step, recover, write_configuration, write_firmware
+from .journal import Journal, JournalError, default_journal
 from .emulator import EmulatedServo, Emulator, Faults, PtyServer
 from .firmware import (
     DEFAULT_IDS,
@@ -56,5 +57,5 @@ __all__ = [
     "load_firmware", "load_identify_study", "load_log", "load_pid", "load_pid_study", "load_register_map", "load_servo_model",
     "lumped", "record_step", "run_identify_study", "run_pid_study", "save_log", "save_servo_model", "servo_model_text", "log_text", "simulate", "step_command",
     "tune_optimizer", "tune_paper_procedure", "tuned_gains", "shipped_gains", "load_tuning", "firmware_file_doc", "validate_firmware", "verify", "write_configuration",
-    "write_firmware", "zoh_coefficients", "zoh_step",
+    "write_firmware", "zoh_coefficients", "zoh_step", "recover", "Journal", "JournalError", "default_journal",
 ]

@@ -267,9 +267,46 @@ def _restore(bus: Bus, sid: int, snapshot: dict, names, eeprom: bool, attempts: 
     raise last
 
 
-def write_firmware(bus: Bus, doc: dict) -> list[Outcome]:
-    """Configure every servo of a firmware file; each one is its own transaction."""
-    return [write_configuration(bus, s) for s in doc["servos"]]
+def write_firmware(bus: Bus, doc: dict, journal=None, stop=None) -> list[Outcome]:
+    """Configure every servo of a firmware file; each one is its own transaction.
+
+    With a :class:`~headdesign.servo.journal.Journal`, each servo's state is recorded before
+    and after its transaction, so that an export killed at any byte can be found and completed
+    (:func:`recover`); the journal goes once every servo ended whole. ``stop`` (a callable) is
+    asked before each servo: when it says so (Ctrl-C, SIGTERM), the servo in flight has
+    finished and the rest are left untouched (status ``not-written``)."""
+    if journal is not None:
+        journal.begin(doc, bus.url)
+    out = []
+    for s in doc["servos"]:
+        if stop is not None and stop():
+            out.append(Outcome(s["id"], s["joint"], "not-written", "interrupted before this servo"))
+            continue
+        if journal is not None:
+            journal.mark(s["id"], "writing")
+        o = write_configuration(bus, s)
+        if journal is not None:
+            journal.mark(s["id"], o.status)
+        out.append(o)
+    if journal is not None and not journal.in_doubt():
+        journal.finish()
+    return out
+
+
+def recover(bus: Bus, journal) -> list[Outcome]:
+    """Complete what an interrupted export left: every servo the journal has in doubt is
+    written its configuration again (a whole transaction, verified); the journal goes when none
+    is left in doubt. Returns the outcomes (empty: nothing was in doubt)."""
+    if journal.load() is None:
+        return []
+    out = []
+    for s in journal.in_doubt():
+        o = write_configuration(bus, {"id": s["id"], "joint": s["joint"], "registers": s["registers"]})
+        journal.mark(s["id"], o.status)
+        out.append(o)
+    if not journal.in_doubt():
+        journal.finish()
+    return out
 
 
 def record_step(bus: Bus, sid: int, step_rad: float, duration_s: float = 0.6, load=None, settle_s: float = 0.3,
