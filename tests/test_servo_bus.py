@@ -470,3 +470,31 @@ def test_an_export_cut_during_the_eeprom_save_is_repaired_by_running_it_again(rm
         assert write_configuration(bus, CONFIG).status == "configured"
     s.power_cycle()
     assert {n: v[1] for n, v in _state(s, rmap, names).items()} == CONFIG["registers"] and s.peek("lock") == 1
+
+
+def test_a_failed_save_never_writes_values_that_were_never_saved(rmap, servo_model):
+    """A RAM-only change (p_gain 5000, not saved) and then an export whose EEPROM save fails
+    once: the EEPROM must not end holding 5000 (what a rollback from the RAM snapshot saved),
+    but the configuration, completed and verified."""
+    from headdesign.servo import BusError
+
+    names = list(CONFIG["registers"])
+    s = make_servo(2, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        bus.write(2, "p_gain", 5000)  # RAM only: the lock is set
+        real_write, state = bus.write, {"unlocked": False, "failed": False}
+
+        def flaky(sid, name, raw):
+            if name == "lock" and raw == 0:
+                state["unlocked"] = True
+            elif state["unlocked"] and not state["failed"] and rmap.registers[name].area == "eeprom":
+                state["failed"] = True
+                raise BusError(sid, name, "no valid reply (injected)")
+            real_write(sid, name, raw)
+
+        bus.write = flaky
+        o = write_configuration(bus, CONFIG)
+    assert state["failed"] and o.status == "configured" and "completed after" in o.error
+    s.power_cycle()
+    saved = {n: v[1] for n, v in _state(s, rmap, names).items()}
+    assert saved == CONFIG["registers"] and saved["p_gain"] != 5000

@@ -7,9 +7,11 @@ register.
 
 Writing a configuration is a transaction (:func:`write_configuration`): snapshot the current
 values, write them to RAM with the EEPROM locked, read every register back and compare, and only
-then unlock, write the EEPROM-area registers again and lock (the family's EEPROM save). On any
-failure the snapshot is restored (RAM and, if the save had started, EEPROM) and the error says
-which servo and register failed. Nothing is written when any value is out of range.
+then unlock, write the EEPROM-area registers again and lock (the family's EEPROM save). A failure
+before the save restores the RAM snapshot (the EEPROM was never unlocked: the servo is
+``unchanged``); a failure during the save completes it (saving the RAM snapshot would write
+values the servo may never have saved), and the outcome says which servo and register failed.
+Nothing is written when any value is out of range.
 """
 
 from __future__ import annotations
@@ -223,12 +225,19 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
         _verify(bus, sid, regs, names)
         return Outcome(sid, joint, "configured", None, names)
     except BusError as e:
+        if saving:
+            # The EEPROM save had begun: its old image is not known (a servo's saved values cannot
+            # be read back, only its RAM, which may hold values never saved), so the way back to
+            # a whole EEPROM is forward: save the new configuration again, verified.
+            try:
+                _restore(bus, sid, regs, names, eeprom=True)
+            except BusError as e2:
+                return Outcome(sid, joint, "failed-rollback", f"{e}; completing the save: {e2}")
+            return Outcome(sid, joint, "configured", f"completed after: {e}", names)
         try:
-            _restore(bus, sid, snapshot, names, eeprom=saving)
-        except BusError as e2:
-            if not saving:  # the EEPROM was never unlocked: a power cycle brings the old values back
-                return Outcome(sid, joint, "unchanged", f"{e}; RAM restore failed ({e2}): power-cycle the servo")
-            return Outcome(sid, joint, "failed-rollback", f"{e}; rollback: {e2}")
+            _restore(bus, sid, snapshot, names, eeprom=False)
+        except BusError as e2:  # the EEPROM was never unlocked: a power cycle brings the old values back
+            return Outcome(sid, joint, "unchanged", f"{e}; RAM restore failed ({e2}): power-cycle the servo")
         return Outcome(sid, joint, "unchanged", str(e))
 
 
