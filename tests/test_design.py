@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 
+import numpy as np
 import pytest
 
 from headdesign.design import load_design
@@ -188,3 +189,58 @@ def test_design_get_names_a_bad_path(bbcpd, path, reason):
         bbcpd.get(path)
     assert info.value.field == path and reason in info.value.reason
     assert bbcpd.get("catalogue.transmission_frame.com_m[2]") == bbcpd.catalogue.transmission_frame.com_m[2]
+
+
+def _components():
+    from headdesign.design import BracedFrame, Camera, PoseModule, Servo, TransmissionFrame
+
+    base = dict(mass_kg=0.1, size_m=(0.04, 0.04, 0.04), source="assumed", density_kg_m3=2700.0)
+    return {
+        "camera": (Camera, dict(base, name="camera")),
+        "servo": (Servo, dict(base, name="servo", mass_kg=0.05, stall_torque_Nm=4.2, no_load_speed_rad_s=5.0,
+                              range_rad=(-3.0, 3.0), encoder_counts=4096)),
+        "pose_module": (PoseModule, dict(base, name="pose_module", travel_m=(0.01, 0.01, 0.01))),
+        "transmission_frame": (TransmissionFrame, dict(base, name="transmission_frame", mass_kg=0.05, size_m=(0.03, 0.24, 0.38),
+                                                       bar_thickness_m=0.01)),
+        "braced_frame": (BracedFrame, dict(base, name="braced_frame", size_m=(0.04, 0.06, 0.36), thickness_m=0.008)),
+    }
+
+
+@pytest.mark.parametrize("kind, field, value", [
+    ("camera", "mass_kg", 0.0), ("camera", "size_m", (0.04, -0.04, 0.04)), ("camera", "com_m", (0.0, 0.021, 0.0)),
+    ("camera", "density_kg_m3", None), ("camera", "density_kg_m3", -1.0), ("camera", "source", ""),
+    ("camera", "optical_center_m", (0.0, float("nan"), 0.0)),
+    ("servo", "stall_torque_Nm", 0.0), ("servo", "no_load_speed_rad_s", -1.0), ("servo", "range_rad", (3.0, -3.0)),
+    ("servo", "range_rad", (float("nan"), 3.0)), ("servo", "range_rad", (-3.0, float("inf"))), ("servo", "encoder_counts", 1),
+    ("pose_module", "travel_m", (0.01, -0.01, 0.01)), ("pose_module", "travel_m", (0.01, 0.01, float("nan"))),
+    ("transmission_frame", "bar_thickness_m", 0.0), ("transmission_frame", "bar_thickness_m", 0.12),
+    ("braced_frame", "thickness_m", 0.0), ("braced_frame", "thickness_m", 0.06),
+])
+def test_a_component_out_of_its_range_names_its_field(kind, field, value):
+    """Each component's physical range: the error names the field (with the index of a vector
+    component) — what the one line of a bad catalogue is built from."""
+    cls, kw = _components()[kind]
+    cls(**kw)  # the base is valid
+    with pytest.raises(DesignError) as e:
+        cls(**{**kw, field: value})
+    name = "range_deg" if field == "range_rad" else field  # the file's field: the range is given in degrees
+    assert e.value.field.split("[")[0] == name, e.value.field
+    if isinstance(value, tuple) and not (field == "range_rad" and all(v == v and abs(v) != float("inf") for v in value)):
+        bad = next(i for i, (a, b) in enumerate(zip(value, kw.get(field, (0.0, 0.0, 0.0)))) if a != b or a != a)
+        assert e.value.field == f"{name}[{bad}]", e.value.field
+    assert any(w in e.value.reason for w in ("must", "give", "lies outside", "leave no opening", "not thinner", "say where")), e.value.reason
+
+
+def test_frame_volumes_in_closed_form():
+    """Solid volumes of the two frames from their dimensions: a rectangular ring of bars, an L."""
+    comps = _components()
+    cls, kw = comps["braced_frame"]
+    b = cls(**kw)
+    x, y, z, t = 0.04, 0.06, 0.36, 0.008
+    assert b.solid_volume_m3() == pytest.approx(x * (t * z + (y - t) * t), rel=1e-12)
+    assert sum(np.prod(s) for _, s in b.boxes()) == pytest.approx(b.solid_volume_m3(), rel=1e-12)
+    cls, kw = comps["transmission_frame"]
+    f = cls(**kw)
+    d, w, h, t = 0.03, 0.24, 0.38, 0.01
+    assert f.solid_volume_m3() == pytest.approx(d * (w * h - (w - 2 * t) * (h - 2 * t)), rel=1e-12)
+    assert f.inner_width_m == pytest.approx(w - 2 * t) and f.inner_height_m == pytest.approx(h - 2 * t)

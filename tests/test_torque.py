@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -217,3 +218,33 @@ def test_up_is_perpendicular_to_an_oblique_or_vertical_axis():
         u = _up_perpendicular(sideways, v)
         assert abs(u @ v) < 1e-12 and np.linalg.norm(u) == pytest.approx(1.0)
     np.testing.assert_allclose(_up_perpendicular(sideways, np.array([0.0, 0.6, 0.8])), [1.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_a_held_pendulum_needs_its_static_torque_throughout():
+    """Held still at 0.4 rad for 2 s, a pendulum needs its gravity torque (Pinocchio's
+    generalised gravity), constant: peak = RMS = |τ|, zero work; the JSON carries the same
+    numbers in SI, and the figure plots them."""
+    import matplotlib.pyplot as plt
+    import pinocchio as pin
+
+    from headdesign.dynamics import build_spline
+
+    head = _pendulum()
+    q0 = 0.4
+    tau = float(pin.computeGeneralizedGravity(head.model, head.data, np.array([q0]))[0])
+    traj = build_spline([0.0, 0.5, 1.0, 2.0], np.full((4, 1), q0), ("j",), "hold")
+    res = compute_torque_study(head, traj, "j", (math.degrees(q0),), load_joints=("j",))
+    assert res.peak_Nm["j"] == pytest.approx(abs(tau), rel=1e-9)
+    assert res.rms_Nm["j"] == pytest.approx(abs(tau), rel=1e-9)
+    assert abs(res.energy_J["j"]) < 1e-9
+    assert res.t_s[0] == 0.0 and res.t_s[-1] == pytest.approx(2.0) and np.all(np.diff(res.t_s) > 0)
+    d = res.to_dict()
+    assert d["duration_s"] == pytest.approx(2.0) and d["units"].startswith("SI")
+    j = d["joints"]["j"]
+    assert (j["peak_Nm"], j["rms_Nm"], j["energy_J"]) == (res.peak_Nm["j"], res.rms_Nm["j"], res.energy_J["j"])
+    assert list(j["torque_at_deg"].values()) == pytest.approx([tau], rel=1e-9)
+    assert j["load"]["mass_kg"] == pytest.approx(0.7) and json.dumps(d)
+    fig = res.plot_all()
+    lines = [ln for ax in fig.axes for ln in ax.get_lines()]
+    assert any(np.allclose(ln.get_ydata(), tau, rtol=1e-9) for ln in lines)
+    plt.close(fig)

@@ -108,7 +108,8 @@ class TorqueResult:
         for j in moving:
             axes[0].plot(self.t_s, np.degrees(self.angle(j)), label=j)
         axes[0].set_ylabel("angle (deg)")
-        axes[0].legend(fontsize=8)
+        if moving:  # a held posture moves nothing: no angle to label
+            axes[0].legend(fontsize=8)
         axes[0].grid(True, alpha=0.3)
         axes[0].set_title(self.title or self.name, fontsize=10)
         for j in self.joint_names:
