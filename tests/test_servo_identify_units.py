@@ -120,6 +120,9 @@ def test_uncertainty_grows_linearly_with_the_noise(nominal):
         res = fit_servo_model(_logs(nominal, truth, [1.0, 10.0, 30.0], noise_counts=noise, seed=3), nominal)
         stds.append(res.lumped_rel_std["time_constant_s"])
         assert res.rms_counts == pytest.approx(math.sqrt(noise**2 + 1 / 12), rel=0.35)  # jitter and quantisation
+        # A few thousand samples of one-count jitter pin the combinations to well under a percent;
+        # the free parameters' own relative spreads are below one (they are log-ratios).
+        assert 0 < res.lumped_rel_std["time_constant_s"] < 0.02 and all(0 < v < 1 for v in res.param_rel_std.values())
     assert 1.4 < stds[1] / stds[0] < 2.9
 
 
@@ -130,3 +133,17 @@ def test_sparse_logs_are_refused(nominal):
         fit_servo_model([sparse], nominal)
     with pytest.raises(LogError, match="at least one"):
         fit_servo_model([], nominal)
+
+
+def test_current_logs_free_the_resistance_and_the_viscous_friction(nominal):
+    """With the motor current logged, R and the gearbox's viscous friction become identifiable
+    (position alone fixes only their combinations): they are free, and recovered."""
+    truth = replace(_truth(nominal.parameters), resistance_ohm=nominal.parameters.resistance_ohm * 1.1,
+                    viscous_friction_Nms_rad=nominal.parameters.viscous_friction_Nms_rad * 0.8)
+    logs = generate_logs(replace(nominal, parameters=truth), LOAD, GAINS, [math.radians(a) for a in (1.0, 10.0, 30.0)],
+                         duration_s=0.35, with_current=True)
+    hold = generate_logs(replace(nominal, parameters=truth), LOAD, GAINS, [math.radians(20.0)], duration_s=0.35, with_current=True)
+    res = fit_servo_model(logs, nominal, hold)
+    assert {"resistance_ohm", "viscous_friction_Nms_rad"} <= set(res.free)
+    assert res.model.parameters.resistance_ohm == pytest.approx(truth.resistance_ohm, rel=0.05)  # the identify study's tolerance
+    assert res.model.provenance["validation_nrmse"] == max(res.validation_nrmse.values())
