@@ -166,3 +166,87 @@ def test_example_robot_data_misses_are_one_line(monkeypatch):
     monkeypatch.setattr(importlib.metadata, "distribution", missing)
     with pytest.raises(StudyError, match="not installed"):
         example_robot_urdf("romeo_description/urdf/romeo.urdf")
+
+
+TWO = """<robot name="two"><link name="base"/>
+  <link name="a"><inertial><origin xyz="0.1 0 0"/><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="b"><inertial><origin xyz="0.1 0 0"/><mass value="0.3"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="9" velocity="9"/></joint>
+  <joint name="j2" type="{j2type}"><parent link="a"/><child link="b"/><origin xyz="0.2 0 0"/>{axis}<limit lower="-3" upper="3" effort="9" velocity="9"/></joint>
+</robot>"""
+
+
+def _two(tmp_path, j2type="revolute", axis='<axis xyz="0 1 0"/>'):
+    p = tmp_path / "two.urdf"
+    p.write_text(TWO.format(j2type=j2type, axis=axis))
+    return p
+
+
+def test_a_locked_joint_is_held_where_it_is_told(tmp_path):
+    """Locking j2 at 0.5 rad: the reduced model's gravity torque on j1 is the full model's at
+    (q1, 0.5), not at (q1, 0)."""
+    p = _two(tmp_path)
+    full = load_urdf(p)
+    reduced = load_urdf(p, ["j1"], {"j2": 0.5})
+    for q1 in (-0.7, 0.3):
+        want = pin.computeGeneralizedGravity(full.model, full.data, np.array([q1, 0.5]))[0]
+        got = pin.computeGeneralizedGravity(reduced.model, reduced.data, np.array([q1]))[0]
+        assert got == pytest.approx(want, rel=1e-12)
+    assert reduced.joint_names == ("j1",) and full.joint_names == ("j1", "j2")
+
+
+@pytest.mark.parametrize("joints, lock, field, words", [
+    (["neck"], None, "joints", "no joint 'neck' in 'two'; it has j1, j2"),
+    (["j1"], {"neck": 0.1}, "lock", "no joint 'neck' in 'two'"),
+    (["j1"], {"j1": 0.1}, "lock", "joint 'j1' is studied, not locked"),
+])
+def test_joint_choices_that_do_not_fit_the_urdf(tmp_path, joints, lock, field, words):
+    p = _two(tmp_path)
+    with pytest.raises(StudyError) as e:
+        load_urdf(p, joints, lock)
+    assert e.value.field == field and words in e.value.reason and e.value.file == str(p)
+
+
+def test_only_one_degree_of_freedom_joints_can_be_studied(tmp_path):
+    p = _two(tmp_path, "floating", "")
+    with pytest.raises(StudyError) as e:
+        load_urdf(p, ["j2"])
+    assert e.value.field == "joints" and "not a one-degree-of-freedom joint" in e.value.reason and e.value.file == str(p)
+
+
+def test_axes_default_to_x_and_prismatic_axes_are_checked(tmp_path):
+    from headdesign.dynamics.model import check_urdf_file
+
+    check_urdf_file(_two(tmp_path, "revolute", ""))  # no <axis>: the URDF default (1 0 0), a unit vector
+    with pytest.raises(StudyError, match="unit vector"):
+        check_urdf_file(_two(tmp_path, "prismatic", '<axis xyz="0 0 0"/>'))
+    with pytest.raises(StudyError, match="unit vector"):
+        check_urdf_file(_two(tmp_path, "continuous", '<axis xyz="0 0.5 0"/>'))
+
+
+def test_a_foreign_inertia_is_held_to_one_part_in_a_million(tmp_path):
+    """Rounded CAD exports break the triangle inequality by round-off: 1e-6 relative is allowed,
+    more is not."""
+    from headdesign.dynamics.model import check_urdf_file
+
+    ok = PENDULUM.format(mass="0.5", ixx="0.004", iyy="0.002", ixy="0", axis="0 1 0").replace('izz="0.002"', 'izz="0.0020000019"')
+    (tmp_path / "ok.urdf").write_text(ok)
+    check_urdf_file(tmp_path / "ok.urdf")  # 0.004 <= 0.002 + 0.0020000019 ... by 1.9e-9 over: allowed
+
+
+def test_robot_model_names_what_it_lacks():
+    from headdesign.dynamics import build_ramp_cruise, build_model_from_xml
+
+    head = build_model_from_xml(TWO.format(j2type="revolute", axis='<axis xyz="0 1 0"/>'))
+    with pytest.raises(StudyError) as e:
+        head.joint_id("neck")
+    assert e.value.field == "joints" and "no joint 'neck' in model 'two'; it has j1, j2" in e.value.reason
+    traj = build_ramp_cruise("j1", 1.0, 0.5, 1.0, joints=("j1",))
+    with pytest.raises(StudyError) as e:
+        head.trajectory_columns(traj)
+    assert e.value.field == "trajectory" and "do not match the model's free joints" in e.value.reason
+    point, axis = head.joint_axis_world("j2")
+    np.testing.assert_allclose(point, [0.2, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(axis, [0.0, 1.0, 0.0], atol=1e-12)
+    point, axis = head.joint_axis_world("j2", np.array([math.pi / 2, 0.0]))  # j1 turned: j2 moved with it
+    np.testing.assert_allclose(point, [0.0, 0.0, -0.2], atol=1e-12)

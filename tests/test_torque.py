@@ -9,6 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from headdesign.errors import StudyError
+
 from headdesign.design import build_assembly
 from headdesign.checks import compute_eq3_check
 from headdesign.dynamics import build_head_model
@@ -239,6 +241,8 @@ def test_a_held_pendulum_needs_its_static_torque_throughout():
     assert abs(res.energy_J["j"]) < 1e-9
     assert res.t_s[0] == 0.0 and res.t_s[-1] == pytest.approx(2.0) and np.all(np.diff(res.t_s) > 0)
     d = res.to_dict()
+    assert set(d) == {"schema_version", "units", "name", "title", "source", "trajectory", "duration_s", "joints"}
+    assert d["schema_version"] == 1 and d["trajectory"] == "hold" and d["name"] == "p"
     assert d["duration_s"] == pytest.approx(2.0) and d["units"].startswith("SI")
     j = d["joints"]["j"]
     assert (j["peak_Nm"], j["rms_Nm"], j["energy_J"]) == (res.peak_Nm["j"], res.rms_Nm["j"], res.energy_J["j"])
@@ -247,4 +251,17 @@ def test_a_held_pendulum_needs_its_static_torque_throughout():
     fig = res.plot_all()
     lines = [ln for ax in fig.axes for ln in ax.get_lines()]
     assert any(np.allclose(ln.get_ydata(), tau, rtol=1e-9) for ln in lines)
+    assert [ax.get_ylabel() for ax in fig.axes] == ["angle (deg)", "joint torque (N·m)"] and fig.axes[0].get_title() == "p"
+    assert fig.axes[1].get_xlabel() == "time (s)" and fig.axes[0].get_legend() is None  # nothing moves: no angle to label
     plt.close(fig)
+
+
+def test_a_move_may_end_exactly_on_a_joint_limit_but_not_beyond():
+    from headdesign.dynamics import build_trapezoid, check_within_limits
+
+    head = _pendulum()
+    hi = float(head.model.upperPositionLimit[0])
+    check_within_limits(head, build_trapezoid("j", 0.0, hi, 1.0, 4.0, ("j",)))  # exactly to the limit
+    with pytest.raises(StudyError) as e:
+        check_within_limits(head, build_trapezoid("j", 0.0, hi + 0.01, 1.0, 4.0, ("j",)), "study.toml")
+    assert e.value.field == "profile" and "'j' moves over" in e.value.reason and e.value.file == "study.toml"
