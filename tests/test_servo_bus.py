@@ -498,3 +498,23 @@ def test_a_failed_save_never_writes_values_that_were_never_saved(rmap, servo_mod
     s.power_cycle()
     saved = {n: v[1] for n, v in _state(s, rmap, names).items()}
     assert saved == CONFIG["registers"] and saved["p_gain"] != 5000
+
+
+def test_neighbouring_registers_are_saved_in_one_packet(rmap, servo_model):
+    """The save writes each run of neighbouring EEPROM registers as one packet: the angle
+    limits together, the three gains together; a block of registers that are not neighbours
+    is refused before anything is sent."""
+    from headdesign.servo import BusError
+    from headdesign.servo.bus import neighbour_runs
+
+    runs = neighbour_runs(rmap, ["p_gain", "i_gain", "d_gain", "min_angle_limit", "max_angle_limit", "position_offset"])
+    assert runs == [["min_angle_limit", "max_angle_limit"], ["position_offset"], ["p_gain", "d_gain", "i_gain"]]
+    s = make_servo(2, rmap, servo_model)
+    with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
+        before = bus.stats["requests"]
+        bus.write_block(2, {"p_gain": 100, "d_gain": 200, "i_gain": 300})
+        assert bus.stats["requests"] == before + 1
+        assert [s.peek(n) for n in ("p_gain", "d_gain", "i_gain")] == [100, 200, 300]
+        with pytest.raises(BusError, match="neighbouring"):
+            bus.write_block(2, {"p_gain": 1, "i_gain": 2})
+        assert bus.stats["requests"] == before + 1

@@ -151,6 +151,17 @@ class Bus:
         data = self._encode(sid, reg, raw)
         self._checked(sid, name, self._request(sid, P.build_write(sid, reg.address, data), name))
 
+    def write_block(self, sid: int, values: dict[str, int]) -> None:
+        """Registers at neighbouring addresses in one WRITE packet (a servo applies a packet
+        whole). ``values`` must tile one address range without gaps."""
+        regs = sorted((self._reg(sid, n) for n in values), key=lambda r: r.address)
+        for a, b in zip(regs, regs[1:]):
+            if a.address + a.size != b.address:
+                raise BusError(sid, b.name, f"not next to {a.name}: a block write needs neighbouring registers")
+        data = b"".join(self._encode(sid, r, values[r.name]) for r in regs)
+        what = "+".join(r.name for r in regs)
+        self._checked(sid, what, self._request(sid, P.build_write(sid, regs[0].address, data), what))
+
     def sync_write(self, name: str, values: dict[int, int]) -> None:
         reg = self._reg(P.BROADCAST_ID, name)
         data = {sid: self._encode(sid, reg, raw) for sid, raw in values.items()}  # all checked before sending
@@ -241,12 +252,29 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
         return Outcome(sid, joint, "unchanged", str(e))
 
 
+def neighbour_runs(rmap, names) -> list[list[str]]:
+    """``names`` grouped into runs of registers at neighbouring addresses, in address order."""
+    regs = sorted((rmap.registers[n] for n in names), key=lambda r: r.address)
+    runs: list[list] = []
+    for r in regs:
+        if runs and runs[-1][-1].address + runs[-1][-1].size == r.address:
+            runs[-1].append(r)
+        else:
+            runs.append([r])
+    return [[r.name for r in run] for run in runs]
+
+
 def _save_eeprom(bus: Bus, sid: int, values: dict) -> None:
-    """Unlock, write, lock. A servo that resets meanwhile comes back locked with part of the
-    values saved: check that it is still unlocked before locking, else fail (and roll back)."""
+    """Unlock, write, lock; registers at neighbouring addresses go in one packet each, so the
+    save takes as few packets as the map allows (the window in which an interruption leaves the
+    EEPROM part old, part new). A servo that resets meanwhile comes back locked with part of
+    the values saved: check that it is still unlocked before locking, else fail."""
     bus.write(sid, "lock", 0)
-    for n, v in values.items():
-        bus.write(sid, n, v)
+    for run in neighbour_runs(bus.rmap, values):
+        if len(run) == 1:
+            bus.write(sid, run[0], values[run[0]])
+        else:
+            bus.write_block(sid, {n: values[n] for n in run})
     if bus.read(sid, "lock") != 0:
         raise BusError(sid, "lock", "the servo reset during the EEPROM save")
     bus.write(sid, "lock", 1)
