@@ -17,7 +17,9 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
+import sys
 
 import pytest
 import scservo_sdk as sdk
@@ -77,18 +79,24 @@ def _servos(model, rmap):
     return [EmulatedServo(i, rmap, model, ServoLoad("tilt", 0.02, 0.0, 0.0)) for i in (1, 2, 3)]
 
 
-def _export_in_child(em, port, tuning, journal) -> int:
-    """``headdesign export --port`` in a forked child; returns its exit status."""
+def _export_in_child(em, port, tuning, journal, said=None) -> int:
+    """``headdesign export --port`` in a forked child; returns its exit status. What it prints
+    goes to ``said`` (a path), or nowhere."""
     pid = os.fork()
-    if pid == 0:  # the child: the CLI, its output dropped
+    if pid == 0:  # the child: the CLI
         rc = 1
         try:
-            null = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(null, 1), os.dup2(null, 2)
+            out = os.open(said, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644) if said else os.open(os.devnull, os.O_WRONLY)
+            os.dup2(out, 1), os.dup2(out, 2)
+            # pytest's capture replaced sys.stdout in this process: write to the descriptors themselves
+            sys.stdout = open(1, "w", encoding="utf-8", closefd=False)  # noqa: SIM115
+            sys.stderr = open(2, "w", encoding="utf-8", closefd=False)  # noqa: SIM115
             from headdesign.cli import main
 
-            rc = main(["export", str(tuning), "--design", str(DESIGNS / "bbcpd.toml"), "--port", port, "--journal", str(journal), "-q"])
+            rc = main(["export", str(tuning), "--design", str(DESIGNS / "bbcpd.toml"), "--port", port, "--journal", str(journal)])
         finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
             os._exit(rc if isinstance(rc, int) else 1)
     em.child = pid
     _, status = os.waitpid(pid, 0)
@@ -125,7 +133,8 @@ def test_an_export_killed_at_any_request_is_recovered_whole(setup, tmp_path, cap
     total = em.count
     assert total > 30 and not (tmp_path / "dry.journal.json").exists()  # a whole export leaves no journal
     rng = random.Random(2026)
-    tally = {"runs": 0, "mixed": 0, "unlocked": 0, "false_claims": 0, "recovered": 0, "untouched": 0, "configured_by_export": 0}
+    tally = {"runs": 0, "mixed": 0, "unlocked": 0, "false_claims": 0, "export_claims": 0, "recovered": 0, "untouched": 0,
+             "configured_by_export": 0}
     for run in range(RUNS):
         how = rng.choices(["kill", "int", "term", "port"], weights=[70, 10, 10, 10])[0]
         at = rng.randint(1, total)
@@ -133,8 +142,9 @@ def test_an_export_killed_at_any_request_is_recovered_whole(setup, tmp_path, cap
         old = {s.servo_id: {n: s.peek(n) for n in names} for s in servos}
         journal = tmp_path / f"run{run}.journal.json"
         em = _Interrupting(servos, at, how)
+        said = tmp_path / f"run{run}.out"
         with PtyServer(em) as srv:
-            status = _export_in_child(em, srv.path, tuning, journal)
+            status = _export_in_child(em, srv.path, tuning, journal, said)
             em.silent, em.at = False, None  # the port comes back, nobody interrupts the recovery
             with Bus(srv.path, rmap) as bus:
                 outcomes = recover(bus, Journal(journal))
@@ -143,6 +153,12 @@ def test_an_export_killed_at_any_request_is_recovered_whole(setup, tmp_path, cap
                 s.power_cycle()
             saved = _saved(srv.path, rmap, names)
         claims = {o.servo_id: o.status for o in outcomes}
+        # What the export itself said (it says it when it is not killed outright): every
+        # "configured" must hold the configuration, every "unchanged" what the servo had.
+        for sid, st in re.findall(r"^servo (\d+) \(\w+\): ([\w-]+)", said.read_text(), re.M):
+            if (st == "configured" and saved[int(sid)] != new[int(sid)]) or (st == "unchanged" and saved[int(sid)] != old[int(sid)]):
+                tally["false_claims"] += 1
+            tally["export_claims"] += 1
         for sid, regs in saved.items():
             whole = regs == new[sid] or regs == old[sid]
             tally["mixed"] += not whole
@@ -158,3 +174,4 @@ def test_an_export_killed_at_any_request_is_recovered_whole(setup, tmp_path, cap
         print(f"\nkill test ({RUNS} runs, {total} requests per export): {json.dumps(tally)}")
     assert tally["mixed"] == 0 and tally["unlocked"] == 0 and tally["false_claims"] == 0
     assert tally["recovered"] > RUNS // 10  # the interruptions did land inside transactions
+    assert tally["export_claims"] > RUNS // 10  # and the exports that lived said what they did
