@@ -32,15 +32,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     tmp_path = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        for _ in range(100):
-            tmp_path = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
-            try:
-                os.close(os.open(tmp_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-                break
-            except FileExistsError:
-                tmp_path = None
-        if tmp_path is None:
-            raise FileExistsError(f"no free temporary name beside {path}")
+        tmp_path = _fresh_temp(path)
         yield tmp_path
         os.replace(tmp_path, path)
     except OSError as e:
@@ -79,7 +71,7 @@ def _finite(obj):
 
 def write_json(path: str | Path, obj) -> Path:
     """Write ``obj`` as indented, strict JSON (non-finite numbers as null) atomically."""
-    return write_text(path, json.dumps(_finite(obj), indent=2, sort_keys=False, allow_nan=False) + "\n")
+    return write_text(path, _json_text(obj))
 
 
 def save_figure(fig, path: str | Path, dpi: int = 130) -> Path:
@@ -124,10 +116,6 @@ class Outputs:
 
     def __len__(self) -> int:
         return len(self._items)
-
-    @property
-    def paths(self) -> list[Path]:
-        return list(self._items)
 
     def add_bytes(self, path: str | Path, data: bytes) -> Path:
         path = Path(path)
