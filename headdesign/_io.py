@@ -85,10 +85,22 @@ def _json_text(obj) -> str:
     return json.dumps(_finite(obj), indent=2, sort_keys=False, allow_nan=False) + "\n"
 
 
-def check_writable(path: str | Path) -> None:
-    """Raise :class:`OutputError` if ``path`` cannot be written, without creating anything:
-    it must not be a folder, and its nearest existing ancestor must be a folder we can write."""
-    path = Path(path)
+def relative_to_file(target: str | Path, file: str | Path) -> str:
+    """``target`` as a file written at ``file`` names it: relative to that file's folder
+    (every path inside a file is relative to the file), with forward slashes."""
+    return Path(os.path.relpath(Path(target).resolve(), Path(file).resolve().parent)).as_posix()
+
+
+def check_writable(*paths: str | Path | None) -> None:
+    """Raise :class:`OutputError` if one of ``paths`` (None: not asked for) cannot be written,
+    without creating anything: it must not be a folder, and its nearest existing ancestor must
+    be a folder we can write."""
+    for path in paths:
+        if path:
+            _check_writable(Path(path))
+
+
+def _check_writable(path: Path) -> None:
     if path.is_dir():
         raise OutputError(path, "", "cannot write: is a folder")
     parent = path.parent

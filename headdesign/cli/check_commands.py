@@ -13,9 +13,7 @@ def cmd_envelope(args) -> int:
     from .._io import Outputs, check_writable
 
     study = study_of_kind(args.envelope, ("envelope",), "envelope")
-    for p in (args.json, args.junit):
-        if p:
-            check_writable(p)
+    check_writable(args.json, args.junit)
     from ..checks import run_envelope
 
     res = run_envelope(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet, samples=args.samples)
@@ -47,9 +45,7 @@ def cmd_sweep(args) -> int:
         raise InputError(None, "-o/--report", "give the table's path (-o OUT.csv) or a report folder (--report)")
     table = Path(args.output) if args.output else Path(args.report) / "data" / study.table
     figure = Path(args.figure) if args.figure else (table.parent / study.figure if args.output else Path(args.report) / "figures" / study.figure)
-    for p in (table, figure, args.json):
-        if p:
-            check_writable(p)
+    check_writable(table, figure, args.json)
     res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     outputs = Outputs()
     outputs.add_text(table, res.to_csv())

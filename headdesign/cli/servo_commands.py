@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -15,16 +14,14 @@ from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind
 def cmd_tune(args) -> int:
     import matplotlib.pyplot as plt
 
-    from .._io import Outputs, check_writable
+    from .._io import Outputs, check_writable, relative_to_file
     from ..checks import run_study
     from ..servo import Gains
 
     study = study_of_kind(args.study, ("pid",), "tune")
     names = (f"{Path(study.figure).stem}_steps.png", f"{Path(study.figure).stem}_bode.png")
     figures = [None if args.no_figures else figure_path(None, args.json, n, args.figure_dir) for n in names]
-    for p in (args.json, *figures):
-        if p:
-            check_writable(p)
+    check_writable(args.json, *figures)
     res = run_study(study, progress=None if args.quiet else print)
     payload = res.to_dict()
     outputs = Outputs()
@@ -37,9 +34,8 @@ def cmd_tune(args) -> int:
                   f"overshoot {st['overshoot_deg']:.4f} deg  PM {d['margins']['phase_deg']:.1f} deg  GM {d['margins']['gain_db']:.1f} dB  "
                   f"{'meets spec' if d['meets_spec'] else 'MISSES spec'}")
     if args.json:  # the servo models' paths relative to the file, as every path inside a file is
-        here = Path(args.json).resolve().parent
         for d in payload["servos"].values():
-            d["servo_model"] = Path(os.path.relpath(Path(d["servo_model"]).resolve(), here)).as_posix()
+            d["servo_model"] = relative_to_file(d["servo_model"], args.json)
         outputs.add_json(args.json, payload)
     if any(figures):
         for path, fig in zip(figures, (res.plot_steps(), res.plot_bode())):
@@ -62,9 +58,7 @@ def cmd_servo_identify(args) -> int:
     from .._io import Outputs, check_writable
     from ..servo import fit_servo_model, load_log, load_servo_model, servo_model_text
 
-    for p in (args.json, args.output):
-        if p:
-            check_writable(p)
+    check_writable(args.json, args.output)
     nominal = load_servo_model(args.nominal)
     logs = [load_log(p) for p in args.logs]
     holdout = [load_log(p) for p in (args.holdout or [])]
@@ -88,7 +82,7 @@ def cmd_servo_identify(args) -> int:
 
 
 def cmd_servo_logs(args) -> int:
-    from .._io import Outputs
+    from .._io import Outputs, check_writable
     from ..design import load_design
     from ..dynamics import build_head_model
     from ..servo import compute_servo_load, generate_logs, load_servo_model, log_text
@@ -105,10 +99,7 @@ def cmd_servo_logs(args) -> int:
                        model.parameters.sample_period_s)
     outputs = Outputs()
     paths = [Path(args.output) / f"{args.joint}_step_{amp:g}deg.csv" for amp in args.amplitudes_deg]
-    for p in paths:
-        from .._io import check_writable
-
-        check_writable(p)
+    check_writable(*paths)
     logs = generate_logs(model, load, gains, amps, duration_s=args.duration_s,
                          noise_rad=args.noise_counts * model.parameters.resolution_rad, with_current=args.current, seed=args.seed)
     for p, lg in zip(paths, logs, strict=True):

@@ -104,9 +104,7 @@ def cmd_torque(args) -> int:
             raise as_flags(e, FLAGS) from None
     figure = figure_path(args.figure, args.json, study.figure, args.figure_dir)
     outputs = Outputs()
-    for p in (args.json, figure):
-        if p:
-            check_writable(p)  # before the computation, not after it
+    check_writable(args.json, figure)  # before the computation, not after it
     try:
         result = run_study(study)
     except InputError as e:

@@ -13,11 +13,10 @@ calibration of Sec. 4.2 sets ``zero_offset_rad``); a servo mounted reversed
 from __future__ import annotations
 
 import json
-import os
 from importlib import resources
 from pathlib import Path
 
-from .._io import read_json
+from .._io import read_json, relative_to_file
 from ..design import build_assembly
 from ..errors import InputError
 from .model_file import load_servo_model
@@ -202,8 +201,7 @@ def load_firmware(path) -> dict:
 
 def firmware_file_doc(doc: dict, path) -> dict:
     """The firmware document as written at ``path``: every path in it relative to the file."""
-    here = Path(path).resolve().parent
-    return _rebase(doc, lambda p: Path(os.path.relpath(Path(p).resolve(), here)).as_posix())
+    return _rebase(doc, lambda p: relative_to_file(p, path))
 
 
 def _rebase(doc: dict, move) -> dict:

@@ -5,11 +5,10 @@ Paths inside a file (``register_map``) are relative to that file.
 
 from __future__ import annotations
 
-import os
 from dataclasses import fields
 from pathlib import Path
 
-from .._io import write_text
+from .._io import relative_to_file, write_text
 from .._toml import Reader, open_versioned
 from ..errors import InputError
 from .parameters import RATINGS, FirmwareScale, ServoModel, ServoModelError, ServoParameters
@@ -93,7 +92,7 @@ def servo_model_text(model: ServoModel, path: str | Path) -> str:
     doc["schema_version"] = 1
     doc["model"] = model.model
     if model.register_map:
-        doc["register_map"] = Path(os.path.relpath(Path(model.register_map).resolve(), Path(path).resolve().parent)).as_posix()
+        doc["register_map"] = relative_to_file(model.register_map, path)
 
     def entry(value, source):
         t = tomlkit.inline_table()
