@@ -117,3 +117,18 @@ def open_versioned(path, cls: type[InputError], allowed: set[str], version: int 
     if r.int("schema_version") != version:
         raise cls(path, "schema_version", f"unsupported version; this headdesign reads {version}")
     return doc, r
+
+
+def read_study_head(path, kinds, cls: type[InputError]) -> tuple[str, dict]:
+    """(kind, document) of a study file: ``schema_version = 1`` and a ``kind`` among ``kinds``,
+    nothing else checked. The one check of a study file's head, for the registry of kinds and
+    for a command that refuses another kind before it imports the stages."""
+    doc = read_toml(path, cls)
+    r = Reader(path, doc, "", cls)
+    version = r.int("schema_version")
+    if version != 1:
+        raise cls(path, "schema_version", f"unsupported version {version}; this headdesign reads 1")
+    kind = r.str("kind")
+    if kind not in kinds:
+        raise cls(path, "kind", f"unknown study kind {kind!r}; expected one of {', '.join(kinds)}")
+    return kind, doc

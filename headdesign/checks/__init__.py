@@ -32,7 +32,7 @@ from .metrics import (
     finish_metrics,
 )
 from .motions import Motion, build_motions, read_motions
-from .registry import KINDS, STUDY_KINDS, StudyKind, load_study, run_study, study_kind
+from .registry import KINDS, STUDY_KINDS, StudyKind, load_study, run_study
 from .requirements import NOT_EVALUATED, REQUIREMENTS, Requirement, RequirementKind, passes, read_requirements, requirement_values
 from .sweep import SweepResult, inertial_validity, run_sweep
 from .sweep_file import Axis, SweepStudy, classify_axis, load_sweep
@@ -46,5 +46,5 @@ __all__ = [
     "build_evaluator", "build_motions", "build_sample_set", "classify_axis", "compute_eq3_check", "compute_findings",
     "concat_metrics", "finish_metrics", "inertial_validity", "load_envelope", "load_fig12_study", "load_study", "load_sweep",
     "passes", "read_motions", "read_requirements", "read_tolerances", "requirement_values", "run_envelope", "run_fig12",
-    "run_study", "study_kind", "run_sweep", "sample_tolerances", "split_samples",
+    "run_study", "run_sweep", "sample_tolerances", "split_samples",
 ]

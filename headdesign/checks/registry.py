@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from .._toml import Reader, read_toml
+from .._toml import read_study_head
 from ..dynamics import TorqueStudy, load_torque_study, run_torque_study
 from ..errors import StudyError
 from ..servo import IdentifyStudy, PidStudy, load_identify_study, load_pid_study, run_identify_study, run_pid_study
@@ -48,27 +48,10 @@ KINDS = {
 STUDY_KINDS = tuple(KINDS)
 
 
-def _kind(path: Path) -> tuple[str, dict]:
-    doc = read_toml(path, StudyError)
-    r = Reader(path, doc, "", StudyError)
-    version = r.int("schema_version")
-    if version != 1:
-        raise StudyError(path, "schema_version", f"unsupported version {version}; this headdesign reads 1")
-    kind = r.str("kind")
-    if kind not in KINDS:
-        raise StudyError(path, "kind", f"unknown study kind {kind!r}; expected one of {', '.join(STUDY_KINDS)}")
-    return kind, doc
-
-
-def study_kind(path: str | Path) -> str:
-    """The ``kind`` of a study file (its version and kind checked, nothing else)."""
-    return _kind(Path(path))[0]
-
-
 def load_study(path: str | Path):
     """Load and validate a study file of any kind; returns that kind's study dataclass."""
     path = Path(path)
-    kind, doc = _kind(path)
+    kind, doc = read_study_head(path, STUDY_KINDS, StudyError)
     return KINDS[kind].load(path, doc)
 
 

@@ -105,17 +105,11 @@ STUDY_COMMANDS = {"fig12": "torque", "torque": "torque", "pid": "tune", "envelop
 def study_of_kind(path, kinds: tuple[str, ...], command: str):
     """Load a study file, refusing (before any work, and before the stages are imported) one of
     another kind, naming the command that runs it."""
-    from .._toml import Reader, read_toml
+    from .._toml import read_study_head
     from ..errors import StudyError
 
     path = Path(path)
-    doc = read_toml(path, StudyError)
-    r = Reader(path, doc, "", StudyError)
-    if r.int("schema_version") != 1:
-        raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
-    kind = r.str("kind")
-    if kind not in STUDY_COMMANDS:
-        raise StudyError(path, "kind", f"unknown study kind {kind!r}; expected one of {', '.join(STUDY_COMMANDS)}")
+    kind, _ = read_study_head(path, tuple(STUDY_COMMANDS), StudyError)
     if kind not in kinds:
         raise StudyError(path, "kind", f"a {kind!r} study; headdesign {command} runs {' or '.join(repr(k) for k in kinds)} studies "
                                        f"(run this one with headdesign {STUDY_COMMANDS[kind]})")
