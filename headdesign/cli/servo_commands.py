@@ -116,7 +116,7 @@ def check_joint(joint: str, joints, flag: str) -> None:
 
 def check_ids(ids: dict | None, joints, flag: str = "--ids") -> dict:
     """Bus IDs by joint, from ``--ids``: known joints, 0..253 (254 is broadcast), distinct."""
-    from ..servo.firmware import DEFAULT_IDS
+    from ..servo.firmware import DEFAULT_IDS, check_bus_ids
 
     if not ids:
         return dict(DEFAULT_IDS)
@@ -124,16 +124,8 @@ def check_ids(ids: dict | None, joints, flag: str = "--ids") -> dict:
         if j not in joints:
             raise InputError(None, flag, f"{j}: not a servo of the design ({', '.join(joints)})")
     ids = {**{j: i for j, i in DEFAULT_IDS.items() if j not in ids}, **ids}  # the others keep their default IDs
-    seen = {}
-    for j, i in ids.items():
-        if j not in joints:
-            raise InputError(None, flag, f"{j}: not a servo of the design ({', '.join(joints)})")
-        if not 0 <= i <= 253:
-            raise InputError(None, flag, f"{j}: bus IDs are 0..253 (254 is broadcast), got {i}")
-        if i in seen:
-            raise InputError(None, flag, f"{j}: ID {i} is also {seen[i]}'s")
-        seen[i] = j
-    return dict(ids)
+    check_bus_ids(ids, lambda j, reason: InputError(None, flag, f"{j}: {reason}"))
+    return ids
 
 
 def cmd_export(args) -> int:

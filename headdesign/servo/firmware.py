@@ -65,6 +65,18 @@ def load_tuning(path) -> dict:
     return doc
 
 
+def check_bus_ids(ids: dict, error) -> None:
+    """Bus IDs by joint: integers 0..253 (254 is broadcast), no two the same. ``error(joint,
+    reason)`` makes the error to raise, so that a file and a flag each name themselves."""
+    seen = {}
+    for j, i in ids.items():
+        if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i <= 253:
+            raise error(j, f"bus IDs are 0..253 (254 is broadcast), got {i!r}")
+        if i in seen:
+            raise error(j, f"ID {i} is also {seen[i]}'s")
+        seen[i] = j
+
+
 def encoder_center(params) -> int:
     """The encoder count of the servo's own zero: mid-range (8192 of 16384)."""
     return int(params.encoder_counts) // 2
@@ -95,13 +107,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
     if not isinstance(servos_in, dict) or not servos_in:
         raise ExportError(tuning_file, "servos", "no servos in the tuning file")
     asm = build_assembly(design)
-    seen = {}
-    for j, i in ids.items():
-        if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i <= 253:
-            raise ExportError(tuning_file, f"ids.{j}", f"bus IDs are 0..253 (254 is broadcast), got {i!r}")
-        if i in seen:
-            raise ExportError(tuning_file, f"ids.{j}", f"ID {i} is also {seen[i]}'s")
-        seen[i] = j
+    check_bus_ids(ids, lambda j, reason: ExportError(tuning_file, f"ids.{j}", reason))
     out = []
     for joint in ("left_pan", "tilt", "right_pan"):
         if joint not in servos_in:
