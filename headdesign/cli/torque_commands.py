@@ -25,20 +25,14 @@ FLAGS = {
 def _adhoc_doc(args) -> dict:
     """The torque study the flags describe, as the document a study file would hold: the same
     validator reads both (relative paths are relative to the current folder)."""
-    given = {k: v for k, v in (("design", args.design), ("urdf", args.urdf), ("example_robot_data", args.example_robot_data)) if v}
-    model = dict(given)
-    lock = {k: v for k, v in (args.lock or {}).items()}
+    model = {k: v for k, v in (("design", args.design), ("urdf", args.urdf), ("example_robot_data", args.example_robot_data)) if v}
     profile = {"kind": args.profile}
-    if args.design:  # a design's model has its three joints: --lock holds the others, --joints does not apply
-        if args.joints:
-            model["joints"] = list(args.joints)
-        if lock:
-            profile["hold_deg"] = lock
-    else:
-        if args.joints:
-            model["joints"] = list(args.joints)
-        if lock:
-            model["lock_deg"] = lock
+    if args.joints:  # (with a design the validator refuses them: its model always has its three joints)
+        model["joints"] = list(args.joints)
+    if args.lock and args.design:  # a design's other joints are held by the profile
+        profile["hold_deg"] = dict(args.lock)
+    elif args.lock:  # a URDF's are locked out of the model
+        model["lock_deg"] = dict(args.lock)
     drive = args.drive or (args.joints[0] if args.joints else "tilt" if args.design else None)
     if drive is not None:
         profile["joint"] = drive
