@@ -247,3 +247,29 @@ def test_every_study_kind_names_the_command_that_runs_it():
     from headdesign.cli._common import STUDY_COMMANDS
 
     assert set(STUDY_COMMANDS) == set(KINDS)
+
+
+@pytest.mark.parametrize("after", ["fails", "carries on"])
+def test_ctrl_c_that_a_library_swallows_is_still_one_line(monkeypatch, capsys, after):
+    """A Ctrl-C that lands inside a library which catches it (an import cut half-way: scipy
+    then raises a NameError; or a broad except that carries on) still ends the command with
+    the one line and exit 130, not a traceback or a silent success."""
+    import os
+    import signal
+
+    import headdesign.cli.design_commands as dc
+
+    def swallowing(*a, **k):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+        except KeyboardInterrupt:
+            if after == "fails":
+                raise NameError("name '_ndimage_api' is not defined") from None
+
+    monkeypatch.setattr(dc, "stage_urdfs", swallowing)
+    from conftest import DESIGNS
+
+    assert main(["urdf", str(DESIGNS / "bbcpd.toml"), "-o", "/tmp/never-written-by-this-test"]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err == "headdesign: interrupted; no file is half-written (those reported as written are complete)"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back

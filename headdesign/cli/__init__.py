@@ -214,7 +214,40 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+INTERRUPTED = "headdesign: interrupted; no file is half-written (those reported as written are complete)"
+
+
 def main(argv=None) -> int:
+    """Run one command; its exit code. Ctrl-C ends it in one line and exit 130 — also when a
+    library the command was in swallows the KeyboardInterrupt or fails on it (an import cut
+    half-way: scipy then raises a NameError), which the handler notes before raising it."""
+    import signal
+    import threading
+
+    noted = []
+
+    def on_sigint(signum, frame):
+        noted.append(signum)
+        raise KeyboardInterrupt
+
+    ours = threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    previous = signal.signal(signal.SIGINT, on_sigint) if ours else None
+    try:
+        rc = _main(argv)
+    except Exception:
+        if not noted:
+            raise
+        rc = None
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if noted and rc != 130:
+        print(INTERRUPTED, file=sys.stderr)
+        return 130
+    return rc
+
+
+def _main(argv) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -230,7 +263,7 @@ def main(argv=None) -> int:
         print(f"headdesign: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:  # Ctrl-C: every output is written whole or not at all (atomic renames)
-        print("headdesign: interrupted; no file is half-written (those reported as written are complete)", file=sys.stderr)
+        print(INTERRUPTED, file=sys.stderr)
         return 130
     except OSError as e:  # outputs and the files read say so themselves; this is what is left
         where = f"{e.filename}: " if e.filename else ""
