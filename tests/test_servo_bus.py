@@ -269,7 +269,7 @@ def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_
     def decode(self, data):
         if self.name == "position_offset":
             reads["n"] += 1
-            if reads["n"] == 2:  # the snapshot reads it once; the first read-back gets a bad word
+            if reads["n"] == 3:  # the snapshot reads it twice alike; the first read-back gets a bad word
                 data = (0x1000 | int.from_bytes(bytes(data), "little")).to_bytes(self.size, "little")
         return real(self, data)
 
@@ -277,7 +277,7 @@ def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_
     with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
         o = write_configuration(bus, CONFIG)
     monkeypatch.setattr(P.Register, "decode", real)
-    assert reads["n"] >= 2
+    assert reads["n"] >= 3
     assert o.status == "unchanged", o
     assert "servo 2" in o.error and "position_offset" in o.error
     s.power_cycle()
@@ -451,16 +451,16 @@ def test_an_export_cut_during_the_eeprom_save_is_repaired_by_running_it_again(rm
         pass
 
     with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
-        real_write, unlocked = bus.write, []
+        real_write, unlocked = bus.write_block, []
 
-        def dying_write(sid, name, raw):
-            real_write(sid, name, raw)
-            if name == "lock" and raw == 0:
+        def dying_write(sid, values, *a):
+            real_write(sid, values, *a)
+            if values == {"lock": 0}:
                 unlocked.append(True)
-            elif unlocked and rmap.registers[name].area == "eeprom":
+            elif unlocked and any(rmap.registers[n].area == "eeprom" for n in values):
                 raise Killed  # SIGKILL: nothing after this line runs
 
-        bus.write = dying_write
+        bus.write_block = dying_write
         with pytest.raises(Killed):
             write_configuration(bus, CONFIG)
     assert s.peek("lock") == 0
@@ -482,17 +482,17 @@ def test_a_failed_save_never_writes_values_that_were_never_saved(rmap, servo_mod
     s = make_servo(2, rmap, servo_model)
     with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
         bus.write(2, "p_gain", 5000)  # RAM only: the lock is set
-        real_write, state = bus.write, {"unlocked": False, "failed": False}
+        real_write, state = bus.write_block, {"unlocked": False, "failed": False}
 
-        def flaky(sid, name, raw):
-            if name == "lock" and raw == 0:
+        def flaky(sid, values, *a):
+            if values == {"lock": 0}:
                 state["unlocked"] = True
-            elif state["unlocked"] and not state["failed"] and rmap.registers[name].area == "eeprom":
+            elif state["unlocked"] and not state["failed"] and any(rmap.registers[n].area == "eeprom" for n in values):
                 state["failed"] = True
-                raise BusError(sid, name, "no valid reply (injected)")
-            real_write(sid, name, raw)
+                raise BusError(sid, "+".join(values), "no valid reply (injected)")
+            real_write(sid, values, *a)
 
-        bus.write = flaky
+        bus.write_block = flaky
         o = write_configuration(bus, CONFIG)
     assert state["failed"] and o.status == "configured" and "completed after" in o.error
     s.power_cycle()
@@ -518,3 +518,179 @@ def test_neighbouring_registers_are_saved_in_one_packet(rmap, servo_model):
         with pytest.raises(BusError, match="neighbouring"):
             bus.write_block(2, {"p_gain": 1, "i_gain": 2})
         assert bus.stats["requests"] == before + 1
+
+
+def test_sync_read_and_reg_write_with_action_through_the_driver(rmap, servo_model):
+    """SYNC_READ reads a run of registers of every servo in one request (a servo whose reply
+    is lost is read on its own); REG_WRITE is held by each servo until one broadcast ACTION."""
+    gains = ("p_gain", "d_gain", "i_gain")
+    servos = [make_servo(i, rmap, servo_model, gains=(10.0 * i, 1.0 + i, 0.1)) for i in (1, 2, 3)]
+    truth = {s.servo_id: {n: s.peek(n) for n in gains} for s in servos}
+    assert len({tuple(v.values()) for v in truth.values()}) == 3
+    with PtyServer(Emulator(servos)) as srv, Bus(srv.path, rmap) as bus:
+        before = bus.stats["requests"]
+        assert bus.sync_read(gains, [1, 2, 3]) == truth
+        assert bus.stats["requests"] == before + 1
+        for i in (1, 2, 3):
+            bus.reg_write(i, {"goal_position": 8000 + 100 * i})
+        assert [bus.read(i, "goal_position") for i in (1, 2, 3)] == [8192] * 3
+        bus.action()
+        assert [bus.read(i, "goal_position") for i in (1, 2, 3)] == [8100, 8200, 8300]
+    for seed in range(3):  # lost and corrupted replies: the missing servos are read one by one
+        with PtyServer(Emulator(servos, Faults(drop=0.3, corrupt=0.2, seed=seed))) as srv, Bus(srv.path, rmap, timeout_s=0.02) as bus:
+            assert bus.sync_read(gains, [1, 2, 3]) == truth
+
+
+def test_a_second_device_at_the_same_id_is_refused_before_anything_is_written(root, rmap, servo_model, bbcpd):
+    """Two devices set to ID 2 both take every write and both answer; the export counts the
+    answers to a ping and refuses the bus, naming the ID, with nothing written."""
+    from headdesign.cli.servo_commands import write_to_port
+    from headdesign.errors import InputError
+    from headdesign.servo import build_firmware_config, load_tuning
+
+    tuning = root / "studies" / "gains" / "bbcpd_tuning.json"
+    doc = build_firmware_config(load_tuning(tuning), bbcpd, tuning)
+    servos = [make_servo(i, rmap, servo_model) for i in (1, 2, 3)] + [make_servo(2, rmap, servo_model)]
+    before = [bytes(s.eeprom) + bytes(s.memory) for s in servos]
+    with PtyServer(Emulator(servos)) as srv:
+        with Bus(srv.path, rmap) as bus:
+            assert [bus.census(i) for i in (1, 2, 3, 4)] == [1, 2, 1, 0]
+        with pytest.raises(InputError, match=r"more than one device answers at ID\(s\) 2 .*nothing written"):
+            write_to_port(doc, srv.path, quiet=True)
+    assert [bytes(s.eeprom) + bytes(s.memory) for s in servos] == before
+
+
+class _TwinPort:
+    """A port whose replies carry two bit errors that cancel in the 8-bit sum (+4 in one
+    parameter byte, -4 in the next; +8/-8 the next time: independent errors): the checksum
+    holds. ``bad`` says which replies."""
+
+    def __init__(self, memory: bytes, bad):
+        self.memory, self.queue, self.in_waiting, self.bad, self.d = memory, b"", 0, list(bad), 4
+
+    def reset_input_buffer(self):
+        self.queue = b""
+
+    def write(self, packet: bytes):
+        [req] = P.PacketParser().feed(packet)
+        addr, n = req.params[0], req.params[1]
+        params = bytearray(self.memory[addr:addr + n])
+        if self.bad.pop(0):
+            params[0], params[1] = (params[0] + self.d) & 0xFF, (params[1] - self.d) & 0xFF
+            self.d *= 2
+        self.queue += P.build_status(req.id, 0, bytes(params))
+
+    def flush(self):
+        pass
+
+    def read(self, n):
+        out, self.queue = self.queue[:n], self.queue[n:]
+        return out
+
+    def close(self):
+        pass
+
+
+def test_bit_errors_the_checksum_cannot_see_are_caught_by_reading_twice(rmap):
+    """i_gain = 37 on the servo; a reply with +4/-4 in its two bytes (41, 252: 64553) passes
+    the checksum and a single read takes it. Reads that must agree twice in a row do not."""
+    memory = bytearray(256)
+    reg = rmap.registers["i_gain"]
+    memory[reg.address:reg.address + reg.size] = (37).to_bytes(2, "little")
+    assert P.checksum(P.build_status(2, 0, bytes((41, 252)))[2:-1]) == P.checksum(P.build_status(2, 0, bytes((37, 0)))[2:-1])
+    bus = Bus("loop://", rmap)
+    bus.port = _TwinPort(bytes(memory), [True])
+    assert bus.read(2, "i_gain") == 64553  # what the checksum lets through
+    for bad in ([True, False, False], [False, True, False, False], [True, True, False, False, False]):
+        bus.port = _TwinPort(bytes(memory), bad)
+        assert bus.read_confirmed(2, ["i_gain"]) == {"i_gain": 37}
+
+
+class _TwinSnapshot(Emulator):
+    """Reads 1-8 get a checksum-preserving error in their first two parameter bytes, one read
+    in three; the first write of the gains answers with an error (the RAM phase fails)."""
+
+    def __init__(self, servos, rmap):
+        super().__init__(servos)
+        self.reads, self.gain_at, self.failed = 0, rmap.registers["p_gain"].address, False
+
+    def handle(self, pkt):
+        reply = super().handle(pkt)
+        if pkt.instruction_or_error == P.READ:
+            self.reads += 1
+            if self.reads <= 8 and self.reads % 3 == 1:
+                [st] = P.PacketParser(status=True).feed(reply)
+                d = 1 << (self.reads % 5)
+                params = bytes(((st.params[0] + d) & 0xFF, (st.params[1] - d) & 0xFF)) + st.params[2:]
+                return P.build_status(st.id, 0, params)
+        if pkt.instruction_or_error == P.WRITE and pkt.params[0] == self.gain_at and not self.failed:
+            self.failed = True
+            return P.build_status(pkt.id, 0x20)
+        return reply
+
+
+def test_a_rollback_never_writes_back_a_value_the_checksum_let_through_wrong(rmap, servo_model):
+    """The snapshot a rollback writes back is read with two replies that must agree: with
+    checksum-preserving errors in the snapshot's replies and a failed RAM phase, the servo's
+    RAM ends as it was (a single read per register wrote the corrupted values back, and said
+    "unchanged")."""
+    names = list(CONFIG["registers"])
+    s = make_servo(2, rmap, servo_model)
+    original = {n: s.peek(n) for n in names}
+    with PtyServer(_TwinSnapshot([s], rmap)) as srv, Bus(srv.path, rmap) as bus:
+        o = write_configuration(bus, CONFIG)
+    assert o.status == "unchanged" and "0x20" in o.error
+    assert {n: s.peek(n) for n in names} == original and s.peek("lock") == 1
+
+
+@pytest.mark.slow
+def test_checksum_preserving_bit_errors_never_make_a_false_claim(rmap, servo_model):
+    """40 seeded transactions with two-bit errors that keep the checksum (the ``twin_bits``
+    fault) on up to a fifth of the replies, with lost replies beside: every "configured" holds
+    the configuration after a power cycle, every "unchanged" what the servo had, RAM too (the
+    rollback writes back values read twice alike), and every servo ends locked."""
+    names = list(CONFIG["registers"])
+    rng = random.Random(7)
+    tally = {"configured": 0, "unchanged": 0, "false": 0}
+    for run in range(40):
+        s = make_servo(2, rmap, servo_model)
+        original = _state(s, rmap, names)
+        faults = Faults(twin_bits=rng.uniform(0.1, 0.3), drop=rng.uniform(0.05, 0.3), seed=run)
+        with PtyServer(Emulator([s], faults)) as srv, Bus(srv.path, rmap, timeout_s=0.01) as bus:
+            o = write_configuration(bus, CONFIG)
+        ram = {n: s.peek(n) for n in names}
+        locked = s.peek("lock") == 1
+        s.power_cycle()
+        after = {n: v[1] for n, v in _state(s, rmap, names).items()}
+        if o.status == "configured" and after == CONFIG["registers"] == ram and locked:
+            tally["configured"] += 1
+        elif o.status == "unchanged" and after == {n: v[1] for n, v in original.items()} and locked \
+                and ram == {n: v[0] for n, v in original.items()}:
+            tally["unchanged"] += 1
+        else:
+            tally["false"] += 1
+            print(f"run {run}: {o}, RAM {ram}, saved {after}, locked {locked}")
+    print("twin-bit tally:", json.dumps(tally))
+    assert tally["false"] == 0 and tally["configured"] > 20
+
+
+def test_a_servo_left_unlocked_with_no_journal_is_named_and_written_whole(root, rmap, servo_model, bbcpd, capsys):
+    """A servo another tool left unlocked, its EEPROM part written (no journal of ours names
+    it): the export says so on stderr, naming the servo, and leaves every servo configured and
+    locked — what a power cycle keeps."""
+    from headdesign.cli.servo_commands import write_to_port
+    from headdesign.servo import build_firmware_config, load_tuning
+
+    tuning = root / "studies" / "gains" / "bbcpd_tuning.json"
+    doc = build_firmware_config(load_tuning(tuning), bbcpd, tuning)
+    servos = [make_servo(i, rmap, servo_model) for i in (1, 2, 3)]
+    with PtyServer(Emulator(servos)) as srv:
+        with Bus(srv.path, rmap) as bus:
+            bus.write(3, "lock", 0)
+            bus.write(3, "p_gain", 1)  # saved: the EEPROM now mixed
+        assert write_to_port(doc, srv.path, quiet=True) == 0
+    err = capsys.readouterr().err
+    assert "servo 3: found unlocked" in err and "servo 1" not in err and "servo 2" not in err
+    for s, want in zip(servos, doc["servos"]):
+        s.power_cycle()
+        assert {n: s.peek(n) for n in want["registers"]} == want["registers"] and s.peek("lock") == 1

@@ -282,7 +282,7 @@ STS = {
     "max_torque": (16, 2, None), "position_offset": (31, 2, 11), "operating_mode": (33, 1, None),
     "torque_enable": (40, 1, None), "acceleration": (41, 1, None), "goal_position": (42, 2, 15), "goal_speed": (46, 2, 15),
     "torque_limit": (48, 2, None), "lock": (55, 1, None), "present_position": (56, 2, 15), "present_speed": (58, 2, 15),
-    "present_load": (60, 2, 10), "present_voltage": (62, 1, None), "moving": (66, 1, None), "present_current": (69, 2, None),
+    "present_load": (60, 2, 10), "present_voltage": (62, 1, None), "present_temperature": (63, 1, None), "moving": (66, 1, None), "present_current": (69, 2, None),
 }
 BRIEF = ["id", "baud_rate", "min_angle_limit", "max_angle_limit", "max_torque", "p_gain", "d_gain", "i_gain", "position_offset",
          "operating_mode", "torque_enable", "acceleration", "goal_position", "goal_speed", "torque_limit", "lock",
@@ -329,8 +329,8 @@ def test_driver_can_require_more_registers(root):
     path = root / "studies" / "servos" / "registers_sms_sts.toml"
     assert "goal_speed" in load_register_map(path, required=["goal_speed"]).required
     with pytest.raises(RegisterMapError) as info:
-        load_register_map(path, required=["present_temperature"])
-    assert info.value.field == "registers.present_temperature"
+        load_register_map(path, required=["hardware_error_status"])
+    assert info.value.field == "registers.hardware_error_status"
 
 
 # --------------------------------------------------------------------------------------------

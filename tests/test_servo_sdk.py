@@ -47,6 +47,9 @@ def test_ping_read_and_write(bus):
     volts, result, error = ph.read1ByteTxRx(2, rmap.registers["present_voltage"].address)
     _ok(result, error)
     assert volts * rmap.registers["present_voltage"].scale == pytest.approx(12.0)
+    celsius, result, error = ph.read1ByteTxRx(2, rmap.registers["present_temperature"].address)
+    _ok(result, error)
+    assert celsius == 25  # a servo at room temperature
     assert ph.ping(9)[1] != sdk.COMM_SUCCESS  # nobody there
     pos = rmap.registers["present_position"]
     value, result, error = ph.read2ByteTxRx(1, pos.address)
@@ -111,3 +114,45 @@ def test_the_eeprom_survives_a_power_cycle_and_ram_does_not(bus):
     assert ph.read2ByteTxRx(2, kp.address)[0] == 4321
     assert ph.read1ByteTxRx(2, lock.address)[0] == 1
     assert ph.read2ByteTxRx(2, goal.address)[0] == servos[1].peek("present_position")  # the goal is where it stands
+
+
+class _Capture(sdk.PortHandler):
+    """A port that keeps what the SDK sends and answers nothing."""
+
+    def __init__(self):
+        super().__init__("capture")
+        self.sent = []
+
+    def clearPort(self):
+        pass
+
+    def writePort(self, packet):
+        self.sent.append(bytes(packet))
+        return len(packet)
+
+    def readPort(self, length):
+        return []
+
+
+def test_the_driver_frames_every_instruction_as_the_sdk_does():
+    """The packets the driver builds for block writes, REG_WRITE, ACTION, SYNC_WRITE and
+    SYNC_READ are the SDK's, byte for byte."""
+    from headdesign.servo import protocol as P
+
+    port = _Capture()
+    ph = sdk.sms_sts(port)
+    ph.writeTxOnly(3, 96, 6, [1, 2, 3, 4, 5, 6])
+    ph.regWriteTxOnly(2, 42, 2, [0x40, 0x1F])
+    ph.action(sdk.BROADCAST_ID)
+    gw = sdk.GroupSyncWrite(ph, 42, 2)
+    for sid, v in ((1, 8000), (2, 8100), (3, 8200)):
+        gw.addParam(sid, [v & 0xFF, v >> 8])
+    gw.txPacket()
+    gr = sdk.GroupSyncRead(ph, 96, 6)
+    for sid in (1, 2, 3):
+        gr.addParam(sid)
+    gr.txPacket()
+    ours = [P.build_write(3, 96, bytes([1, 2, 3, 4, 5, 6])), P.build_reg_write(2, 42, bytes([0x40, 0x1F])), P.build_action(),
+            P.build_sync_write(42, 2, {sid: v.to_bytes(2, "little") for sid, v in ((1, 8000), (2, 8100), (3, 8200))}),
+            P.build_sync_read(96, 6, [1, 2, 3])]
+    assert port.sent == ours

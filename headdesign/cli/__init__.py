@@ -110,7 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--design", required=True, metavar="DESIGN.toml", help="the loads the emulated servos carry")
     se.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
     se.add_argument("--truth-scale", type=pairs(float, "NAME=FACTOR"), help="hidden parameters: name=factor pairs applied to the model")
-    se.add_argument("--faults", type=pairs(float, "NAME=VALUE"), help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,reset_mid_write=...,collision=...")
+    se.add_argument("--faults", type=pairs(float, "NAME=VALUE"), help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,late_s=...,reset_mid_write=...,collision=...,"
+                         "twin_bits=... (probabilities per request; twin_bits: two bit errors the checksum cannot see)")
+    se.add_argument("--duplicate-id", type=int, metavar="ID", help="a second device answering at this servo's ID (a wiring mistake)")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
     se.add_argument("--virtual-dt-s", type=float, default=0.0,

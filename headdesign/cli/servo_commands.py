@@ -201,6 +201,36 @@ def _say_outcomes(outcomes, quiet, prefix=""):
         say(f"{prefix}servo {o.servo_id} ({o.joint}): {o.status}" + (f" — {o.error}" if o.error else ""), quiet and o.status == "configured")
 
 
+def check_census(bus, ids, port) -> None:
+    """Exactly one device answers at each ID, before anything is written: a missing servo, or
+    two devices set to the same ID (both would take every write, one reply would be read), is
+    refused naming the IDs."""
+    count = {i: bus.census(i) for i in ids}
+    missing = [i for i, n in count.items() if n == 0]
+    if missing:
+        raise InputError(None, "--port", f"no servo answers at ID(s) {', '.join(map(str, missing))} on {port}; nothing written")
+    twins = [i for i, n in count.items() if n > 1]
+    if twins:
+        raise InputError(None, "--port", f"more than one device answers at ID(s) {', '.join(map(str, twins))} on {port}: "
+                                         "give each servo its own ID, one servo on the bus at a time; nothing written")
+
+
+def _say_unlocked(bus, ids, journal) -> None:
+    """A servo found unlocked that no journal names (another host, a deleted journal, another
+    tool): its EEPROM may hold part of another configuration. Said; the export writes it whole."""
+    from ..servo import BusError
+
+    known = {s["id"] for s in (journal.load() or {}).get("servos", []) if s["state"] in ("writing", "failed-rollback")}
+    try:
+        lock = bus.sync_read(["lock"], ids)
+    except BusError:
+        return  # the transactions will name it
+    for sid in ids:
+        if lock[sid]["lock"] == 0 and sid not in known:
+            print(f"headdesign: servo {sid}: found unlocked, and no journal names it: an interrupted save by another host or tool? "
+                  "Its EEPROM may hold part of another configuration; this export writes it whole", file=sys.stderr)
+
+
 def write_to_port(doc, port, quiet, outputs=None, journal_path=None) -> int:
     """Write a firmware configuration to the servos on ``port``; one line per servo. What an
     earlier, interrupted export left on this bus (its journal) is completed first. The staged
@@ -210,9 +240,9 @@ def write_to_port(doc, port, quiet, outputs=None, journal_path=None) -> int:
     rmap = load_register_map(doc["bus"]["register_map"])
     journal = Journal(journal_path or default_journal(port))
     with _bus(port, rmap, doc["bus"]["baud_rate"]) as bus:
-        missing = [s["id"] for s in doc["servos"] if not bus.ping(s["id"])]
-        if missing:
-            raise InputError(None, "--port", f"no servo answers at ID(s) {', '.join(map(str, missing))} on {port}; nothing written")
+        ids = [s["id"] for s in doc["servos"]]
+        check_census(bus, ids, port)
+        _say_unlocked(bus, ids, journal)
         with _Deferred() as stop:
             earlier = recover(bus, journal)
             _say_outcomes(earlier, quiet, "an interrupted export, completed: ")
@@ -241,12 +271,13 @@ def cmd_servo_recover(args) -> int:
         return EXIT_OK
     rmap = load_register_map(doc["register_map"])
     with _bus(args.port, rmap, doc["baud_rate"]) as bus, _Deferred():
+        check_census(bus, [s["id"] for s in journal.in_doubt()], args.port)
         outcomes = recover(bus, journal)
     _say_outcomes(outcomes, args.quiet)
     return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
 
 
-FAULT_PROBABILITIES = ("drop", "corrupt", "bad_checksum", "late", "reset_mid_write", "collision")
+FAULT_PROBABILITIES = ("drop", "corrupt", "bad_checksum", "late", "reset_mid_write", "collision", "twin_bits")
 
 
 def _faults(given: dict | None, seed: int):
@@ -309,6 +340,11 @@ def cmd_servo_emulate(args) -> int:
     rmap = load_register_map(model.register_map)
     head = build_head_model(load_design(args.design))
     servos = [EmulatedServo(i, rmap, model, compute_servo_load(head, j)) for j, i in ids.items()]
+    if args.duplicate_id is not None:  # a wiring mistake to test against: a second device at a servo's ID
+        by_id = {i: j for j, i in ids.items()}
+        if args.duplicate_id not in by_id:
+            raise InputError(None, "--duplicate-id", f"{args.duplicate_id} is not one of the emulated IDs ({', '.join(map(str, sorted(by_id)))})")
+        servos.append(EmulatedServo(args.duplicate_id, rmap, model, compute_servo_load(head, by_id[args.duplicate_id])))
     with PtyServer(Emulator(servos, faults, virtual_dt_s=args.virtual_dt_s or None)) as srv:
         print(srv.path, flush=True)
         deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf

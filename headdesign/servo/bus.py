@@ -131,41 +131,148 @@ class Bus:
         except BusError:
             return False
 
-    def read(self, sid: int, name: str) -> int:
-        """One register. The read asks for 0-3 bytes more than the register has, a different
-        count on consecutive reads: the protocol numbers no request, so the reply's length is
-        what tells this read's reply from a late one to an earlier read of the same size."""
-        reg = self._reg(sid, name)
-        extra = self.stats["requests"] % READ_CONTEXTS
-        n = reg.size + extra if reg.address + reg.size + extra <= 256 else reg.size
-        pkt = self._checked(sid, name, self._request(sid, P.build_read(sid, (reg.address, n)), name, length=n))
-        if len(pkt.params) != n:
-            raise BusError(sid, name, f"reply has {len(pkt.params)} bytes, expected {n}")
+    def census(self, sid: int) -> int:
+        """How many devices answer to ``sid``: a ping, and every valid status from ``sid`` for
+        the whole timeout (a second device set to the same ID answers too). Retried while none
+        answers."""
+        packet = P.build_ping(sid)
         try:
-            return reg.decode(bytes(pkt.params[:reg.size]))
-        except P.ProtocolError as e:  # a reply the map cannot decode is a bad reply, like any other
-            raise BusError(sid, name, f"undecodable reply: {e}") from None
+            for _ in range(self.retries + 1):
+                self.stats["requests"] += 1
+                self.port.reset_input_buffer()
+                parser = P.PacketParser(status=True)
+                self.port.write(packet)
+                self.port.flush()
+                n, deadline = 0, time.monotonic() + self.timeout_s
+                while time.monotonic() < deadline:
+                    n += sum(1 for p in parser.feed(self.port.read(max(1, self.port.in_waiting or 1)))
+                             if p.id == sid and bytes(p.raw) != packet and not p.params)
+                if n:
+                    return n
+                time.sleep(self.guard_s)
+        except _port_errors() as e:
+            raise BusError(sid, "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
+        return 0
+
+    def read(self, sid: int, name: str) -> int:
+        """One register (see :meth:`read_block`)."""
+        return self.read_block(sid, [name])[name]
+
+    def read_block(self, sid: int, names) -> dict[str, int]:
+        """Registers at neighbouring addresses in one READ. The read asks for 0-3 bytes more
+        than the registers have, a different count on consecutive reads: the protocol numbers
+        no request, so the reply's length is what tells this read's reply from a late one to an
+        earlier read of the same size."""
+        regs = self._run(sid, names)
+        what = "+".join(r.name for r in regs)
+        start, size = regs[0].address, regs[-1].address + regs[-1].size - regs[0].address
+        extra = self.stats["requests"] % READ_CONTEXTS
+        n = size + extra if start + size + extra <= 256 else size
+        pkt = self._checked(sid, what, self._request(sid, P.build_read(sid, (start, n)), what, length=n))
+        return self._decode(sid, regs, start, bytes(pkt.params))
+
+    def read_confirmed(self, sid: int, names) -> dict[str, int]:
+        """Registers read until two replies agree, each run of neighbours in one READ: a reply
+        whose bytes changed in a way the 8-bit checksum cannot see (two bit errors that cancel
+        in the sum) is not taken for the servo's value."""
+        out = {}
+        for run in neighbour_runs(self.rmap, names):
+            last = None
+            for _ in range(2 * (self.retries + 1)):
+                try:
+                    got = self.read_block(sid, run)
+                except BusError as e:
+                    if not e.reason.startswith("undecodable"):
+                        raise
+                    got = None  # a bad reply, like one that disagrees
+                if got is not None and got == last:
+                    break
+                last = got
+            else:
+                raise BusError(sid, "+".join(run), f"{2 * (self.retries + 1)} reads, no two in a row agree")
+            out.update(got)
+        return out
 
     def write(self, sid: int, name: str, raw: int) -> None:
-        reg = self._reg(sid, name)
-        data = self._encode(sid, reg, raw)
-        self._checked(sid, name, self._request(sid, P.build_write(sid, reg.address, data), name))
+        self.write_block(sid, {name: raw})
 
-    def write_block(self, sid: int, values: dict[str, int]) -> None:
+    def write_block(self, sid: int, values: dict[str, int], instruction: int = P.WRITE) -> None:
         """Registers at neighbouring addresses in one WRITE packet (a servo applies a packet
-        whole). ``values`` must tile one address range without gaps."""
-        regs = sorted((self._reg(sid, n) for n in values), key=lambda r: r.address)
-        for a, b in zip(regs, regs[1:]):
-            if a.address + a.size != b.address:
-                raise BusError(sid, b.name, f"not next to {a.name}: a block write needs neighbouring registers")
+        whole). ``values`` must tile one address range without gaps. ``instruction`` REG_WRITE
+        holds the packet in the servo until :meth:`action`."""
+        regs = self._run(sid, values)
         data = b"".join(self._encode(sid, r, values[r.name]) for r in regs)
         what = "+".join(r.name for r in regs)
-        self._checked(sid, what, self._request(sid, P.build_write(sid, regs[0].address, data), what))
+        build = P.build_reg_write if instruction == P.REG_WRITE else P.build_write
+        self._checked(sid, what, self._request(sid, build(sid, regs[0].address, data), what))
+
+    def reg_write(self, sid: int, values: dict[str, int]) -> None:
+        """REG_WRITE: the servo holds one such packet and applies it at ACTION."""
+        self.write_block(sid, values, P.REG_WRITE)
+
+    def action(self, sid: int = P.BROADCAST_ID) -> None:
+        """ACTION: the held REG_WRITE takes effect (at every servo at once for broadcast)."""
+        if sid == P.BROADCAST_ID:
+            self._request(sid, P.build_action(sid), "action", reply=False)
+        else:
+            self._checked(sid, "action", self._request(sid, P.build_action(sid), "action"))
 
     def sync_write(self, name: str, values: dict[int, int]) -> None:
         reg = self._reg(P.BROADCAST_ID, name)
         data = {sid: self._encode(sid, reg, raw) for sid, raw in values.items()}  # all checked before sending
         self._request(P.BROADCAST_ID, P.build_sync_write(reg.address, reg.size, data), name, reply=False)
+
+    def sync_read(self, names, ids) -> dict[int, dict[str, int]]:
+        """Registers at neighbouring addresses of several servos, one SYNC_READ: each servo
+        answers in turn. A servo whose reply is missing or bad is read on its own
+        (:meth:`read_block`), so the result has every servo or a BusError names the one that
+        does not answer."""
+        regs = self._run(P.BROADCAST_ID, names)
+        start, size = regs[0].address, regs[-1].address + regs[-1].size - regs[0].address
+        ids = list(ids)
+        packet = P.build_sync_read(start, size, ids)
+        got: dict[int, dict[str, int]] = {}
+        try:
+            self.stats["requests"] += 1
+            self.port.reset_input_buffer()
+            parser = P.PacketParser(status=True)
+            self.port.write(packet)
+            self.port.flush()
+            deadline = time.monotonic() + self.timeout_s * len(ids)
+            while time.monotonic() < deadline and len(got) < len(ids):
+                for pkt in parser.feed(self.port.read(max(1, self.port.in_waiting or 1))):
+                    if pkt.id in ids and pkt.id not in got and len(pkt.params) == size and not pkt.instruction_or_error:
+                        try:
+                            got[pkt.id] = self._decode(pkt.id, regs, start, bytes(pkt.params))
+                        except BusError:
+                            pass
+                    else:
+                        self.stats["stray_replies"] += 1
+        except _port_errors() as e:
+            raise BusError("-", "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
+        if len(got) < len(ids):
+            time.sleep(self.guard_s)  # the missing replies may still come: let the line go quiet
+        return {sid: got[sid] if sid in got else self.read_block(sid, [r.name for r in regs]) for sid in ids}
+
+    def _run(self, sid, names) -> list:
+        """The registers ``names``, in address order; they must tile one range without gaps."""
+        regs = sorted((self._reg(sid, n) for n in names), key=lambda r: r.address)
+        if not regs:
+            raise BusError(sid, "-", "no register named")
+        for a, b in zip(regs, regs[1:]):
+            if a.address + a.size != b.address:
+                raise BusError(sid, b.name, f"not next to {a.name}: one packet needs neighbouring registers")
+        return regs
+
+    @staticmethod
+    def _decode(sid, regs, start: int, data: bytes) -> dict[str, int]:
+        end = regs[-1].address + regs[-1].size
+        if len(data) < end - start:
+            raise BusError(sid, "+".join(r.name for r in regs), f"reply has {len(data)} bytes, expected {end - start}")
+        try:
+            return {r.name: r.decode(data[r.address - start:r.address - start + r.size]) for r in regs}
+        except P.ProtocolError as e:  # a reply the map cannot decode is a bad reply, like any other
+            raise BusError(sid, "+".join(r.name for r in regs), f"undecodable reply: {e}") from None
 
     @staticmethod
     def _encode(sid, reg, raw: int) -> bytes:
@@ -220,16 +327,16 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
     names = [n for n in regs if n not in READ_ONLY_IN_CONFIG]
     try:
         for n in READ_ONLY_IN_CONFIG:
-            if n in regs and bus.read(sid, n) != regs[n]:
+            if n in regs and bus.read_confirmed(sid, [n])[n] != regs[n]:
                 return Outcome(sid, joint, "unchanged", f"servo {sid}: {n}: differs on the servo; set it first")
-        snapshot = {n: bus.read(sid, n) for n in names}
+        snapshot = bus.read_confirmed(sid, names)  # what a rollback writes back: never a corrupted reply
     except BusError as e:
         return Outcome(sid, joint, "unchanged", str(e))
     saving = False
     try:
-        bus.write(sid, "lock", 1)  # RAM first: the EEPROM stays as it is
-        for n in names:
-            bus.write(sid, n, regs[n])
+        _lock(bus, sid)  # RAM first: the EEPROM stays as it is
+        for run in neighbour_runs(rmap, names):
+            bus.write_block(sid, {n: regs[n] for n in run})
         _verify(bus, sid, regs, names)
         saving = True
         _save_eeprom(bus, sid, {n: regs[n] for n in names if rmap.registers[n].area == "eeprom"})
@@ -271,20 +378,25 @@ def _save_eeprom(bus: Bus, sid: int, values: dict) -> None:
     the values saved: check that it is still unlocked before locking, else fail."""
     bus.write(sid, "lock", 0)
     for run in neighbour_runs(bus.rmap, values):
-        if len(run) == 1:
-            bus.write(sid, run[0], values[run[0]])
-        else:
-            bus.write_block(sid, {n: values[n] for n in run})
+        bus.write_block(sid, {n: values[n] for n in run})
     if bus.read(sid, "lock") != 0:
         raise BusError(sid, "lock", "the servo reset during the EEPROM save")
+    _lock(bus, sid)
+
+
+def _lock(bus: Bus, sid: int) -> None:
+    """Lock the EEPROM and read the lock back: a write that reached the servo changed (bit
+    errors the checksum cannot see) must not leave RAM writes going to the EEPROM."""
     bus.write(sid, "lock", 1)
+    if bus.read(sid, "lock") != 1:
+        raise BusError(sid, "lock", "still unlocked after writing 1")
 
 
 def _verify(bus: Bus, sid: int, regs: dict, names) -> None:
-    for n in names:
-        got = bus.read(sid, n)
-        if got != regs[n]:
-            raise BusError(sid, n, f"read back {got}, wrote {regs[n]}")
+    for run in neighbour_runs(bus.rmap, names):
+        for n, got in bus.read_block(sid, run).items():
+            if got != regs[n]:
+                raise BusError(sid, n, f"read back {got}, wrote {regs[n]}")
 
 
 def _restore(bus: Bus, sid: int, snapshot: dict, names, eeprom: bool, attempts: int = 10) -> None:
@@ -292,9 +404,9 @@ def _restore(bus: Bus, sid: int, snapshot: dict, names, eeprom: bool, attempts: 
     last = None
     for _ in range(attempts):
         try:
-            bus.write(sid, "lock", 1)
-            for n in names:
-                bus.write(sid, n, snapshot[n])
+            _lock(bus, sid)
+            for run in neighbour_runs(bus.rmap, names):
+                bus.write_block(sid, {n: snapshot[n] for n in run})
             if eeprom:
                 _save_eeprom(bus, sid, {n: snapshot[n] for n in names if bus.rmap.registers[n].area == "eeprom"})
             _verify(bus, sid, snapshot, names)

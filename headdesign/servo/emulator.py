@@ -39,6 +39,7 @@ class Faults:
     late_s: float = 0.2
     reset_mid_write: float = 0.0  # a write is half applied, then the servo resets (RAM lost)
     collision: float = 0.0       # garbage from another talker precedes the reply
+    twin_bits: float = 0.0       # two reply bits changed so that the checksum still holds
     missing_ids: tuple[int, ...] = ()
     seed: int = 0
 
@@ -237,7 +238,9 @@ class Emulator:
         """``virtual_dt_s``: run the servos on a virtual clock that advances by this much per
         request received (a model of the bus time per transaction), so that a host using the
         same clock (``Bus(virtual_dt_s=...)``) records logs independent of CPU load."""
-        self.servos = {s.servo_id: s for s in servos}
+        self.servos = list(servos)
+        """The devices on the bus, in the order they answer; two may share an ID (a wiring
+        mistake the host must notice: both answer)."""
         self.faults = faults or Faults()
         self.rng = random.Random(self.faults.seed)
         self.log: list[str] = []
@@ -248,17 +251,18 @@ class Emulator:
             for s in servos:
                 s.clock = lambda: self.vclock
 
-    def _servo(self, sid):
+    def _devices(self, sid) -> list[EmulatedServo]:
+        """The devices that answer to ``sid`` (all of them for the broadcast ID)."""
+        if sid == P.BROADCAST_ID:
+            return list(self.servos)
         if sid in self.faults.missing_ids:
-            return None
-        for s in self.servos.values():
-            if s.servo_id == sid:
-                return s
-        return None
+            return []
+        return [s for s in self.servos if s.servo_id == sid]
 
     def handle(self, pkt: "P.Packet") -> bytes | None:
         """The reply bytes to a request (None: no reply), with faults applied. A reply the
-        ``late`` fault delays is not returned: :meth:`late_replies` gives it when it is due."""
+        ``late`` fault delays is not returned: :meth:`late_replies` gives it when it is due.
+        Every device that answers to the ID replies, one after the other."""
         f, rng = self.faults, self.rng
         if self.virtual_dt_s:
             self.vclock += self.virtual_dt_s
@@ -267,46 +271,34 @@ class Emulator:
             addr, length = pkt.params[0], pkt.params[1]
             body = pkt.params[2:]
             for k in range(0, len(body), length + 1):
-                s = self._servo(body[k])
-                if s is not None:
+                for s in self._devices(body[k]):
                     s.write(addr, bytes(body[k + 1:k + 1 + length]), partial=rng.random() < f.reset_mid_write)
             return None
         if ins == P.SYNC_READ:  # each listed servo answers in turn, as if read one by one
             addr, length = pkt.params[0], pkt.params[1]
-            out = b""
-            for i in pkt.params[2:]:
-                s = self._servo(i)
-                if s is not None:
-                    out += self._faulty(i, P.build_status(i, 0, s.read(addr, length)))
+            out = b"".join(self._faulty(i, P.build_status(i, 0, s.read(addr, length))) or b""
+                           for i in pkt.params[2:] for s in self._devices(i))
             return out or None
-        if ins == P.ACTION:
-            for s in (list(self.servos.values()) if sid == P.BROADCAST_ID else [self._servo(sid)]):
-                if s is not None:
-                    s.action()
-            return None if sid == P.BROADCAST_ID or self._servo(sid) is None else self._faulty(sid, P.build_status(sid, 0))
-        targets = list(self.servos.values()) if sid == P.BROADCAST_ID else [self._servo(sid)]
-        if targets == [None]:
-            return None
-        reply_params = b""
-        error = 0
-        for s in targets:
-            if ins == P.PING:
-                pass
-            elif ins == P.READ:
+        if ins not in (P.PING, P.READ, P.WRITE, P.REG_WRITE, P.ACTION):
+            return None  # the SCS protocol has no instruction-error bit: an instruction it does not know gets no reply
+        out = b""
+        for s in self._devices(sid):
+            reply_params = b""
+            if ins == P.READ:
                 reply_params = s.read(pkt.params[0], pkt.params[1])
             elif ins == P.WRITE:
                 partial = rng.random() < f.reset_mid_write
                 s.write(pkt.params[0], bytes(pkt.params[1:]), partial=partial)
                 if partial:
                     self.log.append(f"servo {sid} reset during a write")
-                    return None
+                    continue
             elif ins == P.REG_WRITE:
                 s.pending = (pkt.params[0], bytes(pkt.params[1:]))
-            else:  # the SCS protocol has no instruction-error bit: an instruction it does not know gets no reply
-                return None
-        if sid == P.BROADCAST_ID:
-            return None
-        return self._faulty(sid, P.build_status(sid, error, reply_params))
+            elif ins == P.ACTION:
+                s.action()
+            if sid != P.BROADCAST_ID:
+                out += self._faulty(sid, P.build_status(sid, 0, reply_params)) or b""
+        return out or None
 
     def _faulty(self, sid: int, reply: bytes) -> bytes | None:
         """A reply with the injected faults applied (None: lost or delayed)."""
@@ -320,6 +312,12 @@ class Emulator:
         if rng.random() < f.corrupt:
             k = rng.randrange(2, len(out))
             out[k] ^= 1 << rng.randrange(8)
+        if rng.random() < f.twin_bits and len(out) > 6:
+            # +d in one byte and -d in another: the 8-bit sum, so the checksum, is the same
+            # (the checksum detects no such pair; only the host's own checks can)
+            i, j = rng.sample(range(2, len(out) - 1), 2)
+            d = 1 << rng.randrange(8)
+            out[i], out[j] = (out[i] + d) & 0xFF, (out[j] - d) & 0xFF
         if rng.random() < f.collision:
             out = bytearray(rng.randbytes(rng.randrange(1, 6))) + out
         if rng.random() < f.late:
@@ -372,7 +370,7 @@ class PtyServer:
             while not self._stop.is_set():
                 wait = self.emulator.next_late_s()
                 r, _, _ = select.select([self.master], [], [], 0.02 if wait is None else min(0.02, wait))
-                for s in self.emulator.servos.values():
+                for s in self.emulator.servos:
                     s.advance()
                 for reply in self.emulator.late_replies():
                     os.write(self.master, reply)

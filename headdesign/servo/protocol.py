@@ -41,7 +41,7 @@ __all__ = [
     "ACTION", "BROADCAST_ID", "FACTORY_RESET", "HEADER", "Instruction", "MAX_ID", "PING", "READ", "REG_WRITE",
     "SYNC_READ", "SYNC_WRITE", "WRITE", "Packet", "PacketParser", "ProtocolError", "Register", "RegisterMap",
     "RegisterMapError", "StatusError", "build_action", "build_packet", "build_ping", "build_read", "build_reg_write",
-    "build_status", "build_sync_write", "build_write", "build_write_register", "checksum", "load_register_map",
+    "build_status", "build_sync_read", "build_sync_write", "build_write", "build_write_register", "checksum", "load_register_map",
 ]
 
 
@@ -191,6 +191,20 @@ def build_reg_write(servo_id: int, address: int, data: bytes) -> bytes:
 def build_action(servo_id: int = BROADCAST_ID) -> bytes:
     """ACTION: execute the pending REG_WRITEs (usually broadcast)."""
     return build_packet(servo_id, ACTION)
+
+
+def build_sync_read(address: int, length: int, ids) -> bytes:
+    """SYNC_READ (broadcast): ``length`` bytes at ``address`` of each servo in ``ids``; each
+    answers with its own status packet, in the listed order (SCServo SDK ``GroupSyncRead``)."""
+    _span(address, length)
+    ids = list(ids)
+    if not ids:
+        raise ValueError("SYNC_READ needs at least one servo")
+    if length > _MAX_LEN - 2:
+        raise ValueError(f"length {length}: a reply carries at most {_MAX_LEN - 2} bytes")
+    for sid in ids:
+        _byte("servo_id", sid, 0, MAX_ID)
+    return build_packet(BROADCAST_ID, SYNC_READ, bytes((address, length, *ids)))
 
 
 def build_write_register(servo_id: int, register: "Register", raw: int) -> bytes:
