@@ -334,7 +334,9 @@ class Evaluator:
                 cur_hold = tj[ss.postures] / sv.torque_per_amp_Nm_A
                 hold_power = hold_power + cur_hold**2 * sv.resistance_ohm
             res.set("holding_power_W", None, np.max(hold_power, axis=0) if servos else np.zeros(N))
-            posture = np.argmax(hold_power, axis=0) if servos else np.zeros(N, int)
+            # The first posture within 1e-9 of the worst: postures the head's symmetry makes
+            # equal must not be chosen between by round-off (which differs between builds).
+            posture = np.argmax(hold_power >= np.max(hold_power, axis=0) * (1 - 1e-9), axis=0) if servos else np.zeros(N, int)
             out.servo_sets[set_name] = ServoSetMetrics(res, posture, DutyCycle(sq, end_sq, energy, total_T))
         return out
 
