@@ -196,15 +196,25 @@ def test_shipped_gains_are_what_the_pid_study_tunes(root, pid_bbcpd):
     """studies/gains/bbcpd_tuning.json (what the envelope check evaluates) holds the gains
     studies/pid.toml selects; refresh it with `headdesign tune studies/pid.toml --json
     studies/gains/bbcpd_tuning.json --no-figures` when the tuning changes."""
-    from headdesign.servo import shipped_gains
+    import json
 
-    shipped = shipped_gains(root / "studies" / "gains" / "bbcpd_tuning.json")
+    from headdesign.servo import shipped_gains
+    from headdesign.servo.pid_study import environment
+    from headdesign.servo.tune import verify
+
+    path = root / "studies" / "gains" / "bbcpd_tuning.json"
+    shipped = shipped_gains(path)
+    made_on = json.loads(path.read_text()).get("environment")
     assert set(shipped) == set(pid_bbcpd.servos)
     for j, s in pid_bbcpd.servos.items():
         g, spec, model = shipped[j]
-        want = s.selected.gains
-        assert (g.kp, g.ki, g.kd) == pytest.approx((want.kp, want.ki, want.kd), rel=1e-9), j
         assert spec == s.selected.spec and model == (root / "studies" / "servos" / "ht_s_4315.toml").resolve()
+        if made_on == environment():  # the same libraries: the same optimum, to round-off
+            want = s.selected.gains
+            assert (g.kp, g.ki, g.kd) == pytest.approx((want.kp, want.ki, want.kd), rel=1e-9), j
+        else:  # other library versions may find another optimum: the shipped gains must still meet the spec here
+            print(f"{j}: tuning made on {made_on}, this is {environment()}: checking the shipped gains against the spec")
+            assert verify(s.model, s.load, g, spec, "shipped").meets_spec == s.selected.meets_spec, j
 
 
 def test_tuning_json_validates_against_its_schema_and_names_models_relative_to_itself(pid_bbcpd, tmp_path):

@@ -31,6 +31,21 @@ from .tune import TuneOutcome, check_robustness, step_response, tune_optimizer, 
 JOINTS = ("left_pan", "right_pan", "tilt")
 
 
+def environment() -> dict:
+    """The versions the tuning ran on: the optimizer's optimum moves between scipy releases
+    (a local optimum of a nonlinear simulation), so a shipped tuning says where it was made."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for dist in ("numpy", "scipy", "control", "pin"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
 @dataclass(frozen=True)
 class PidStudy:
     path: Path
@@ -151,7 +166,8 @@ class PidResult:
         }
 
     def to_dict(self) -> dict:
-        out = {"schema_version": 1, "design": self.design, "assembly": self.principle, "title": self.title, "servos": {}, "meets_spec": self.meets_spec}
+        out = {"schema_version": 1, "design": self.design, "assembly": self.principle, "title": self.title, "servos": {}, "meets_spec": self.meets_spec,
+               "environment": environment()}
         for j, s in self.servos.items():
             d = self._outcome_dict(s.selected, s.model)
             d["load"] = {"inertia_kgm2": s.load.inertia_kgm2, "armature_kgm2": s.model.parameters.armature_kgm2,
