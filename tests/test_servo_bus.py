@@ -394,22 +394,14 @@ def test_late_replies_across_the_timeout_and_guard_are_never_taken_for_another_r
         assert strays > 0
 
 
-class _StalePort:
-    """A port where the reply to each read arrives late: during the next request, just before
-    that request's own reply (the previous read was of the p_gain: 13039)."""
+class _ScriptedPort:
+    """A port in place of pyserial's: ``write`` queues the replies a subclass makes up."""
 
-    def __init__(self, memory: bytes, first_stale: bytes):
-        self.memory, self.queue, self.in_waiting, self.late = memory, b"", 0, first_stale
+    def __init__(self, memory: bytes):
+        self.memory, self.queue, self.in_waiting = memory, b"", 0
 
     def reset_input_buffer(self):
         self.queue = b""
-
-    def write(self, packet: bytes):
-        [req] = P.PacketParser().feed(packet)
-        addr, n = req.params[0], req.params[1]
-        reply = P.build_status(req.id, 0, self.memory[addr:addr + n])
-        self.queue += self.late + reply
-        self.late = P.build_status(req.id, 0, (13039).to_bytes(2, "little") + self.memory[addr + 2:addr + n])
 
     def flush(self):
         pass
@@ -420,6 +412,22 @@ class _StalePort:
 
     def close(self):
         pass
+
+
+class _StalePort(_ScriptedPort):
+    """A port where the reply to each read arrives late: during the next request, just before
+    that request's own reply (the previous read was of the p_gain: 13039)."""
+
+    def __init__(self, memory: bytes, first_stale: bytes):
+        super().__init__(memory)
+        self.late = first_stale
+
+    def write(self, packet: bytes):
+        [req] = P.PacketParser().feed(packet)
+        addr, n = req.params[0], req.params[1]
+        reply = P.build_status(req.id, 0, self.memory[addr:addr + n])
+        self.queue += self.late + reply
+        self.late = P.build_status(req.id, 0, (13039).to_bytes(2, "little") + self.memory[addr + 2:addr + n])
 
 
 def test_a_stale_reply_of_the_same_register_size_is_not_taken(rmap):
@@ -560,16 +568,14 @@ def test_a_second_device_at_the_same_id_is_refused_before_anything_is_written(ro
     assert [bytes(s.eeprom) + bytes(s.memory) for s in servos] == before
 
 
-class _TwinPort:
+class _TwinPort(_ScriptedPort):
     """A port whose replies carry two bit errors that cancel in the 8-bit sum (+4 in one
     parameter byte, -4 in the next; +8/-8 the next time: independent errors): the checksum
     holds. ``bad`` says which replies."""
 
     def __init__(self, memory: bytes, bad):
-        self.memory, self.queue, self.in_waiting, self.bad, self.d = memory, b"", 0, list(bad), 4
-
-    def reset_input_buffer(self):
-        self.queue = b""
+        super().__init__(memory)
+        self.bad, self.d = list(bad), 4
 
     def write(self, packet: bytes):
         [req] = P.PacketParser().feed(packet)
@@ -579,16 +585,6 @@ class _TwinPort:
             params[0], params[1] = (params[0] + self.d) & 0xFF, (params[1] - self.d) & 0xFF
             self.d *= 2
         self.queue += P.build_status(req.id, 0, bytes(params))
-
-    def flush(self):
-        pass
-
-    def read(self, n):
-        out, self.queue = self.queue[:n], self.queue[n:]
-        return out
-
-    def close(self):
-        pass
 
 
 def test_bit_errors_the_checksum_cannot_see_are_caught_by_reading_twice(rmap):
