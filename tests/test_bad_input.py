@@ -91,6 +91,7 @@ SW = "studies/sweep.toml"
 ID = "studies/identify_synthetic.toml"
 FIG = "studies/fig12.toml"
 TQ = "studies/romeo_head.toml"
+GZ = "studies/gaze.toml"
 
 
 def design_edit(old, new):
@@ -270,6 +271,27 @@ CASES = [
       edits={ID: ("scale = { torque_constant_Nm_A = 1.08", "scale = { warp = 2.0, torque_constant_Nm_A = 1.08")}),
     C("identify-joint", "report --studies studies --report rep", "identify_synthetic.toml", "joint",
       edits={ID: ('joint = "tilt"', 'joint = "neck"')}),
+    # ------------------------------------------------------------------ gaze study
+    C("gaze-rotation-length", f"gaze {GZ} --json g.json", "gaze.toml", "errors.left_camera_rotation_deg",
+      edits={GZ: ("left_camera_rotation_deg = [-3.12, 0.89, 2.33]", "left_camera_rotation_deg = [-3.12, 0.89]")}),
+    C("gaze-rotation-too-big", f"gaze {GZ} --json g.json", "gaze.toml", "errors.right_camera_rotation_deg", "15 deg",
+      edits={GZ: ("right_camera_rotation_deg = [-1.56, 1.45, -3.42]", "right_camera_rotation_deg = [-1.56, 40.0, -3.42]")}),
+    C("gaze-offset-text", f"gaze {GZ} --json g.json", "gaze.toml", "errors.left_camera_offset_mm[1]",
+      edits={GZ: ("left_camera_offset_mm = [15.11, -20.42, 16.27]", 'left_camera_offset_mm = [15.11, "far", 16.27]')}),
+    C("gaze-zero-unknown-joint", f"gaze {GZ} --json g.json", "gaze.toml", "errors.servo_zero_deg.neck",
+      edits={GZ: ("servo_zero_deg = { tilt = 8.5", "servo_zero_deg = { neck = 1.0, tilt = 8.5")}),
+    C("gaze-zero-too-big", f"gaze {GZ} --json g.json", "gaze.toml", "errors.servo_zero_deg.left_pan", "40 deg",
+      edits={GZ: ("left_pan = 26.2", "left_pan = 75.0")}),
+    C("gaze-errors-unknown", f"gaze {GZ} --json g.json", "gaze.toml", "errors.wobble", edits={GZ: ("seed = 1", "seed = 1\nwobble = 2")}),
+    C("gaze-design-missing", f"gaze {GZ} --json g.json", "gaze.toml", "design", edits={GZ: ('design = "designs/bbcpd.toml"', 'design = "designs/nope.toml"')}),
+    C("gaze-noise-negative", f"gaze {GZ} --json g.json", "gaze.toml", "camera.noise_std", edits={GZ: ("noise_std = 1.0", "noise_std = -1.0")}),
+    C("gaze-trials-zero", f"gaze {GZ} --json g.json", "gaze.toml", "gaze.trials", edits={GZ: ("trials = 6", "trials = 0")}),
+    C("gaze-scenes-flag", f"gaze {GZ} --json g.json --scenes 0", "--scenes"),
+    C("gaze-of-another-kind", f"gaze {PID} --json g.json", "pid.toml", "kind"),
+    C("envelope-gaze-calibrated", f"envelope {ENV}", "envelope.toml", "requirements.gaze_error.calibrated",
+      edits={ENV: ("calibrated = true", 'calibrated = "yes"')}),
+    C("envelope-gaze-tolerance", f"envelope {ENV}", "envelope.toml", "tolerances.camera_rotation_deg",
+      edits={ENV: ("camera_rotation_deg = 3.5", "camera_rotation_deg = 30.0")}),
     # ------------------------------------------------------------------ tuning JSON (export)
     C("export-list", f"export t.json --design {D} -o fw.json", "t.json", edits={"t.json": "[1, 2]"}),
     C("export-kp-text", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt.Kp", edits={"t.json": _tuning(Kp="fast")}),

@@ -3,8 +3,8 @@
 A study file is TOML with ``schema_version = 1`` and a ``kind``; each kind's own module reads
 its fields and runs it: ``torque`` (:mod:`headdesign.dynamics.torque_study`), ``fig12``
 (:mod:`headdesign.checks.fig12`), ``pid`` (:mod:`headdesign.servo.pid_study`), ``identify``
-(:mod:`headdesign.servo.identify_study`), ``envelope`` (:mod:`headdesign.checks.envelope_file`)
-and ``sweep`` (:mod:`headdesign.checks.sweep_file`).
+(:mod:`headdesign.servo.identify_study`), ``envelope`` (:mod:`headdesign.checks.envelope_file`),
+``sweep`` (:mod:`headdesign.checks.sweep_file`) and ``gaze`` (:mod:`headdesign.gaze.study`).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Callable
 from .._toml import read_study_head
 from ..dynamics import TorqueStudy, load_torque_study, run_torque_study
 from ..errors import StudyError
+from ..gaze import GazeStudy, load_gaze_study, run_gaze_study
 from ..servo import IdentifyStudy, PidStudy, load_identify_study, load_pid_study, run_identify_study, run_pid_study
 from .envelope import run_envelope
 from .envelope_file import EnvelopeStudy, load_envelope
@@ -42,6 +43,7 @@ KINDS = {
     # Envelope files may extend another file: their loaders read the files themselves.
     "envelope": StudyKind(EnvelopeStudy, lambda path, doc: load_envelope(path), lambda s, progress: run_envelope(s)),
     "sweep": StudyKind(SweepStudy, lambda path, doc: load_sweep(path), lambda s, progress: run_sweep(s)),
+    "gaze": StudyKind(GazeStudy, load_gaze_study, run_gaze_study),
 }
 """Every study kind, in the order the CLI lists them."""
 

@@ -16,6 +16,7 @@ from .. import __version__
 from ..errors import InputError
 from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, non_negative_int, pairs, positive_int, scheduler_address
 from .check_commands import cmd_envelope, cmd_sweep
+from .gaze_commands import cmd_gaze
 from .design_commands import cmd_urdf
 from .report_commands import cmd_report, cmd_run
 from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_servo_recover, cmd_tune
@@ -91,6 +92,19 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--no-figures", action="store_true", help="write the JSON only (e.g. the gains a team ships, studies/gains/)")
     common(tu)
     tu.set_defaults(func=cmd_tune)
+
+    gz = sub.add_parser("gaze", help="the virtual rig: calibrate, match, gaze (a kind = \"gaze\" study); exit 1 when E_g misses 3 px",
+                        description="Build the design's virtual binocular rig with the study's [errors], calibrate its camera poses "
+                                    "(Sec. 4.1) and servo zeros (Sec. 4.2), measure template matching under viewpoint change "
+                                    "(Sec. 6.2.3) and run the cooperative gaze (Sec. 6.2.4) through the servo simulation. "
+                                    "Exit 1 when the six-trial mean gaze error is not under the paper's 3 px.")
+    gz.add_argument("study", metavar="STUDY.toml")
+    gz.add_argument("--json", metavar="OUT.json")
+    gz.add_argument("--figure-dir", help="folder for the views and errors figures (default: beside --json; none without it)")
+    gz.add_argument("--no-figures", action="store_true")
+    gz.add_argument("--scenes", type=positive_int, help="random scenes after the six trials (default: the file's gaze.scenes)")
+    common(gz)
+    gz.set_defaults(func=cmd_gaze)
 
     sv = sub.add_parser("servo", help="servo models and the bus: identify, synthetic logs, emulator, step recording")
     ssub = sv.add_subparsers(dest="servo_command", required=True, metavar="SERVO_COMMAND")

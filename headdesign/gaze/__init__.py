@@ -1,9 +1,18 @@
-"""Stage 4, the gaze (to come, issue "the virtual binocular rig"): the reason the head is built.
+"""Stage 4, the gaze: the reason the head is built (Sec. 4-5 and 6.2.2-6.2.4 of the paper).
 
-Takes in a design's model (the cameras at the URDF's ``left_camera_optical`` and
-``right_camera_optical`` frames, by forward kinematics), the tuned servo models (their static
-error) and injected assembly errors. Gives out rendered views of textured scenes, the paper's
-camera-pose and servo-zero calibration (Sec. 4), interest points by frequency-tuned saliency
-and template matching (Sec. 5.2), cooperative gaze (Sec. 5.3), and the gaze error the
-envelope's ``gaze_error`` requirement holds to its limit. Empty so far: nothing here is used.
+Takes in a design's model (its cameras at the URDF's ``left_camera_optical`` and
+``right_camera_optical`` frames, by Pinocchio forward kinematics), the shipped servo gains (the
+servos' static error, through :mod:`headdesign.servo.simulate`) and injected assembly errors.
+Gives out rendered views of textured scenes (:mod:`.scene`), the camera-pose and servo-zero
+calibration (:mod:`.calibrate`), interest points by frequency-tuned saliency and template
+matching (:mod:`.interest`), cooperative gaze (:mod:`.cooperative`), and the gaze study
+(:mod:`.study`, ``kind = "gaze"``).
 """
+
+from .camera import Intrinsics
+from .rig import CameraError, Rig, RigErrors, rot_zyx, zyx_angles
+from .servo_drive import ServoDrive
+from .study import GazeStudy, GazeStudyResult, load_gaze_study, run_gaze_study
+
+__all__ = ["CameraError", "GazeStudy", "GazeStudyResult", "Intrinsics", "Rig", "RigErrors", "ServoDrive", "load_gaze_study",
+           "rot_zyx", "run_gaze_study", "zyx_angles"]

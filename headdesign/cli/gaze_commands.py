@@ -1,0 +1,63 @@
+"""The gaze stage's command: ``gaze`` (a ``kind = "gaze"`` study)."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind
+
+
+def cmd_gaze(args) -> int:
+    import matplotlib.pyplot as plt
+
+    from .._io import Outputs, check_writable
+    from ..gaze import run_gaze_study
+    from ..gaze.study import plot_errors, plot_views
+
+    study = study_of_kind(args.study, ("gaze",), "gaze")
+    if args.scenes is not None:
+        study = replace(study, scenes=args.scenes)
+    stem = Path(study.figure).stem
+    names = (f"{stem}_views.png", f"{stem}_errors.png")
+    figures = [None if args.no_figures else figure_path(None, args.json, n, args.figure_dir) for n in names]
+    check_writable(args.json, *figures)
+    res = run_gaze_study(study, progress=None if args.quiet else print)
+    d = res.to_dict()
+    if not args.quiet:
+        cal, gz, sc = d["calibration"], d["gaze"], d["scenes"]
+        for s in ("left", "right"):
+            c = cal[s]
+            print(f"  {s} camera: rotation {_v(c['rotation_deg'])} deg (injected {_v(c['injected_rotation_deg'])}), "
+                  f"offset {_v(c['offset_mm'])} mm (injected {_v(c['injected_offset_mm'])})")
+        print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f} (injected {v['injected']:.3f}, Eq. 13 {v['eq13']:.3f})"
+                                            for j, v in cal["servo_zero_deg"].items()))
+        print(f"  E_t max {max(max(v) for v in cal['E_t_deg'].values()):.4f} deg; E_l mean {sum(cal['E_l_px']) / 6:.2f} px, "
+              f"E_r mean {sum(cal['E_r_px']) / 6:.2f} px")
+        m = d["matching"]
+        print(f"  matching: {m['pairs']} pairs up to {m['viewpoints_up_to_deg']:g} deg, E_m mean {m['mean_E_m_px']:.2f} px, "
+              f"max {m['max_E_m_px']:.2f} px")
+        print(f"  gaze, {gz['trials']} trials: E_g mean {gz['mean_E_g_px']:.2f} px, max {gz['max_E_g_px']:.2f} px "
+              f"(Eq. 16: mean {gz['eq16']['mean_E_g_px']:.2f} px; closed loop: {gz['closed_loop']['mean_E_g_px']:.2f} px; "
+              f"uncalibrated: {gz['uncalibrated_closed_loop']['mean_E_g_px']:.2f} px)")
+        print(f"  {sc['scenes']} random scenes, closed loop: E_g mean {sc['closed_loop']['mean_E_g_px']:.2f} px, "
+              f"max {sc['closed_loop']['max_E_g_px']:.2f} px")
+    outputs = Outputs()
+    if args.json:
+        outputs.add_json(args.json, d)
+    for path, plot in zip(figures, (plot_views, plot_errors)):
+        if path:
+            fig = plot(res)
+            outputs.add_figure(path, fig)
+            plt.close(fig)
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
+    if not res.meets_paper:
+        print(f"{study.path}: gaze: six-trial mean E_g {d['gaze']['mean_E_g_px']:.2f} px, not under the paper's 3 px", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _v(x) -> str:
+    return "[" + ", ".join(f"{a:.3f}" for a in x) + "]"

@@ -1,0 +1,483 @@
+"""Initial-position calibration (Sec. 4): camera poses from a checkerboard, servo zeros from
+the calibration rings.
+
+**Rotation (Sec. 4.1, Eq. 4-6).** The checkerboard stands parallel to the rings' plane, which is
+parallel to the base's y-z plane (Sec. 4.1), so its orientation in the base frame is known. Its
+inner corners are found by :func:`cv2.findChessboardCorners` and refined by
+:func:`cv2.cornerSubPix`; the board-to-camera rotation comes from Eq. 5 by least squares: the
+homography of the normalised corners ``K⁻¹p`` to the board's (``cv2.findHomography``, all
+corners) gives ``s[r1 r2 t]``, and the nearest rotation to ``[r1 r2 r1×r2]`` (SVD) is R. The
+camera's error relative to its frame is ``R_err = R_frameᵀ·R_board·R_cbᵀ``, its ZYX angles the
+rotation parameters (Eq. 6).
+
+**Translation (Sec. 4.1, Eq. 7-12).** Eq. 9-12 as printed solve one rotation about one axis at a
+time for a camera already parallel to the base, and Eq. 9's ``sin α`` takes the sign of M away
+(the garbled part). We solve the exact relation instead: for every view k at joint angles q_k,
+the camera centre seen from the board, ``C_k`` (board frame), and the design's frame pose
+(``R_f(q_k)``, ``F(q_k)``) satisfy ``R_board·C_k + p_board = F(q_k) + R_f(q_k)·o``, linear in the
+offset o (the frame's axes) and in the board's unknown position; all views (pan and tilt
+rotations from the initial position) go into one least-squares solve. It is Eq. 7-12 for one
+rotation, and holds for any number of rotations about any of the joints.
+
+**Servo zeros (Sec. 4.2, Eq. 13).** The ring centre by :func:`cv2.HoughCircles`. Eq. 13
+(``γ = arctan|Δ/f|``) is exact only for a point on the principal row or column and a camera that
+turns about its optical centre. We solve the exact relation: at commanded zero the joints stand
+at the unknown zeros z; the rings' design positions must project where the rings are seen —
+four equations (both cameras, x and y), three unknowns (the tilt is shared), by
+:func:`scipy.optimize.least_squares` through the rig's own forward kinematics. When a ring is
+outside the field of view at zero (Fig. 8), the servos turn by known steps n (pan), m (tilt)
+until it is found, and the known steps go into the same equations (the paper's n + γ).
+
+**E_t (Eq. 17).** As printed, ``|(φi0 − φj0) − (φi1 − φj1)|`` with φ the angle of a corner's ray
+to the optical axis is not zero for a camera that turns about its optical centre (two corners
+symmetric about the axis: φ_i = φ_j before, not after). The invariant the paper means is the
+angle between the two rays: ``E_t = |∠(r_i0, r_j0) − ∠(r_i1, r_j1)|``, zero for any rotation
+about the optical centre whatever the corners' depths, non-zero only by parallax. We use that.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .rig import JOINTS, SIDES, CameraError, Rig, rot_zyx, zyx_angles
+from . import scene as S
+
+
+class CalibrationError(ValueError):
+    """A calibration image in which the pattern is not found."""
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Board:
+    """The checkerboard as placed: ``rows`` x ``cols`` squares of ``square_m``, centred
+    ``distance_m`` in front of a camera's initial optical centre, facing the head."""
+
+    rows: int = 8
+    cols: int = 11
+    square_m: float = 0.015
+    distance_m: float = 0.25
+    square_px: int = 40
+
+    @property
+    def pattern(self) -> tuple[int, int]:
+        """Inner corners (per row, per column) as OpenCV takes them."""
+        return self.cols - 1, self.rows - 1
+
+    def plane(self, center) -> S.Plane:
+        tex = S.checkerboard(self.rows, self.cols, self.square_px)
+        width = (self.cols + 1) * self.square_m  # half a square of margin each side
+        return S.facing_plane(tex, center, width, name="checkerboard")
+
+    def object_points(self) -> np.ndarray:
+        """Inner corners in the board frame (x along rows, y down, z into the board), m, in
+        OpenCV's order."""
+        ys, xs = np.mgrid[1:self.rows, 1:self.cols]
+        return np.column_stack((xs.ravel(), ys.ravel(), np.zeros(xs.size))) * self.square_m
+
+
+def find_corners(image: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    """Sub-pixel inner corners (N, 2) of a checkerboard, OpenCV's order; CalibrationError
+    when the board is not found."""
+    import cv2
+
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    ok, c = cv2.findChessboardCorners(gray, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not ok:
+        raise CalibrationError(f"no {pattern[0]}x{pattern[1]}-corner checkerboard found")
+    c = cv2.cornerSubPix(gray, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
+    c = c.reshape(-1, 2)
+    # OpenCV may return the corners in the reverse order (the board is symmetric under 180 deg
+    # for even x odd inner corners only up to its colours): put the first one top-left.
+    if c[0, 0] + c[0, 1] > c[-1, 0] + c[-1, 1]:
+        c = c[::-1].copy()
+    return c
+
+
+def board_pose(corners: np.ndarray, board: Board, intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(R_cb, t_cb) of the board in the camera (x_cam = R_cb·x_board + t_cb) from Eq. 5 by
+    least squares: the homography of the normalised corners, then the nearest rotation."""
+    import cv2
+
+    norm = np.column_stack((intrinsics.undistort(corners), np.ones(len(corners)))) @ np.linalg.inv(intrinsics.K).T
+    obj = board.object_points()[:, :2]
+    Hm, _ = cv2.findHomography(obj, norm[:, :2] / norm[:, 2:3], 0)
+    h1, h2, h3 = Hm[:, 0], Hm[:, 1], Hm[:, 2]
+    lam = 2.0 / (np.linalg.norm(h1) + np.linalg.norm(h2))
+    if lam * h3[2] < 0:  # the board is in front of the camera
+        lam = -lam
+    r1, r2, t = lam * h1, lam * h2, lam * h3
+    U, _, Vt = np.linalg.svd(np.column_stack((r1, r2, np.cross(r1, r2))))
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    # refine t for the orthonormal R (least squares over all corners, the same equations)
+    ok, rvec, tvec = cv2.solvePnP(board.object_points(), intrinsics.undistort(corners), intrinsics.K, None,
+                                  cv2.Rodrigues(R)[0], t.reshape(3, 1), useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    return cv2.Rodrigues(rvec)[0], tvec.ravel()
+
+
+def board_in_world(plane: S.Plane) -> np.ndarray:
+    """The board frame's axes in the base frame (its orientation, known by construction)."""
+    return np.column_stack((plane.right, plane.down, plane.normal))
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass
+class PoseCalibration:
+    """Per camera: the estimated rotation and offset (and the views they came from)."""
+
+    estimates: dict = field(default_factory=dict)
+    views: dict = field(default_factory=dict)
+    """{side: [(joints, corners)]}"""
+    residual_rotation_rad: dict = field(default_factory=dict)
+    """What the joint refinement found left after the first rotation adjustment."""
+
+
+TRANSLATION_VIEWS_DEG = ((0, 0), (0, 5), (0, -5), (0, 10), (0, -10), (4, 0), (-4, 0), (7, 0), (-7, 0), (4, 5), (-4, -5))
+"""(tilt, pan) increments from the initial position of the translation calibration's views."""
+
+
+def calibrate_camera_poses(rig: Rig, drive, board: Board | None = None, views_deg=TRANSLATION_VIEWS_DEG,
+                           render_kw: dict | None = None) -> PoseCalibration:
+    """Sec. 4.1 on a rig at its initial position: rotations from the board at q = 0, then the
+    pose modules turned; offsets from views at known pan/tilt increments, then moved.
+
+    Args:
+        rig: The rig as built.
+        drive: Moves the joints to physical angles (:class:`~headdesign.gaze.servo_drive.ServoDrive`
+            or :func:`exact_drive`): increments from the initial position are commanded, the
+            joints reach them within the servos' static error.
+        board: The checkerboard.
+        views_deg: (tilt, pan) increments, deg.
+
+    Returns:
+        The calibration and the rig after both adjustments (``(cal, rig)``).
+    """
+    board = board or Board()
+    kw = render_kw or {}
+    cal = PoseCalibration()
+    est_rot = {}
+    for side in SIDES:
+        R_f, p_f = rig.frame_pose(side, np.zeros(3))
+        plane = board.plane(_in_view(rig, side, board.distance_m))
+        q = drive(np.zeros(3))
+        img = S.render([plane], rig.intrinsics, *rig.world_to_camera(side, q), **kw)
+        R_cb, _ = board_pose(find_corners(img, board.pattern), board, rig.intrinsics)
+        R_wc = board_in_world(plane) @ R_cb.T
+        est_rot[side] = CameraError(tuple(zyx_angles(R_f.T @ R_wc)), (0.0, 0.0, 0.0))
+    rig_r = rig.adjusted(est_rot, offset=False)
+    est = {}
+    for side in SIDES:
+        R_f0, p_f0 = rig_r.frame_pose(side, np.zeros(3))
+        plane = board.plane(_in_view(rig_r, side, board.distance_m))
+        Rwb = board_in_world(plane)
+        A, b, views = [], [], []
+        pan_i = 1 if side == "left" else 2
+        for tilt_deg, pan_deg in views_deg:
+            cmd = np.zeros(3)
+            cmd[0], cmd[pan_i] = math.radians(tilt_deg), math.radians(pan_deg)
+            q = drive(cmd)
+            img = S.render([plane], rig_r.intrinsics, *rig_r.world_to_camera(side, q), **kw)
+            corners = find_corners(img, board.pattern)
+            R_cb, t_cb = board_pose(corners, board, rig_r.intrinsics)
+            C = -R_cb.T @ t_cb  # camera centre in the board frame
+            R_f, F = rig_r.frame_pose(side, cmd)  # where the calibration believes the joints are: the command
+            # Rwb·C + p_board = F + R_f·o  ->  [R_f, -I] [o; p_board] = Rwb·C - F
+            A.append(np.hstack((R_f, -np.eye(3))))
+            b.append(Rwb @ C - F)
+            views.append((cmd, corners))
+        x, *_ = np.linalg.lstsq(np.vstack(A), np.concatenate(b), rcond=None)
+        # Refined jointly over every corner of every view (a bundle adjustment with the
+        # kinematics: the camera's residual rotation and its offset, the board's position; its
+        # orientation is known): a single view's rotation is weak (a small board tilts with
+        # its position), the views at known increments pin it.
+        d_rot, off, p_board = _bundle(rig_r, side, plane, board, views, x[:3], x[3:])
+        R_total = rot_zyx(est_rot[side].rotation_rad) @ rot_zyx(d_rot)  # R_err = R_adjusted · dR
+        est[side] = CameraError(tuple(zyx_angles(R_total)), tuple(off))
+        cal.residual_rotation_rad[side] = d_rot
+        cal.views[side] = views
+    cal.estimates = est
+    # the modules turned again by what the refinement found, then moved
+    rig_t = rig_r.adjusted({s: CameraError(tuple(cal.residual_rotation_rad[s]), est[s].offset_m) for s in SIDES})
+    return cal, rig_t
+
+
+def _bundle(rig: Rig, side: str, plane, board: Board, views, offset0, p_board0):
+    """Least squares of the corners' reprojection over all views: unknowns the camera's
+    rotation relative to its (already adjusted) pose, its offset, the board's position."""
+    from scipy.optimize import least_squares
+
+    Rwb = board_in_world(plane)
+    obj = board.object_points()
+    cmds = [v[0] for v in views]
+    seen = np.vstack([v[1] for v in views])
+    frames = [rig.frame_pose(side, c) for c in cmds]
+    K = rig.intrinsics
+
+    def residual(x):
+        dR = rot_zyx(x[:3])
+        out = []
+        W = obj @ Rwb.T + x[6:9]
+        for R_f, F in frames:
+            Rc = R_f @ dR
+            P = (W - (F + R_f @ x[3:6])) @ Rc
+            out.append(K.project(P))
+        return (np.vstack(out) - seen).ravel()
+
+    sol = least_squares(residual, np.concatenate((np.zeros(3), offset0, p_board0)), x_scale=np.r_[[1e-3] * 3, [1e-3] * 3, [1e-2] * 3])
+    return sol.x[:3], sol.x[3:6], sol.x[6:9]
+
+
+def _in_view(rig: Rig, side: str, distance_m: float) -> np.ndarray:
+    """Where the board goes: in its plane (parallel to the rings', ``distance_m`` ahead of the
+    camera's frame), slid to where the camera as built looks at the initial position — as a
+    person does who slides it until it fills the view. Its orientation, what the calibration
+    relies on, is unchanged; its position is an unknown of the calibration."""
+    R_f, p_f = rig.frame_pose(side, np.zeros(3))
+    R, p = rig.camera_pose(side, np.zeros(3))
+    x = p_f[0] + distance_m
+    return p + R[:, 2] * (x - p[0]) / R[0, 2]
+
+
+def exact_drive(q_cmd) -> np.ndarray:
+    """Joints that reach exactly what they are told (an ideal servo, the initial position as 0)."""
+    return np.asarray(q_cmd, float)
+
+
+# --------------------------------------------------------------------------------------------
+def ray_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles (rad) between rays a and b, row by row."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
+
+
+E_T_GROUPS_DEG = ((3, 2), (5, 3), (8, 5), (12, 9), (15, 13), (20, 16))
+"""Sec. 6.2.2: six groups of (horizontal-axis, vertical-axis) rotations, deg."""
+
+E_T_PAIRS = ((0, 69), (9, 60), (20, 44))
+"""Corner index pairs (OpenCV order on a 10 x 7 grid): the diagonals and a middle pair, as
+LA-LB, LC-LD, LE-LF of Fig. 15 span the board."""
+
+
+def e_t(rig: Rig, drive, side: str, board: Board, groups_deg=E_T_GROUPS_DEG, pairs=E_T_PAIRS, render_kw=None) -> np.ndarray:
+    """Eq. 17 (the ray-angle form, see the module docstring) per group: the largest over the
+    corner pairs, rad. For each group the board stands ``board.distance_m`` away along the
+    optical axis of half the group's rotation, so that it is whole in both views."""
+    kw = render_kw or {}
+    pan_i = 1 if side == "left" else 2
+    out = []
+    for tilt_deg, pan_deg in groups_deg:
+        cmd = np.zeros(3)
+        cmd[0], cmd[pan_i] = math.radians(tilt_deg), math.radians(pan_deg)
+        R_h, p_h = rig.frame_pose(side, cmd / 2)
+        plane = board.plane(p_h + R_h[:, 2] * board.distance_m)
+        r = []
+        for c in (np.zeros(3), cmd):
+            img = S.render([plane], rig.intrinsics, *rig.world_to_camera(side, drive(c)), **kw)
+            r.append(rig.intrinsics.rays(find_corners(img, board.pattern)))
+        i, j = np.array(pairs).T
+        out.append(float(np.max(np.abs(ray_angle(r[0][i], r[0][j]) - ray_angle(r[1][i], r[1][j])))))
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------------------------
+def ring_centres(rig: Rig, distance_m: float) -> dict:
+    """The calibration rings' centres in the base frame: straight ahead of each camera's frame
+    at the initial position, ``distance_m`` in front of the tilt axis (the design's
+    ``calibration_distance_m``)."""
+    out = {}
+    for side in SIDES:
+        R_f, p_f = rig.frame_pose(side, np.zeros(3))
+        axis = R_f[:, 2]
+        out[side] = p_f + axis * (distance_m - p_f[0]) / axis[0]
+    return out
+
+
+RING_WIDTH = {"left": 0.25, "right": 0.45}
+"""Each ring's width as a fraction of its outer radius: the two rings differ, so that a camera
+knows its own whatever the other is doing in its view (the inner-to-outer radius ratio of a
+ring survives perspective to second order)."""
+
+
+def ring_planes(rig: Rig, distance_m: float, diameter_m: float = 0.06) -> list:
+    return [S.facing_plane(S.ring_texture(ring_frac=RING_WIDTH[s]), c, diameter_m / 0.95, name=f"{s}_ring")
+            for s, c in ring_centres(rig, distance_m).items()]
+
+
+def find_rings(image: np.ndarray, radius_px: tuple[int, int] | None = None, with_ratio: bool = False) -> list:
+    """The centres (x, y) of the whole rings in an image, left to right (with ``with_ratio``:
+    (centre, inner/outer radius ratio) pairs): circles by
+    :func:`cv2.HoughCircles`, each refined to sub-pixel by the centroid of the dark pixels
+    within 1.2 radii (Hough's centre is good to about a pixel). A ring cut by the image border
+    is not measured."""
+    import cv2
+
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    g = cv2.GaussianBlur(gray, (5, 5), 1.2)
+    lo, hi = radius_px or (8, 200)
+    found = cv2.HoughCircles(g, cv2.HOUGH_GRADIENT, dp=1, minDist=40, param1=120, param2=30, minRadius=lo, maxRadius=hi)
+    out = []
+    h, w = gray.shape
+    for x, y, r in ([] if found is None else found[0]):
+        if not (1.2 * r <= x <= w - 1 - 1.2 * r and 1.2 * r <= y <= h - 1 - 1.2 * r):
+            continue
+        found_ = _ring_centre(gray, x, y, r)
+        if found_ is not None and all(np.linalg.norm(found_[0] - o[0]) > r for o in out):  # one per ring (Hough can answer twice)
+            out.append(found_)
+    out.sort(key=lambda c: c[0][0])
+    return out if with_ratio else [c for c, _ in out]
+
+
+def _conic(ellipse) -> np.ndarray:
+    """The 3x3 conic matrix of an OpenCV ellipse ((cx, cy), (width, height), angle deg)."""
+    (cx, cy), (w, h), ang = ellipse
+    a, b, t = w / 2, h / 2, math.radians(ang)
+    c, s = math.cos(t), math.sin(t)
+    R = np.array([[c, -s], [s, c]])
+    A = R @ np.diag([1 / a**2, 1 / b**2]) @ R.T
+    ctr = np.array([cx, cy])
+    Q = np.zeros((3, 3))
+    Q[:2, :2] = A
+    Q[:2, 2] = Q[2, :2] = -A @ ctr
+    Q[2, 2] = ctr @ A @ ctr - 1
+    return Q
+
+
+def _ring_centre(gray, x, y, r) -> np.ndarray | None:
+    """The image of the ring's centre, exact under perspective: ellipses fitted
+    (:func:`cv2.fitEllipse`) to the ring's outer and inner edges are the images of two
+    concentric circles, and the image of their centre is the eigenvector of ``Q1⁻¹·Q2`` for
+    its single eigenvalue (the other two are equal). Neither the centroid of the dark pixels
+    (a ring seen obliquely is denser on its near side) nor an ellipse's centre (off by
+    f·(r/d)²·tan θ, 2 px for this ring at 16 deg) is the projected centre."""
+    import cv2
+
+    y0, x0 = max(0, int(y - 2.8 * r)), max(0, int(x - 2.8 * r))
+    patch = gray[y0:int(y + 2.8 * r) + 1, x0:int(x + 2.8 * r) + 1]
+    dark = (patch < 80).astype(np.uint8)  # between the ring (30) and the grey background (128)
+    contours, hier = cv2.findContours(dark, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    outer = inner = None
+    for k, cnt in enumerate(contours):
+        if hier[0][k][3] != -1 or len(cnt) < 20:
+            continue  # outer boundaries only
+        bx, by, bw, bh = cv2.boundingRect(cnt)
+        if bx + x0 <= 0 or by + y0 <= 0 or bx + x0 + bw >= gray.shape[1] or by + y0 + bh >= gray.shape[0]:
+            continue  # cut by the image border: its ellipse would be wrong
+        e = cv2.fitEllipse(cnt)
+        a = max(e[1]) / 2  # Hough may have found the ring's outer or its inner edge
+        if 0.7 * r < a < 2.6 * r and np.hypot(e[0][0] + x0 - x, e[0][1] + y0 - y) < 0.3 * a:
+            outer, child = e, hier[0][k][2]
+            while child != -1:  # the ring's hole
+                if len(contours[child]) >= 20:
+                    inner = cv2.fitEllipse(contours[child])
+                    break
+                child = hier[0][child][0]
+            break
+    if outer is None or inner is None:
+        return None
+    w, V = np.linalg.eig(np.linalg.inv(_conic(outer)) @ _conic(inner))
+    w, V = w.real, V.real
+    k = int(np.argmax([min(abs(w[i] - w[j]) for j in range(3) if j != i) for i in range(3)]))
+    v = V[:, k]
+    return np.array([v[0] / v[2] + x0, v[1] / v[2] + y0]), max(inner[1]) / max(outer[1])
+
+
+def find_ring(image: np.ndarray, side: str, radius_px: tuple[int, int] | None = None) -> np.ndarray | None:
+    """The centre of a camera's own calibration ring, or None: the ring whose inner-to-outer
+    radius ratio is nearest its own (:data:`RING_WIDTH`), if within half the two rings'
+    difference."""
+    own = 1 - RING_WIDTH[side]
+    other = 1 - RING_WIDTH["right" if side == "left" else "left"]
+    best = min(find_rings(image, radius_px, with_ratio=True), key=lambda c: abs(c[1] - own), default=None)
+    if best is None or abs(best[1] - own) > abs(own - other) / 2:
+        return None
+    return best[0]
+
+
+@dataclass
+class ZeroCalibration:
+    estimated_rad: dict
+    eq13_rad: dict
+    """The paper's Eq. 13 from the same images (the small-angle form), for comparison."""
+    steps_rad: dict
+    """The n, m of Fig. 8 that brought the rings into view."""
+    p_c: dict
+    p_0: dict
+
+
+SEARCH_STEPS_DEG = (0, 10, -10, 20, -20, 30, -30, 40, -40)
+
+
+def calibrate_servo_zeros(rig: Rig, drive, distance_m: float, render_kw=None) -> ZeroCalibration:
+    """Sec. 4.2 (see the module docstring). ``drive`` maps a command to the joints' physical
+    angles (zeros and static error included); the rig's cameras are already adjusted."""
+    from scipy.optimize import least_squares
+
+    kw = render_kw or {}
+    rings = ring_planes(rig, distance_m)
+    centres = ring_centres(rig, distance_m)
+
+    def look(side, q):
+        return find_ring(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw), side)
+
+    p_c = {s: look(s, np.zeros(3)) for s in SIDES}  # the ideal initial position: q = 0
+    if any(v is None for v in p_c.values()):
+        raise CalibrationError("a calibration ring is not seen at the initial position")
+    # Fig. 8: from the servos' zero, turn by known steps until both rings are seen: for each tilt
+    # step m, each pan on its own (the two pans are independent) by steps n
+    p_0, steps = None, None
+    for m in SEARCH_STEPS_DEG:
+        found = {}
+        for side, i in (("left", 1), ("right", 2)):
+            for n in SEARCH_STEPS_DEG:
+                step = np.radians([m, 0.0, 0.0])
+                step[i] = math.radians(n)
+                seen = look(side, drive(step))
+                if seen is not None:
+                    found[side] = (n, seen)
+                    break
+        if len(found) == 2:
+            steps = np.radians([m, found["left"][0], found["right"][0]])
+            q = drive(steps)
+            p_0 = {s: look(s, q) for s in SIDES}  # both at the one command the solve uses
+            if all(v is not None for v in p_0.values()):
+                break
+            p_0 = None
+    if p_0 is None:
+        raise CalibrationError("the rings are not found within ±40 deg of the servos' zeros")
+
+    def residual(z):
+        return np.concatenate([rig.project(s, steps + z, centres[s][None])[0] - p_0[s] for s in SIDES])
+
+    sol = least_squares(residual, np.zeros(3), x_scale=0.1)
+    est = {j: float(sol.x[i]) for i, j in enumerate(JOINTS)}
+    # Eq. 13 (signs by Sec. 4.2's convention; positive pan turns left, positive tilt up)
+    f = rig.intrinsics.fx_px
+    dl, dr = p_0["left"] - p_c["left"], p_0["right"] - p_c["right"]
+    # the joint stands at step + zero, and a joint turned by γ (left, up) moves the ring by
+    # f·tan γ (right, down): zero = atan(Δ/f) − step, the paper's n + γ with our signs
+    eq13 = {"left_pan": math.atan(dl[0] / f) - steps[1], "right_pan": math.atan(dr[0] / f) - steps[2],
+            "tilt": math.atan((dl[1] + dr[1]) / 2 / f) - steps[0]}
+    return ZeroCalibration(est, eq13, {j: float(steps[i]) for i, j in enumerate(JOINTS)}, p_c, p_0)
+
+
+ZEROING_GROUPS_DEG = (3, 5, 6, 15, 10, 13)
+"""Sec. 6.2.2's "rotating-zeroing" groups: all servos turn by this much, then back to zero."""
+
+
+def rotating_zeroing(rig: Rig, drive_from, distance_m: float, p_c: dict, groups_deg=ZEROING_GROUPS_DEG, render_kw=None) -> dict:
+    """E_l, E_r (Table 2): the distance of the ring centre from p_c after each group's
+    rotation and return to zero, px. ``drive_from(start_cmd, cmd)`` moves from one command to
+    another (the static error depends on where a move starts)."""
+    kw = render_kw or {}
+    rings = ring_planes(rig, distance_m)
+    out = {s: [] for s in SIDES}
+    for g in groups_deg:
+        q = drive_from(np.radians([g, g, g]), np.zeros(3))
+        for s in SIDES:
+            p = find_ring(S.render(rings, rig.intrinsics, *rig.world_to_camera(s, q), **kw), s)
+            out[s].append(float(np.linalg.norm(p - p_c[s])) if p is not None else math.inf)
+    return out
