@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from pathlib import Path
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -23,16 +24,32 @@ def studies_copy(tmp_path):
     return d
 
 
+def _without(reqs: str, name: str) -> str:
+    """An envelope file's requirements text without ``[requirements.NAME]``."""
+    start = reqs.index(f"[requirements.{name}]")
+    end = reqs.find("[requirements.", start + 1)
+    return reqs[:start] + (reqs[end:] if end >= 0 else "")
+
+
+def _cheap_gaze(folder) -> Path:
+    """studies/ copied into ``folder`` with the gaze budget at 2 samples of 1 gaze and no
+    ablation (the shipped file's takes a minute); returns the copy's envelope.toml."""
+    d = folder / "studies"
+    shutil.copytree(STUDIES, d)
+    p = d / "envelope.toml"
+    p.write_text(p.read_text().replace("samples = 4                      # Monte Carlo samples", "samples = 2  # Monte Carlo samples")
+                 .replace("trials = 2\n", "trials = 1\n").replace("ablation_samples = 1 ", "ablation_samples = 0 "))
+    return p
+
+
 def _fast_envelope(folder, extra="", design="bbcpd", tuning=False, samples=60):
     """An envelope file in ``folder`` without the tuning requirements (those tune for seconds)."""
     text = (STUDIES / "envelope.toml").read_text()
     head, _, reqs = text.partition("[requirements.peak_torque]")
     reqs = "[requirements.peak_torque]" + reqs
     if not tuning:
-        for name in ("settling_time", "steady_state_error"):
-            start = reqs.index(f"[requirements.{name}]")
-            end = reqs.index("[requirements.", start + 1)
-            reqs = reqs[:start] + reqs[end:]
+        for name in ("settling_time", "steady_state_error", "gaze_error"):  # those need the gains
+            reqs = _without(reqs, name)
         head = head.replace('tuning = "gains/bbcpd_tuning.json"', "")
     head = head.replace("samples = 1000", f"samples = {samples}")
     if design != "bbcpd":
@@ -45,7 +62,7 @@ def _fast_envelope(folder, extra="", design="bbcpd", tuning=False, samples=60):
 def test_shipped_bbcpd_passes_with_junit(tmp_path, capsys):
     """The CI gate: the shipped BBCPD on HT-S-4315 servos passes, every requirement a test case."""
     junit, js = tmp_path / "e.xml", tmp_path / "e.json"
-    rc = main(["envelope", str(STUDIES / "envelope.toml"), "--samples", "40", "--workers", "1", "--junit", str(junit), "--json", str(js)])
+    rc = main(["envelope", str(_cheap_gaze(tmp_path)), "--samples", "40", "--junit", str(junit), "--json", str(js)])
     out = capsys.readouterr().out
     assert rc == 0, out
     root = ET.parse(junit).getroot()
@@ -56,16 +73,20 @@ def test_shipped_bbcpd_passes_with_junit(tmp_path, capsys):
         assert req in names
     assert len(cases) == 22 and root.get("failures") == "0"
     gaze = next(c for c in cases if c.get("name") == "gaze_error")
-    assert gaze.find("skipped") is not None  # not a pass: it is not evaluated yet
+    assert gaze.find("skipped") is None and gaze.find("failure") is None  # evaluated, and passed
     import json
 
     doc = json.loads(js.read_text())
     assert doc["passed"] and doc["designs"]["bbcpd"]["passed"]
+    budget = doc["designs"]["bbcpd"]["gaze_budget"]
+    assert budget["calibrated"] and len(budget["gaze_error_rad"]) == 3  # the nominal rig and 2 samples
+    req = next(r for r in doc["designs"]["bbcpd"]["requirements"] if r["requirement"] == "gaze_error")
+    assert req["worst"] == pytest.approx(max(budget["gaze_error_rad"])) and req["samples"] == 3
 
 
 def test_shipped_low_cog_fails_naming_the_tilt(tmp_path, capsys):
     junit = tmp_path / "e.xml"
-    rc = main(["envelope", str(STUDIES / "envelope_low_cog.toml"), "--samples", "20", "--workers", "1", "--junit", str(junit), "-q"])
+    rc = main(["envelope", str(_cheap_gaze(tmp_path).parent / "envelope_low_cog.toml"), "--samples", "20", "--junit", str(junit), "-q"])
     err = capsys.readouterr().err
     assert rc == 1
     for req in ("peak_torque[tilt]", "rms_torque[tilt]", "torque_speed[tilt]", "holding_power", "settling_time[tilt]"):

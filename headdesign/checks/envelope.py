@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ from .envelope_file import DesignEntry, EnvelopeStudy
 from .envelope_result import EnvelopeResult, RequirementResult
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
 from .motions import build_motions
-from .requirements import NOT_EVALUATED, Requirement, passes, requirement_values
+from .requirements import NEEDS_GAZE, NOT_EVALUATED, Requirement, passes, requirement_values
 from .tolerances import ToleranceSamples, sample_tolerances, split_samples
 
 
@@ -101,8 +102,51 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
         for req in study.requirements:
             if req.designs is not None and dname not in req.designs:
                 continue
+            if req.name in NEEDS_GAZE:
+                res.results.append(_gaze_requirement(req, dname, entry, study, design, res, workers, scheduler, progress))
+                continue
             res.results.extend(_evaluate_requirement(req, dname, entry, study, raw, motions, steps))
     return res
+
+
+def _gaze_requirement(req: Requirement, dname, entry, study, design, res, workers, scheduler, progress) -> RequirementResult:
+    """The gaze-error budget (:mod:`headdesign.gaze.budget`): the nominal rig (no assembly
+    error: the servos' static error and matching only), then the Monte Carlo samples of the
+    file's camera and servo-zero tolerances; the ablation of each source alone beside."""
+    from ..gaze.budget import BudgetJob, GazeTolerances, ablation, run_budget
+
+    tol = study.tolerances
+    g = req.gaze
+    gains = _gains(study, entry, design, progress)
+    job = BudgetJob(str(entry.file), gains, GazeTolerances(tol.camera_rotation_rad, tol.camera_offset_m, tol.servo_zero_rad),
+                    g["calibrated"], g["trials"], design.layout.calibration_distance_m)
+    note(f"{study.path}: gaze budget of {design.name}: {g['samples']} samples x {g['trials']} gazes"
+         f"{', calibrated' if g['calibrated'] else ''} (seconds each)", progress)
+    nominal = run_budget(replace(job, tolerances=GazeTolerances(0.0, 0.0, 0.0)), 1, tol.seed, workers=1)
+    samples = run_budget(job, g["samples"], tol.seed + 1, workers, scheduler)
+    values = np.array([r["gaze_error_rad"] for r in nominal + samples])
+    abl = ablation(job, g["ablation_samples"], tol.seed + 2, workers, scheduler) if g["ablation_samples"] else {}
+    res.gaze_budgets[dname] = {"calibrated": g["calibrated"], "gaze_error_rad": values.tolist(),
+                               "E_g_px": [r["E_g_px"] for r in nominal + samples],
+                               "tolerances": {"camera_rotation_deg": math.degrees(tol.camera_rotation_rad), "camera_offset_mm": tol.camera_offset_m * 1e3,
+                                              "servo_zero_deg": math.degrees(tol.servo_zero_rad)},
+                               "ablation": {src: {str(cal).lower(): [r["gaze_error_rad"] for r in rs] for cal, rs in d.items()}
+                                            for src, d in abl.items()},
+                               "ablation_E_g_px": {src: {str(cal).lower(): [float(np.mean(r["E_g_px"])) if r["E_g_px"] else math.inf for r in rs]
+                                                         for cal, rs in d.items()} for src, d in abl.items()}}
+    limit = req.absolute_limit
+    ok = passes(values, limit)
+    worst_i = int(np.argmax(np.where(np.isnan(values), np.inf, values)))
+    kind = req.kind
+    return RequirementResult(dname, req.name, None, kind.description, kind.unit, kind.scale, kind.si_unit, float(values[0]), float(values[worst_i]),
+                             limit, float(np.mean(ok)), int(values.size), worst_i, "pass" if bool(np.all(ok)) else "fail")
+
+
+def _gains(study: EnvelopeStudy, entry: DesignEntry, design, progress: bool) -> dict:
+    """The gains the design's servos run: ``{joint: (Gains, StepSpec, model path)}``."""
+    if entry.tuning.suffix == ".json":
+        return shipped_gains(entry.tuning)
+    return tuned_gains(load_pid(entry.tuning))
 
 
 def _evaluate_requirement(req: Requirement, dname, entry, study, raw, motions, steps) -> list[RequirementResult]:

@@ -64,6 +64,8 @@ class EnvelopeResult:
     motions: dict
     results: list = field(default_factory=list)
     worst_postures: dict = field(default_factory=dict)
+    gaze_budgets: dict = field(default_factory=dict)
+    """Per design: the gaze-error budget's samples and ablation (``gaze_error``)."""
     gains_from: dict = field(default_factory=dict)
     """Per design: the file its gains come from (a tuning or firmware JSON shipped, or a PID
     study tuned in the run), relative to the envelope file."""
@@ -86,6 +88,7 @@ class EnvelopeResult:
             "motions": self.motions, "passed": self.passed,
             "designs": {d: {"passed": all(r.status != "fail" for r in self.results if r.design == d),
                             "worst_holding_posture_deg": self.worst_postures.get(d), "gains_from": self.gains_from.get(d),
+                            "gaze_budget": self.gaze_budgets.get(d),
                             "requirements": [r.to_dict() for r in self.results if r.design == d]} for d in self.design_names()},
         }
 

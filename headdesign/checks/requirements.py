@@ -70,12 +70,17 @@ REQUIREMENTS = {
     "steady_state_error": RequirementKind(True, "steady_state_error_rad", "steady-state error of the tuning spec's step <= limit", "rad",
                                           limit_units={"max_deg": math.pi / 180, "max_rad": 1.0}, unit="deg", scale=180 / math.pi,
                                           needs_tuning=True),
-    "gaze_error": RequirementKind(False, "gaze_error_rad", "gaze error budget (needs the gaze simulation)", "rad",
+    "gaze_error": RequirementKind(False, "gaze_error_rad", "gaze error: the worse camera's angle to the interest point after a gaze <= limit", "rad",
                                   limit_units={"max_deg": math.pi / 180, "max_rad": 1.0}, unit="deg", scale=180 / math.pi),
 }
 """Every requirement name an envelope file may use."""
 
-NOT_EVALUATED = {"gaze_error": "not evaluated: the gaze simulation (calibration and gaze control, Sec. 4-5) does not exist yet"}
+NOT_EVALUATED: dict = {}
+"""Requirements a file may name that nothing evaluates yet (reported as skipped, with why)."""
+
+NEEDS_GAZE = ("gaze_error",)
+"""Requirements the gaze simulation evaluates (the envelope's, not a sweep's: each sample is a
+calibration and gaze trials, seconds each)."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,7 @@ class Requirement:
             ``margin``, in [0, 1)).
         absolute_limit: the limit itself (``max_W`` ... converted to SI).
         dwell_s: The duty cycle's hold at each motion's end posture (``rms_torque``), s.
+        gaze: ``gaze_error``'s Monte Carlo run (see the field).
     """
 
     name: str
@@ -101,6 +107,9 @@ class Requirement:
     reserve_fraction: float | None = None
     absolute_limit: float | None = None
     dwell_s: float = 0.0
+    gaze: dict = field(default_factory=dict)
+    """``gaze_error``'s run: ``calibrated``, Monte Carlo ``samples``, ``trials`` per sample,
+    ``ablation_samples`` per error source."""
 
     def limit(self, servo_model=None) -> float:
         """The limit, SI; of ``servo_model`` (a ServoModel) for a rating-based kind."""
@@ -133,7 +142,7 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
         if not isinstance(tbl, dict):
             raise StudyError(path, prefix, "must be a table")
         kind = REQUIREMENTS[name]
-        if sweep and (kind.needs_tuning or name in NOT_EVALUATED):
+        if sweep and (kind.needs_tuning or name in NOT_EVALUATED or name in NEEDS_GAZE):
             raise StudyError(path, prefix, f"{name} is checked by the envelope (it needs {'tuned gains' if kind.needs_tuning else 'the gaze simulation'}), not in a sweep")
         r = Reader(path, tbl, prefix + ".", StudyError)
         allowed = {"joints", "servo"} if kind.per_joint else set()
@@ -142,6 +151,8 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
         allowed |= {"margin"} if kind.rating or name == "torque_speed" else set(kind.limit_units)
         if name == "rms_torque":
             allowed |= {"dwell_s"}
+        if name in NEEDS_GAZE:
+            allowed |= {"calibrated", "samples", "trials", "ablation_samples"}
         for k in tbl:
             if k not in allowed and k.startswith("max_") and kind.limit_units:
                 raise StudyError(path, f"{prefix}.{k}", f"inconsistent unit: {name} is in {kind.unit}; give one of {', '.join(kind.limit_units)}")
@@ -174,6 +185,18 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
             limit = r.float(given[0]) * kind.limit_units[given[0]]
             if limit <= 0:
                 raise StudyError(path, f"{prefix}.{given[0]}", f"must be > 0, got {tbl[given[0]]}")
+        gaze = {}
+        if name in NEEDS_GAZE:
+            cal = tbl.get("calibrated", True)
+            if not isinstance(cal, bool):
+                raise StudyError(path, f"{prefix}.calibrated", f"true or false, got {cal!r}")
+            gaze = {"calibrated": cal, "samples": r.int("samples", 8), "trials": r.int("trials", 3), "ablation_samples": r.int("ablation_samples", 2)}
+            for k, lo in (("samples", 1), ("trials", 1), ("ablation_samples", 0)):
+                if not lo <= gaze[k] <= 10000:
+                    raise StudyError(path, f"{prefix}.{k}", f"{lo}..10000, got {gaze[k]}")
+            for dname in ds or tuple(assignments):
+                if (tuning or {}).get(dname) is None:
+                    raise StudyError(path, f"designs.{dname}.tuning", f"missing: requirement {name} needs the gains the servos run (their static error)")
         dwell = r.float("dwell_s", 0.0) if name == "rms_torque" else 0.0
         if dwell < 0:
             raise StudyError(path, f"{prefix}.dwell_s", f"must be >= 0, got {dwell}")
@@ -183,7 +206,8 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
                     if (js is None or j in js) and kind.rating not in servos[sname].ratings:
                         raise StudyError(servos[sname].path, f"ratings.{kind.rating}", f"missing: requirement {name} of {path.name} needs it")
         out.append(Requirement(name, kind, ds, js, servo, rating_fraction=margin if kind.rating else None,
-                               reserve_fraction=margin if name == "torque_speed" else None, absolute_limit=limit, dwell_s=dwell))
+                               reserve_fraction=margin if name == "torque_speed" else None, absolute_limit=limit, dwell_s=dwell,
+                               gaze=gaze))
     return tuple(out)
 
 

@@ -7,6 +7,7 @@ its centre of mass within it, and its placement on its link. Joint placements st
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,10 @@ class Tolerances:
         mass_rel: ``{component or "default": bound}`` relative mass tolerance (shape kept).
         com_offset_m: ``{component or "default": bound}`` CoM shift within the part, m.
         assembly_offset_m: ``{component or "default": bound}`` shift of the part on its link, m.
+        camera_rotation_rad, camera_offset_m, servo_zero_rad: the gaze budget's bounds: each
+            camera's rotation per axis and its optical centre's offset per axis relative to its
+            frame, each servo's zero (defaults: the largest the paper found, Table 1 and Sec.
+            6.2.2: 3.42 deg, 20.42 mm, 26.2 deg, rounded up).
     """
 
     samples: int
@@ -36,6 +41,9 @@ class Tolerances:
     mass_rel: dict
     com_offset_m: dict
     assembly_offset_m: dict
+    camera_rotation_rad: float = math.radians(3.5)
+    camera_offset_m: float = 0.020
+    servo_zero_rad: float = math.radians(27.0)
 
     def __post_init__(self):
         freeze_fields(self)
@@ -47,7 +55,15 @@ class Tolerances:
 def read_tolerances(path, t) -> Tolerances:
     """Parse a ``[tolerances]`` table. Raises :class:`StudyError`."""
     r = Reader(path, t, "tolerances.", StudyError)
-    r.allow({"samples", "seed", "step_samples", "mass_rel", "com_offset_m", "assembly_offset_m"})
+    r.allow({"samples", "seed", "step_samples", "mass_rel", "com_offset_m", "assembly_offset_m", "camera_rotation_deg", "camera_offset_mm",
+             "servo_zero_deg"})
+    gaze = {}
+    for key, default, hi, scale in (("camera_rotation_deg", 3.5, 15.0, math.pi / 180), ("camera_offset_mm", 20.0, 50.0, 1e-3),
+                                    ("servo_zero_deg", 27.0, 40.0, math.pi / 180)):
+        v = r.float(key, default)
+        if not 0 <= v <= hi:
+            raise StudyError(path, f"tolerances.{key}", f"a +- bound in 0..{hi:g} (what the calibration covers), got {v:g}")
+        gaze[key] = v * scale
     samples, seed, steps = r.int("samples", 1000), r.int("seed", 0), r.int("step_samples", 100)
     for k, v in (("samples", samples), ("seed", seed), ("step_samples", steps)):
         if v < 0:
@@ -66,7 +82,8 @@ def read_tolerances(path, t) -> Tolerances:
                 raise StudyError(path, f"tolerances.{key}.{c}", f"a mass tolerance of +-{v:.0%} allows zero or negative masses")
             vals[c] = v
         tables[key] = vals
-    return Tolerances(samples, seed, steps, tables["mass_rel"], tables["com_offset_m"], tables["assembly_offset_m"])
+    return Tolerances(samples, seed, steps, tables["mass_rel"], tables["com_offset_m"], tables["assembly_offset_m"],
+                      gaze["camera_rotation_deg"], gaze["camera_offset_mm"], gaze["servo_zero_deg"])
 
 
 @dataclass(frozen=True)
