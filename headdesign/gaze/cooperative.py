@@ -177,6 +177,9 @@ def gaze(truth: Rig, model: Rig, drive, planes, method: str = "exact", depth: bo
         Kc = model.intrinsics.K
         R1 = model.camera_pose("left", cmd)[0]
         new_l = track(template, t_at, img["left"], c, w_t, Kc @ R1.T @ R0 @ np.linalg.inv(Kc))
+        plain = track(template, t_at, img["left"], c, w_t)
+        if new_l is not None and (plain is None or np.linalg.norm(plain - new_l) > AGREE_PX):
+            break  # the warped and the plain template disagree: the re-detection is not to be trusted
         new_r = None
         if new_l is not None:  # the right image's by Algorithm 1 from the left one now: two views of one moment
             try:
@@ -201,6 +204,11 @@ track, not corrected for (a calibrated move leaves well under a pixel; the uncal
 few pixels)."""
 
 CANDIDATES = 8
+
+AGREE_PX = 1.5
+"""The closed loop corrects only when the point re-detected with the template warped by the
+rotation since and with the template as it was agree within this: where they do not (a
+patch whose look changed with the view), a correction would chase the re-detection's error."""
 
 
 def epipolar_check(model: Rig, joints, tol_px: float = 2.0):
