@@ -18,6 +18,7 @@ from ._io import Outputs
 from .checks import EnvelopeStudy, Fig12Study, SweepStudy, load_study, run_study
 from .design import LINKS, build_assembly, load_design
 from .errors import StudyError
+from .gaze import GazeStudy
 from .servo import IdentifyStudy, PidStudy, StepMetrics, verify
 
 
@@ -353,6 +354,7 @@ def identify_section(res, figure_name: str) -> ReportPiece:
 def envelope_section(res, explain: bool = True) -> ReportPiece:
     """Each design of an envelope check: every requirement's worst case against its limit."""
     L = [f"## {res.title}", ""]
+    figures = {}
     L.append(f"`headdesign envelope {_display_path(res.path)}`: {res.samples} Monte Carlo samples (seed {res.seed}, uniform within "
              "each ± tolerance, every placed part drawn independently) and the nominal design, over the motion set "
              + ", ".join(f"`{n}` ({m['kind']}, {_fmt(m['duration_s'], 3)} s{', a gaze shift' if m['gaze_shift'] else ''})"
@@ -380,8 +382,12 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
         if wp:
             L.append("Worst holding posture (nominal): " + ", ".join(f"{j} {_fmt(v, 3)}°" for j, v in wp.items()) + ".")
             L.append("")
+        gb = res.gaze_budgets.get(d)
+        if gb:
+            L.extend(_gaze_budget_lines(d, gb))
+            figures[f"gaze_budget_{d}.png"] = _gaze_budget_figure(d, gb)
     if not explain:
-        return ReportPiece("\n".join(L), {})
+        return ReportPiece("\n".join(L), figures)
     L.append("How the values are computed (decided here, the paper says nothing on it): the servo torque is the load's "
              "inverse dynamics (Pinocchio, through the joint-torque regressor) plus the servo's own rotor inertia reflected "
              "through its gear (N²·J_rotor·q̈), viscous and Coulomb friction, from the servo model file. The torque-speed line "
@@ -394,7 +400,55 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
              "`studies/pid.toml` selects) or a PID study tuned in the run — simulated against each sample's load (J from CRBA, gravity A·sin(θ+φ)) for the nominal and the first "
              "`step_samples` samples.")
     L.append("")
-    return ReportPiece("\n".join(L), {})
+    return ReportPiece("\n".join(L), figures)
+
+
+_SOURCE_NAMES = {"camera_rotation": "camera rotation on its pose module", "camera_offset": "optical centre off its frame",
+                 "servo_zero": "servo zeros", "servo_static": "servos' static error (simulated, shipped gains)",
+                 "matching": "matching and sensor noise only (an ideal rig)"}
+
+
+def _gaze_budget_lines(d, gb) -> list:
+    t = gb["tolerances"]
+    v = np.degrees(gb["gaze_error_rad"])
+    L = [f"Gaze-error budget of {d} (`gaze_error`): the nominal rig and {len(v) - 1} Monte Carlo samples of ±"
+         f"{_fmt(t['camera_rotation_deg'])}° camera rotation, ±{_fmt(t['camera_offset_mm'])} mm optical-centre offset and "
+         f"±{_fmt(t['servo_zero_deg'])}° servo zeros, {'calibrated (Sec. 4) before' if gb['calibrated'] else 'as assembled (no calibration)'}"
+         f", each with {len(gb['E_g_px'][0])} gazes at random scenes through the servo simulation: worst "
+         f"{_fmt(float(np.max(v)), 3)}° (E_g up to {_fmt(max(max(e) for e in gb['E_g_px'] if e), 3)} px), median "
+         f"{_fmt(float(np.median(v)), 3)}°.", ""]
+    if gb.get("ablation"):
+        rows = []
+        for src, by in gb["ablation"].items():
+            px = gb["ablation_E_g_px"][src]
+            rows.append([_SOURCE_NAMES.get(src, src),
+                         f"{_fmt(float(np.degrees(np.max(by['false']))), 3)}° / {_fmt(float(np.mean(px['false'])), 3)} px",
+                         f"{_fmt(float(np.degrees(np.max(by['true']))), 3)}° / {_fmt(float(np.mean(px['true'])), 3)} px"])
+        worst = max(gb["ablation"], key=lambda k: max(gb["ablation"][k]["false"]))
+        worst_cal = max(gb["ablation"], key=lambda k: max(gb["ablation"][k]["true"]))
+        L.append(_table(["error source alone (at its full tolerance)", "not calibrated: worst angle / mean E_g",
+                         "calibrated: worst angle / mean E_g"], rows))
+        L.append("")
+        L.append(f"Dominant source: **{_SOURCE_NAMES.get(worst, worst)}** before calibration; after it, "
+                 f"**{_SOURCE_NAMES.get(worst_cal, worst_cal)}**. Every row also carries the matching error (the controller "
+                 "finds the point in the images), and the servos' static error is in every row that names it only.")
+        L.append("")
+    L.append(f"![gaze budget](figures/gaze_budget_{d}.png)")
+    L.append("")
+    return L
+
+
+def _gaze_budget_figure(d, gb):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.2))
+    px = [e for row in gb["E_g_px"] for e in row]
+    ax.hist(px, bins=20, color="C0")
+    ax.set_xlabel("E_g (px), every gaze of every sample")
+    ax.set_ylabel("gazes")
+    ax.set_title(f"{d}: gaze error, {'calibrated' if gb['calibrated'] else 'not calibrated'}")
+    fig.tight_layout()
+    return fig
 
 
 def sweep_section(res, study) -> ReportPiece:
@@ -432,6 +486,108 @@ def sweep_section(res, study) -> ReportPiece:
                  + "; ".join(f"{n} for `{f}` (e.g. {why.split(': ', 1)[-1]})" for f, (n, why) in sk.items()) + ".")
         L.append("")
     return ReportPiece("\n".join(L), {study.figure: res.plot()}, {f"data/{study.table}": res.to_csv()})
+
+
+def gaze_section(res) -> ReportPiece:
+    """The virtual rig: calibration, matching, gaze (``kind = "gaze"``)."""
+    from .gaze.study import plot_errors, plot_views
+
+    d = res.to_dict()
+    st = res.study
+    cal, m, gz, sc = d["calibration"], d["matching"], d["gaze"], d["scenes"]
+    stem = Path(st.figure).stem
+    L = [f"## {st.title}", ""]
+    L.append(f"`{_display_path(st.path)}`: design `{d['design']}` built with the `[errors]` of the study file (the paper's Table 1 "
+             "camera errors and its Sec. 6.2.2 servo zeros), its cameras placed by Pinocchio at the URDF's optical frames, the "
+             f"paper's pinhole ({st.intrinsics.width_px} x {st.intrinsics.height_px}, f = {_fmt(st.intrinsics.fx_px)} px, "
+             f"principal point ({_fmt(st.intrinsics.cx_px)}, {_fmt(st.intrinsics.cy_px)})), sensor noise σ = {_fmt(st.noise_std)} grey "
+             "levels. Every image is rendered by homography (`cv2.warpPerspective`, composited by depth); the joints reach what the "
+             f"servo simulation with the shipped gains (`{_display_path(st.gains)}`) leaves them at, so the servos' static error is in "
+             "every view. The right camera hangs upside down on the BBCPD: its images are delivered turned by 180°.")
+    L.append("")
+    L.append(f"![views](figures/{stem}_views.png)")
+    L.append("")
+    L.append("### Calibration (Sec. 4)")
+    L.append("")
+    rows = []
+    for s in ("left", "right"):
+        c = cal[s]
+        rows.append([s, " / ".join(_fmt(x, 3) for x in c["injected_rotation_deg"]), " / ".join(_fmt(x, 3) for x in c["rotation_deg"]),
+                     " / ".join(_fmt(x, 2) for x in c["residual_rotation_deg"]), " / ".join(_fmt(x, 3) for x in c["injected_offset_mm"]),
+                     " / ".join(_fmt(x, 3) for x in c["offset_mm"]), " / ".join(_fmt(x, 2) for x in c["residual_offset_mm"])])
+    L.append(_table(["camera", "injected θx/θy/θz (°)", "calibrated (°)", "left after adjustment (°)", "injected l_x/l_y/l_z (mm)",
+                     "calibrated (mm)", "left after adjustment (mm)"], rows))
+    L.append("")
+    rows = [[j, _fmt(v["injected"], 4), _fmt(v["estimated"], 4), _fmt(v["estimated"] - v["injected"], 2), _fmt(v["eq13"], 4)]
+            for j, v in cal["servo_zero_deg"].items()]
+    L.append(_table(["servo", "injected zero (°)", "calibrated, exact (°)", "error (°)", "Eq. 13 (°)"], rows))
+    L.append("")
+    L.append(f"E_t (Eq. 17) over the six rotation groups: max {_fmt(max(max(v) for v in cal['E_t_deg'].values()), 3)}° after "
+             f"adjustment, {_fmt(max(max(v) for v in cal['E_t_before_adjustment_deg'].values()), 3)}° before (the paper: under "
+             f"0.05°). Rotating-zeroing (Table 2's analogue): E_l mean {_fmt(np.mean(cal['E_l_px']), 2)} px "
+             f"(max {_fmt(max(cal['E_l_px']), 2)}), E_r mean {_fmt(np.mean(cal['E_r_px']), 2)} px (max {_fmt(max(cal['E_r_px']), 2)}) "
+             "— the paper: both under 1 px on average.")
+    L.append("")
+    L.append(f"![errors](figures/{stem}_errors.png)")
+    L.append("")
+    L.append("What was decided where the paper is garbled or approximate (each tested in `tests/test_gaze_*.py`):")
+    L.append("")
+    L.append("- **Order.** A camera's yaw on its pose module and its pan servo's zero are one rotation about the pan axis, and at "
+             "zero pan its pitch and the tilt servo's zero are one too: nothing in an image tells them apart. The camera poses are "
+             "therefore calibrated with the head at its ideal initial position (q = 0, brought there by other means, as the paper "
+             "does before its Table 1), the zeros after (Sec. 4.2 finds p_c there).")
+    L.append("- **Rotation (Eq. 4-6).** R from the homography of the normalised corners (Eq. 5, all corners, least squares) and "
+             "the nearest rotation (SVD); then, with the views of the translation step, a joint least squares over every corner of "
+             "every view (the residual rotation, the offset, the board's position): one view of a small board pins its tilt poorly.")
+    L.append("- **Translation (Eq. 7-12).** Eq. 9 as printed loses the sign of M (sin α = √(M²/(M²+1))) and Eq. 9-12 solve one "
+             "rotation about one axis for a camera already parallel to the base. Used instead: the exact linear relation "
+             "R_board·C_k + p_board = F(q_k) + R_f(q_k)·o for every view k (camera centre C_k from the board, the frame F, R_f by "
+             "forward kinematics), all pan and tilt views at once.")
+    L.append("- **Zeros (Eq. 13).** γ = arctan|Δ/f| is exact only on the principal row or column for a camera turning about its "
+             "optical centre; the zeros are solved exactly through the rig's kinematics (both rings, three joints), Eq. 13 is shown "
+             "beside. A ring's centre is the eigenvector of Q₁⁻¹Q₂ for the ellipses of its outer and inner edges (the image of "
+             "the centre of two concentric circles): the centroid of its pixels, or an ellipse's centre, is off by about 2 px at 16°.")
+    L.append("- **E_t (Eq. 17).** As printed, |(φ_i0 − φ_j0) − (φ_i1 − φ_j1)| with φ the angle to the optical axis is not zero for "
+             "a camera turning about its optical centre; the invariant meant is the angle between the two corners' rays, used here.")
+    L.append("- **Eq. 16** is a small-angle form: for this gimbal the exact increments are tilt = −arctan(Δy/f) and "
+             "pan = −arctan(Δx/√(f²+Δy²)) (Eq. 16's tilt is exact, its pan is not); the controller here triangulates the point with "
+             "the stereo pair and solves the three joint angles through the kinematics. Eq. 19 prints p_gr as 'in the left image': "
+             "it is the right's.")
+    L.append("")
+    L.append("### Interest points and matching (Sec. 5.2, 6.2.3)")
+    L.append("")
+    L.append(f"Frequency-tuned saliency (Eq. 15) on the left image; Algorithm 1's band search by mean square error (its "
+             f"'maximum S' is the minimum MSE), refined to sub-pixel by a paraboloid. HPatches cannot be fetched here, so pairs are "
+             f"scikit-image's shipped images warped by known homographies of a camera orbiting the plane ({m['all_pairs']['pairs']} "
+             f"pairs, template {m['template_px']} px, whole-image search): up to {_fmt(m['viewpoints_up_to_deg'])}° E_m mean "
+             f"{_fmt(m['mean_E_m_px'], 3)} px, max {_fmt(m['max_E_m_px'], 3)} px; {m['all_pairs']['correct']} of "
+             f"{m['all_pairs']['pairs']} pairs within the paper's 3 px. Where matching breaks down (first viewpoint over 3 px): "
+             + ", ".join(f"{k} {_fmt(v) + '°' if v is not None else 'never in range'}" for k, v in m["breakdown_deg"].items()) + ".")
+    L.append("")
+    L.append("### Cooperative gaze (Sec. 5.3, 6.2.4)")
+    L.append("")
+    rows = [["Eq. 16, one move (the paper's)", _fmt(gz["eq16"]["mean_E_g_px"], 3), _fmt(gz["eq16"]["max_E_g_px"], 3)],
+            ["exact, triangulated, one move", _fmt(gz["exact"]["mean_E_g_px"], 3), _fmt(gz["exact"]["max_E_g_px"], 3)],
+            ["exact, closed loop", _fmt(gz["closed_loop"]["mean_E_g_px"], 3), _fmt(gz["closed_loop"]["max_E_g_px"], 3)],
+            ["exact, closed loop, rig not calibrated", _fmt(gz["uncalibrated_closed_loop"]["mean_E_g_px"], 3),
+             _fmt(gz["uncalibrated_closed_loop"]["max_E_g_px"], 3)],
+            [f"{sc['scenes']} random scenes, one move", _fmt(sc["one_shot"]["mean_E_g_px"], 3), _fmt(sc["one_shot"]["max_E_g_px"], 3)],
+            [f"{sc['scenes']} random scenes, closed loop (mean {_fmt(sc['closed_loop']['mean_iterations'], 3)} moves)",
+             _fmt(sc["closed_loop"]["mean_E_g_px"], 3), _fmt(sc["closed_loop"]["max_E_g_px"], 3)]]
+    L.append(_table([f"E_g (Eq. 19), {gz['trials']} trials", "mean (px)", "max (px)"], rows))
+    L.append("")
+    L.append(f"The paper's headline, a mean E_g under 3 px over six trials: **{'met' if res.meets_paper else 'NOT met'}** "
+             f"({_fmt(gz['mean_E_g_px'], 3)} px with the exact angles). The closed loop re-detects the point in the left image by its first "
+             "template, warped by the rotation since (K·R·K⁻¹), refined by ECC, and in the right image by Algorithm 1 from there; "
+             "it corrects with the depth-free exact increments, and stops once the re-detected point is within 1 px of both "
+             "principal points, or when the warped and the plain template disagree by over 1.5 px (a re-detection not to be "
+             "trusted). On a calibrated rig the one move is already there and the loop rarely moves again: the re-detection's "
+             "own error (a few tenths of a pixel) is what further moves would chase. Uncalibrated, the two cameras' different "
+             "pitch errors cannot both be nulled by the one tilt: the vertical disparity stays. Scenes are single textured planes "
+             "filling the view: on an occluding edge the template matches the nearer surface, whose depth is not the centre "
+             "pixel's, and the truth E_g is measured against would not be the point the gaze can find.")
+    L.append("")
+    return ReportPiece("\n".join(L), {f"{stem}_views.png": plot_views(res), f"{stem}_errors.png": plot_errors(res)})
 
 
 def load_studies(studies_dir: str | Path) -> list:
@@ -491,6 +647,8 @@ def stage_report(results, design_files, out_dir: str | Path, outputs: Outputs) -
             explained = True
         elif isinstance(s, SweepStudy):
             pieces.append(sweep_section(r, s))
+        elif isinstance(s, GazeStudy):
+            pieces.append(gaze_section(r))
         else:
             pieces.append(torque_section(r, s.figure))
     head = [
