@@ -111,6 +111,9 @@ class Requirement:
     """``gaze_error``'s run: ``calibrated``, Monte Carlo ``samples``, ``trials`` per sample,
     ``ablation_samples`` per error source."""
 
+    def __post_init__(self):
+        freeze_fields(self)
+
     def limit(self, servo_model=None) -> float:
         """The limit, SI; of ``servo_model`` (a ServoModel) for a rating-based kind."""
         if self.kind.rating:
