@@ -17,6 +17,7 @@ Nothing is written when any value is out of range.
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 try:
@@ -29,6 +30,11 @@ import numpy as np
 from ..errors import HeadDesignError
 from . import protocol as P
 from .step_log import StepLog
+
+
+def _span(regs) -> tuple[int, int]:
+    """(first address, bytes) of registers that tile one range, in address order."""
+    return regs[0].address, regs[-1].address + regs[-1].size - regs[0].address
 
 
 def _port_errors() -> tuple[type[BaseException], ...]:
@@ -48,6 +54,10 @@ class BusError(HeadDesignError):
     def __init__(self, servo_id, register: str, reason: str):
         self.servo_id, self.register, self.reason = servo_id, register, reason
         super().__init__(f"servo {servo_id}: {register}: {reason}")
+
+
+class UndecodableReply(BusError):
+    """A reply whose bytes the register map cannot decode: a bad reply, like any other."""
 
 
 class Bus:
@@ -88,36 +98,51 @@ class Bus:
         self.close()
 
     # transport ------------------------------------------------------------------------
+    @contextmanager
+    def _port_guard(self, sid):
+        """The adapter unplugged, the pty closed: a BusError of one line, not a traceback."""
+        try:
+            yield
+        except _port_errors() as e:
+            raise BusError(sid, "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
+
+    def _send(self, packet: bytes, tick: bool = False) -> "P.PacketParser":
+        """Drain stale bytes, send ``packet``; returns a fresh parser for its replies.
+        ``tick`` advances the virtual clock (one transaction's bus time)."""
+        self.port.reset_input_buffer()
+        self.parser = P.PacketParser(status=True)
+        if tick and self.virtual_dt_s:
+            self.vclock += self.virtual_dt_s
+        self.port.write(packet)
+        self.port.flush()
+        return self.parser
+
+    def _replies(self, parser: "P.PacketParser", seconds: float):
+        """The packets that arrive within ``seconds``, as they arrive (a half-duplex adapter,
+        or loop://, echoes the request itself: the caller tells it from a reply)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            yield from parser.feed(self.port.read(max(1, self.port.in_waiting or 1)))
+
     def _request(self, sid: int, packet: bytes, what: str, reply: bool = True, length: int = 0) -> "P.Packet | None":
         """Send a request; return its reply: from ``sid``, with ``length`` parameter bytes.
         A status packet from another servo or of another length (the late reply of an earlier
         request, a second device) is dropped, not taken for this request's."""
-        try:
+        with self._port_guard(sid):
             return self._exchange(sid, packet, what, reply, length)
-        except _port_errors() as e:  # the adapter was unplugged, the pty closed: one line, not a traceback
-            raise BusError(sid, "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
 
     def _exchange(self, sid: int, packet: bytes, what: str, reply: bool, length: int) -> "P.Packet | None":
         self.stats["requests"] += 1
         for attempt in range(self.retries + 1):
             if attempt:
                 self.stats["retries"] += 1
-            self.port.reset_input_buffer()
-            self.parser = P.PacketParser(status=True)
-            if self.virtual_dt_s:
-                self.vclock += self.virtual_dt_s
-            self.port.write(packet)
-            self.port.flush()
+            parser = self._send(packet, tick=True)
             if not reply:
                 return None
-            deadline = time.monotonic() + self.timeout_s
-            while time.monotonic() < deadline:
-                data = self.port.read(max(1, self.port.in_waiting or 1))
-                for pkt in self.parser.feed(data):
-                    # A half-duplex adapter (or loop://) echoes our own request: not a reply.
-                    if pkt.id == sid and bytes(pkt.raw) != packet and len(pkt.params) == length:
-                        return pkt
-                    self.stats["stray_replies"] += 1
+            for pkt in self._replies(parser, self.timeout_s):
+                if pkt.id == sid and bytes(pkt.raw) != packet and len(pkt.params) == length:
+                    return pkt
+                self.stats["stray_replies"] += 1
             self.stats["timeouts"] += 1
             # A late reply must not be taken for the next request's: let the line go quiet.
             time.sleep(self.guard_s)
@@ -136,22 +161,14 @@ class Bus:
         the whole timeout (a second device set to the same ID answers too). Retried while none
         answers."""
         packet = P.build_ping(sid)
-        try:
+        with self._port_guard(sid):
             for _ in range(self.retries + 1):
                 self.stats["requests"] += 1
-                self.port.reset_input_buffer()
-                parser = P.PacketParser(status=True)
-                self.port.write(packet)
-                self.port.flush()
-                n, deadline = 0, time.monotonic() + self.timeout_s
-                while time.monotonic() < deadline:
-                    n += sum(1 for p in parser.feed(self.port.read(max(1, self.port.in_waiting or 1)))
-                             if p.id == sid and bytes(p.raw) != packet and not p.params)
+                parser = self._send(packet)
+                n = sum(1 for p in self._replies(parser, self.timeout_s) if p.id == sid and bytes(p.raw) != packet and not p.params)
                 if n:
                     return n
                 time.sleep(self.guard_s)
-        except _port_errors() as e:
-            raise BusError(sid, "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
         return 0
 
     def read(self, sid: int, name: str) -> int:
@@ -165,7 +182,7 @@ class Bus:
         earlier read of the same size."""
         regs = self._run(sid, names)
         what = "+".join(r.name for r in regs)
-        start, size = regs[0].address, regs[-1].address + regs[-1].size - regs[0].address
+        start, size = _span(regs)
         extra = self.stats["requests"] % READ_CONTEXTS
         n = size + extra if start + size + extra <= 256 else size
         pkt = self._checked(sid, what, self._request(sid, P.build_read(sid, (start, n)), what, length=n))
@@ -181,9 +198,7 @@ class Bus:
             for _ in range(2 * (self.retries + 1)):
                 try:
                     got = self.read_block(sid, run)
-                except BusError as e:
-                    if not e.reason.startswith("undecodable"):
-                        raise
+                except UndecodableReply:
                     got = None  # a bad reply, like one that disagrees
                 if got is not None and got == last:
                     break
@@ -228,28 +243,23 @@ class Bus:
         (:meth:`read_block`), so the result has every servo or a BusError names the one that
         does not answer."""
         regs = self._run(P.BROADCAST_ID, names)
-        start, size = regs[0].address, regs[-1].address + regs[-1].size - regs[0].address
+        start, size = _span(regs)
         ids = list(ids)
         packet = P.build_sync_read(start, size, ids)
         got: dict[int, dict[str, int]] = {}
-        try:
+        with self._port_guard("-"):
             self.stats["requests"] += 1
-            self.port.reset_input_buffer()
-            parser = P.PacketParser(status=True)
-            self.port.write(packet)
-            self.port.flush()
-            deadline = time.monotonic() + self.timeout_s * len(ids)
-            while time.monotonic() < deadline and len(got) < len(ids):
-                for pkt in parser.feed(self.port.read(max(1, self.port.in_waiting or 1))):
-                    if pkt.id in ids and pkt.id not in got and len(pkt.params) == size and not pkt.instruction_or_error:
-                        try:
-                            got[pkt.id] = self._decode(pkt.id, regs, start, bytes(pkt.params))
-                        except BusError:
-                            pass
-                    else:
-                        self.stats["stray_replies"] += 1
-        except _port_errors() as e:
-            raise BusError("-", "port", f"the port {self.url!r} stopped working: {' '.join(str(e).split()) or type(e).__name__}") from None
+            parser = self._send(packet)
+            for pkt in self._replies(parser, self.timeout_s * len(ids)):
+                if pkt.id in ids and pkt.id not in got and len(pkt.params) == size and not pkt.instruction_or_error:
+                    try:
+                        got[pkt.id] = self._decode(pkt.id, regs, start, bytes(pkt.params))
+                    except UndecodableReply:
+                        pass
+                else:
+                    self.stats["stray_replies"] += 1
+                if len(got) == len(ids):
+                    break
         if len(got) < len(ids):
             time.sleep(self.guard_s)  # the missing replies may still come: let the line go quiet
         return {sid: got[sid] if sid in got else self.read_block(sid, [r.name for r in regs]) for sid in ids}
@@ -272,7 +282,7 @@ class Bus:
         try:
             return {r.name: r.decode(data[r.address - start:r.address - start + r.size]) for r in regs}
         except P.ProtocolError as e:  # a reply the map cannot decode is a bad reply, like any other
-            raise BusError(sid, "+".join(r.name for r in regs), f"undecodable reply: {e}") from None
+            raise UndecodableReply(sid, "+".join(r.name for r in regs), f"undecodable reply: {e}") from None
 
     @staticmethod
     def _encode(sid, reg, raw: int) -> bytes:
