@@ -141,9 +141,9 @@ def _calibrated(job, truth, drive_for, kw):
     from . import calibrate as C
 
     d = drive_for(truth)
-    cal, rig = C.calibrate_camera_poses(truth, lambda inc: d.at(-d.zeros)(-d.zeros + np.asarray(inc)), render_kw=kw)
+    cal, rig = C.calibrate_camera_poses(truth, C.from_initial_position(d), render_kw=kw)
     d = drive_for(rig)
-    z = C.calibrate_servo_zeros(rig, lambda cmd: d.at(np.zeros(3))(cmd), job.calibration_distance_m, render_kw=kw)
+    z = C.calibrate_servo_zeros(rig, C.from_zero(d), job.calibration_distance_m, render_kw=kw)
     return rig.rezeroed(z.estimated_rad)
 
 

@@ -241,6 +241,22 @@ def _in_view(rig: Rig, side: str, distance_m: float) -> np.ndarray:
     return p + R[:, 2] * (x - p[0]) / R[0, 2]
 
 
+def from_initial_position(drive):
+    """A drive for Sec. 4.1 (``drive``: a :class:`~headdesign.gaze.servo_drive.ServoDrive`
+    or anything with ``zeros``, ``at`` and a call): for each view the servos are first brought
+    to the ideal initial position (q = 0, by other means: the paper's order), then moved by the
+    commanded increment from there; returns the joints' physical angles."""
+    def move(increment):
+        start = -drive.zeros
+        return drive.at(start)(start + np.asarray(increment, float))
+    return move
+
+
+def from_zero(drive):
+    """A drive for Sec. 4.2: from rest at the servos' commanded zero to each command."""
+    return lambda command: drive.at(np.zeros(3))(command)
+
+
 def exact_drive(q_cmd) -> np.ndarray:
     """Joints that reach exactly what they are told (an ideal servo, the initial position as 0)."""
     return np.asarray(q_cmd, float)

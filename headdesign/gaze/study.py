@@ -258,17 +258,17 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     board = C.Board(square_m=study.board_square_m, distance_m=study.board_distance_m)
     drive0 = ServoDrive(truth, study.gains)
     # Sec. 4.1 at the ideal initial position: increments from it, through the servos
-    pose_drive = _increments(drive0)
+    pose_drive = C.from_initial_position(drive0)
     cal, rig_a = C.calibrate_camera_poses(truth, pose_drive, board, render_kw=kw)
     e_t_board = C.Board(square_m=study.e_t_square_m, distance_m=study.e_t_distance_m)
-    e_t = {s: C.e_t(rig_a, _increments(ServoDrive(rig_a, study.gains)), s, e_t_board, render_kw=kw) for s in SIDES}
-    e_t_before = {s: C.e_t(truth, _increments(ServoDrive(truth, study.gains)), s, e_t_board, render_kw=kw) for s in SIDES}
+    e_t = {s: C.e_t(rig_a, C.from_initial_position(ServoDrive(rig_a, study.gains)), s, e_t_board, render_kw=kw) for s in SIDES}
+    e_t_before = {s: C.e_t(truth, C.from_initial_position(ServoDrive(truth, study.gains)), s, e_t_board, render_kw=kw) for s in SIDES}
     t["camera_pose_s"] = time.perf_counter() - t0
 
     say("calibrating the servo zeros (Sec. 4.2)")
     t0 = time.perf_counter()
     drive_a = ServoDrive(rig_a, study.gains)
-    zc = C.calibrate_servo_zeros(rig_a, lambda cmd: drive_a.at(np.zeros(3))(cmd), dist, render_kw=kw)
+    zc = C.calibrate_servo_zeros(rig_a, C.from_zero(drive_a), dist, render_kw=kw)
     rig_c = rig_a.rezeroed(zc.estimated_rad)
     drive_c = ServoDrive(rig_c, study.gains)
     zeroing = C.rotating_zeroing(rig_c, lambda a, b: drive_c.move(a, b), dist, zc.p_c, render_kw=kw)
@@ -358,15 +358,6 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     out = GazeStudyResult(study, design.name, calib, matching, gz, scenes, t, trials=trials, matching_table=table, e_t_rad=e_t)
     _views(out, rig_a, rig_c, board, dist, kw, trials)
     return out
-
-
-def _increments(drive):
-    """A drive for Sec. 4.1: the servos first brought to the ideal initial position (q = 0,
-    by other means: the paper's order), then moved by the commanded increments from there."""
-    def move(increment):
-        start = -drive.zeros
-        return drive.at(start)(start + np.asarray(increment, float))
-    return move
 
 
 def _views(out: GazeStudyResult, rig_a, rig_c, board, dist, kw, trials) -> None:
