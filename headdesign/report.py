@@ -18,7 +18,7 @@ from ._io import Outputs
 from .checks import EnvelopeStudy, Fig12Study, SweepStudy, load_study, run_study
 from .design import LINKS, build_assembly, load_design
 from .errors import StudyError
-from .gaze import GazeStudy
+from .gaze import GazeStudy, ImageManifest
 from .servo import IdentifyStudy, PidStudy, StepMetrics, verify
 
 
@@ -488,6 +488,29 @@ def sweep_section(res, study) -> ReportPiece:
     return ReportPiece("\n".join(L), {study.figure: res.plot()}, {f"data/{study.table}": res.to_csv()})
 
 
+def image_calibration_section(res) -> ReportPiece:
+    """A head calibrated from its images (``kind = "calibration_images"``)."""
+    from .gaze.images import plot_image_calibration
+
+    d = res.to_dict()
+    man, cal = res.manifest, d["calibration"]
+    L = [f"## Calibration from images: {man.title}", ""]
+    L.append(f"`{_display_path(man.path)}`: design `{d['design']}`, {len(man.pose)} pose images and {len(man.zero)} ring images "
+             f"({cal['zero_images']['used']} with the camera's own ring found), through the same Sec. 4 estimates as the virtual "
+             "rig. The adjustment is what to turn and move each pose module by (the ZYX angles of the estimate's inverse, the "
+             "negated offset, in the modules' 0.01° and 0.01 mm steps).")
+    L.append("")
+    rows = [[s, " / ".join(f"{x:.3f}" for x in cal[s]["rotation_deg"]), " / ".join(f"{x:.2f}" for x in cal[s]["offset_mm"]),
+             " / ".join(f"{x:.2f}" for x in cal[s]["adjustment"]["rotation_deg"]),
+             " / ".join(f"{x:.2f}" for x in cal[s]["adjustment"]["offset_mm"]), f"{cal[s]['reprojection_rms_px']:.2f}"] for s in ("left", "right")]
+    L.append(_table(["camera", "θx/θy/θz (°)", "l_x/l_y/l_z (mm)", "adjust by (°)", "move by (mm)", "reprojection RMS (px)"], rows))
+    L.append("")
+    L.append("Servo zeros: " + ", ".join(f"{j} {v['estimated']:.3f}°" for j, v in cal["servo_zero_deg"].items()) + ".")
+    name = f"{man.path.stem}_images.png"
+    L += ["", f"![images](figures/{name})", ""]
+    return ReportPiece("\n".join(L), {name: plot_image_calibration(res)})
+
+
 def gaze_section(res) -> ReportPiece:
     """The virtual rig: calibration, matching, gaze (``kind = "gaze"``)."""
     from .gaze.study import plot_errors, plot_views
@@ -527,6 +550,22 @@ def gaze_section(res) -> ReportPiece:
              f"0.05°). Rotating-zeroing (Table 2's analogue): E_l mean {_fmt(np.mean(cal['E_l_px']), 2)} px "
              f"(max {_fmt(max(cal['E_l_px']), 2)}), E_r mean {_fmt(np.mean(cal['E_r_px']), 2)} px (max {_fmt(max(cal['E_r_px']), 2)}) "
              "— the paper: both under 1 px on average.")
+    L.append("")
+    fi = cal["from_images"]
+    L.append(f"The zeros are solved through the design's kinematics with the cameras as adjusted; what the adjustment left of "
+             f"an optical centre's offset (the table above) the zeros inherit: a ring {_fmt(cal['ring_distance_m'], 2)} m ahead cannot "
+             f"tell a pan's zero from an optical centre beside its axis (0.1 mm there is "
+             f"{_fmt(math.degrees(math.atan(1e-4 / cal['ring_distance_m'])), 3)}°).")
+    L.append("")
+    L.append(f"**The hardware route.** The same rig's calibration images written as {fi['images']} PNG files with a manifest of "
+             "the joint angles each was taken at (`headdesign gaze STUDY.toml --save-images DIR`), then calibrated from the files "
+             "alone (`headdesign gaze DIR/manifest.toml`, the code a real head's images go through): rotation error "
+             + ", ".join(f"{s} {_fmt(fi[s]['rotation_error_deg'], 3)}°" for s in ("left", "right")) + ", offset error "
+             + ", ".join(f"{s} {_fmt(fi[s]['offset_error_mm'], 2)} mm" for s in ("left", "right")) + ", servo zeros "
+             + ", ".join(f"{j} {_fmt(v['estimated'] - v['injected'], 2)}°" for j, v in fi["servo_zero_deg"].items())
+             + f" (from {fi['zero_images_used']} ring images). Here all pose images are taken before any adjustment, and the "
+             "adjustment printed is the rotation that undoes the estimate (Rz·Ry·Rx of its angles is the estimate's inverse): "
+             "the paper's 'negated parameters' are that inverse only to first order, 0.16° off for 3° about two axes.")
     L.append("")
     L.append(f"![errors](figures/{stem}_errors.png)")
     L.append("")
@@ -649,6 +688,8 @@ def stage_report(results, design_files, out_dir: str | Path, outputs: Outputs) -
             pieces.append(sweep_section(r, s))
         elif isinstance(s, GazeStudy):
             pieces.append(gaze_section(r))
+        elif isinstance(s, ImageManifest):
+            pieces.append(image_calibration_section(r))
         else:
             pieces.append(torque_section(r, s.figure))
     head = [

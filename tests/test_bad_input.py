@@ -94,6 +94,46 @@ TQ = "studies/romeo_head.toml"
 GZ = "studies/gaze.toml"
 
 
+def _png(w=640, h=480, value=128) -> bytes:
+    import cv2
+    import numpy as np
+
+    ok, buf = cv2.imencode(".png", np.full((h, w, 3), value, np.uint8))
+    return buf.tobytes()
+
+
+MF = "cal/manifest.toml"
+MANIFEST = """schema_version = 1
+kind = "calibration_images"
+design = "../studies/designs/bbcpd.toml"
+[[pose]]
+camera = "left"
+image = "l0.png"
+[[pose]]
+camera = "right"
+image = "r0.png"
+[[pose]]
+camera = "left"
+image = "l1.png"
+joints_deg = { tilt = 5.0 }
+[[zero]]
+camera = "left"
+image = "zl.png"
+joints_deg = { tilt = 10.0 }
+[[zero]]
+camera = "right"
+image = "zr.png"
+"""
+IMAGES = {f"cal/{n}.png": _png() for n in ("l0", "r0", "l1", "zl", "zr")}
+
+
+def images_case(id, *names, old=None, new=None, argv=f"gaze {MF} --json c.json", files=None):
+    """A calibration_images manifest (grey images of the camera's size) with one edit."""
+    edits = {**IMAGES, MF: MANIFEST if old is None else MANIFEST.replace(old, new, 1), **(files or {})}
+    assert old is None or old in MANIFEST
+    return C(id, argv, *names, edits=edits)
+
+
 def design_edit(old, new):
     return {D: (old, new)}
 
@@ -288,6 +328,22 @@ CASES = [
     C("gaze-trials-zero", f"gaze {GZ} --json g.json", "gaze.toml", "gaze.trials", edits={GZ: ("trials = 6", "trials = 0")}),
     C("gaze-scenes-flag", f"gaze {GZ} --json g.json --scenes 0", "--scenes"),
     C("gaze-of-another-kind", f"gaze {PID} --json g.json", "pid.toml", "kind"),
+    # ------------------------------------------------------------------ calibration images (manifest)
+    images_case("images-missing", "manifest.toml", "pose[2].image", "not found", old='image = "l1.png"', new='image = "l9.png"'),
+    images_case("images-wrong-size", "manifest.toml", "pose[1].image", "320 x 240", files={"cal/r0.png": _png(320, 240)}),
+    images_case("images-board-not-found", "manifest.toml", "pose[0].image", "checkerboard"),
+    images_case("images-not-an-image", "manifest.toml", "zero[0].image", "not an image", files={"cal/zl.png": b"not a png"}),
+    images_case("images-suffix", "manifest.toml", "pose[0].image", "PNG or JPG", old='image = "l0.png"', new='image = "l0.bmp"'),
+    images_case("images-no-initial-view", "manifest.toml", "pose", "initial position", old='image = "r0.png"',
+                new='image = "r0.png"\njoints_deg = { tilt = 5.0 }'),
+    images_case("images-no-zero-view", "manifest.toml", "zero", "right", old='camera = "right"\nimage = "zr.png"', new='camera = "left"\nimage = "zr.png"'),
+    images_case("images-unknown-camera", "manifest.toml", "pose[0].camera", old='camera = "left"', new='camera = "middle"'),
+    images_case("images-unknown-joint", "manifest.toml", "pose[2].joints_deg.neck", old="{ tilt = 5.0 }", new="{ neck = 5.0 }"),
+    images_case("images-joint-range", "manifest.toml", "pose[2].joints_deg.tilt", "90 deg", old="{ tilt = 5.0 }", new="{ tilt = 500.0 }"),
+    images_case("images-upright-text", "manifest.toml", "images_upright", old='design = "../', new='images_upright = "yes"\ndesign = "../'),
+    images_case("images-board-rows", "manifest.toml", "board.rows", old="[[pose]]", new="[board]\nrows = 1\n\n[[pose]]"),
+    images_case("images-scenes-flag", "--scenes", argv=f"gaze {MF} --json c.json --scenes 3"),
+    C("gaze-not-adjusted-alone", f"gaze {GZ} --json g.json --not-adjusted", "--not-adjusted"),
     C("envelope-gaze-calibrated", f"envelope {ENV}", "envelope.toml", "requirements.gaze_error.calibrated",
       edits={ENV: ("calibrated = true", 'calibrated = "yes"')}),
     C("envelope-gaze-tolerance", f"envelope {ENV}", "envelope.toml", "tolerances.camera_rotation_deg",

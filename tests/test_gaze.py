@@ -160,7 +160,8 @@ def test_ring_centre_is_the_projected_centre_where_an_ellipse_centre_is_not(head
 @pytest.mark.parametrize("seed", [11, 12, 13])
 def test_calibration_recovers_injected_errors_on_random_rigs(head, seed):
     """Random camera errors (±3 deg, ±20 mm) and servo zeros (±25 deg): the rotations come back
-    within 0.05 deg, the offsets within 0.5 mm, the zeros within 0.05 deg."""
+    within 0.05 deg, the offsets within 0.5 mm, the zeros within 0.05 deg plus what the offsets'
+    residual subtends at the rings (below)."""
     rng = np.random.default_rng(seed)
     err = _errors(rng)
     rig = Rig(head, errors=err)
@@ -171,8 +172,12 @@ def test_calibration_recovers_injected_errors_on_random_rigs(head, seed):
         assert math.degrees(np.linalg.norm(zyx_angles(d))) < 0.05, (s, np.degrees(est.rotation_rad), np.degrees(inj.rotation_rad))
         assert np.linalg.norm(np.asarray(est.offset_m) - inj.o) < 0.5e-3, (s, est.offset_m, inj.o)
     z = C.calibrate_servo_zeros(rig_a, rig_a.physical, 0.25)
+    # The zero solve knows the design, not the cameras' residual offsets after the adjustment
+    # (the calibration's own error): a ring at distance d cannot tell a pan's zero from an
+    # optical centre beside its axis, so the zeros carry the offsets' residual, atan(δo/d).
+    inherited = max(math.atan(np.linalg.norm(rig_a.errors.camera(s).o[:2]) / 0.25) for s in ("left", "right"))
     for j, v in z.estimated_rad.items():
-        assert abs(math.degrees(v - err.servo_zero_rad[j])) < 0.05, (j, math.degrees(v), math.degrees(err.servo_zero_rad[j]))
+        assert abs(v - err.servo_zero_rad[j]) < math.radians(0.05) + inherited, (j, math.degrees(v), math.degrees(err.servo_zero_rad[j]))
 
 
 def test_zero_search_finds_rings_outside_the_field_of_view(head):
@@ -266,8 +271,11 @@ scenes = 4
         assert c["injected_rotation_deg"] == pytest.approx(rot[k])
         assert np.allclose(c["rotation_deg"], c["injected_rotation_deg"], atol=0.05)
         assert np.allclose(c["offset_mm"], c["injected_offset_mm"], atol=0.5)
+    # the zeros carry what the cameras' residual offsets subtend at the rings (0.25 m; see
+    # test_calibration_recovers_injected_errors_on_random_rigs)
+    inherited = max(math.degrees(math.atan(np.linalg.norm(d["calibration"][s]["residual_offset_mm"][:2]) * 1e-3 / 0.25)) for s in ("left", "right"))
     for j, v in d["calibration"]["servo_zero_deg"].items():
-        assert abs(v["estimated"] - v["injected"]) < 0.05, j
+        assert abs(v["estimated"] - v["injected"]) < 0.05 + inherited, j
     assert {"pairs", "mean_E_m_px", "max_E_m_px"} <= set(d["matching"])
     g = d["gaze"]
     assert {"trials", "mean_E_g_px", "max_E_g_px", "iterations"} <= set(g) and g["trials"] == 6

@@ -4,7 +4,8 @@ A study file is TOML with ``schema_version = 1`` and a ``kind``; each kind's own
 its fields and runs it: ``torque`` (:mod:`headdesign.dynamics.torque_study`), ``fig12``
 (:mod:`headdesign.checks.fig12`), ``pid`` (:mod:`headdesign.servo.pid_study`), ``identify``
 (:mod:`headdesign.servo.identify_study`), ``envelope`` (:mod:`headdesign.checks.envelope_file`),
-``sweep`` (:mod:`headdesign.checks.sweep_file`) and ``gaze`` (:mod:`headdesign.gaze.study`).
+``sweep`` (:mod:`headdesign.checks.sweep_file`), ``gaze`` (:mod:`headdesign.gaze.study`) and
+``calibration_images`` (a manifest of real images, :mod:`headdesign.gaze.images`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Callable
 from .._toml import read_study_head
 from ..dynamics import TorqueStudy, load_torque_study, run_torque_study
 from ..errors import StudyError
-from ..gaze import GazeStudy, load_gaze_study, run_gaze_study
+from ..gaze import GazeStudy, ImageManifest, calibrate_from_images, load_gaze_study, load_image_manifest, run_gaze_study
 from ..servo import IdentifyStudy, PidStudy, load_identify_study, load_pid_study, run_identify_study, run_pid_study
 from .envelope import run_envelope
 from .envelope_file import EnvelopeStudy, load_envelope
@@ -44,6 +45,7 @@ KINDS = {
     "envelope": StudyKind(EnvelopeStudy, lambda path, doc: load_envelope(path), lambda s, progress: run_envelope(s)),
     "sweep": StudyKind(SweepStudy, lambda path, doc: load_sweep(path), lambda s, progress: run_sweep(s)),
     "gaze": StudyKind(GazeStudy, load_gaze_study, run_gaze_study),
+    "calibration_images": StudyKind(ImageManifest, load_image_manifest, calibrate_from_images),
 }
 """Every study kind, in the order the CLI lists them."""
 

@@ -93,16 +93,25 @@ def build_parser() -> argparse.ArgumentParser:
     common(tu)
     tu.set_defaults(func=cmd_tune)
 
-    gz = sub.add_parser("gaze", help="the virtual rig: calibrate, match, gaze (a kind = \"gaze\" study); exit 1 when E_g misses 3 px",
+    gz = sub.add_parser("gaze", help="the virtual rig: calibrate, match, gaze (a kind = \"gaze\" study), or calibrate from real "
+                                     "images (a kind = \"calibration_images\" manifest); exit 1 when E_g misses 3 px",
                         description="Build the design's virtual binocular rig with the study's [errors], calibrate its camera poses "
                                     "(Sec. 4.1) and servo zeros (Sec. 4.2), measure template matching under viewpoint change "
                                     "(Sec. 6.2.3) and run the cooperative gaze (Sec. 6.2.4) through the servo simulation. "
-                                    "Exit 1 when the six-trial mean gaze error is not under the paper's 3 px.")
-    gz.add_argument("study", metavar="STUDY.toml")
+                                    "Exit 1 when the six-trial mean gaze error is not under the paper's 3 px. "
+                                    "Given a kind = \"calibration_images\" manifest (real images and the joint angles each was "
+                                    "taken at), run the same calibration on those images and print the pose modules' adjustment "
+                                    "and the servo zeros.")
+    gz.add_argument("study", metavar="STUDY.toml", help="a gaze study, or a calibration_images manifest")
     gz.add_argument("--json", metavar="OUT.json")
     gz.add_argument("--figure-dir", help="folder for the views and errors figures (default: beside --json; none without it)")
     gz.add_argument("--no-figures", action="store_true")
     gz.add_argument("--scenes", type=positive_int, help="random scenes after the six trials (default: the file's gaze.scenes)")
+    gz.add_argument("--save-images", metavar="DIR", help="write the calibration images of the study's rig as built, and their "
+                                                         "manifest (DIR/manifest.toml), as a real session would capture them; "
+                                                         "nothing else is run")
+    gz.add_argument("--not-adjusted", action="store_true", help="with --save-images: the ring images without adjusting the "
+                                                                "pose modules first (adjusted_before_zero = false)")
     common(gz)
     gz.set_defaults(func=cmd_gaze)
 

@@ -1,4 +1,5 @@
-"""The gaze stage's command: ``gaze`` (a ``kind = "gaze"`` study)."""
+"""The gaze stage's command: ``gaze`` (a ``kind = "gaze"`` study, or a ``kind =
+"calibration_images"`` manifest of real images)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,19 @@ def cmd_gaze(args) -> int:
     from ..gaze import run_gaze_study
     from ..gaze.study import plot_errors, plot_views
 
-    study = study_of_kind(args.study, ("gaze",), "gaze")
+    from ..errors import InputError
+    from ..gaze import ImageManifest
+
+    study = study_of_kind(args.study, ("gaze", "calibration_images"), "gaze")
+    if isinstance(study, ImageManifest):
+        for flag, given in (("--save-images", args.save_images), ("--scenes", args.scenes), ("--not-adjusted", args.not_adjusted)):
+            if given:
+                raise InputError(None, flag, f"a gaze study's option; {study.path} is a calibration_images manifest")
+        return _calibrate_images(study, args)
+    if args.not_adjusted and not args.save_images:
+        raise InputError(None, "--not-adjusted", "only with --save-images")
+    if args.save_images:
+        return _save_images(study, args)
     if args.scenes is not None:
         study = replace(study, scenes=args.scenes)
     stem = Path(study.figure).stem
@@ -61,3 +74,57 @@ def cmd_gaze(args) -> int:
 
 def _v(x) -> str:
     return "[" + ", ".join(f"{a:.3f}" for a in x) + "]"
+
+
+def _save_images(study, args) -> int:
+    from .._io import Outputs
+    from ..gaze.calibrate import CalibrationError
+    from ..errors import StudyError
+    from ..gaze.images import write_calibration_images
+
+    folder = Path(args.save_images)
+    say(f"rendering the calibration images of {study.path.name}'s rig as built into {folder}", args.quiet)
+    try:
+        files = write_calibration_images(study, folder, adjusted=not args.not_adjusted)
+    except CalibrationError as e:
+        raise StudyError(study.path, "errors", f"the calibration fails on this rig: {e}") from None
+    outputs = Outputs()
+    for name, data in files.items():
+        outputs.add_bytes(folder / name, data)
+    outputs.commit()
+    say(f"wrote {folder / 'manifest.toml'} and {len(files) - 1} images; calibrate from them with: "
+        f"headdesign gaze {folder / 'manifest.toml'}", args.quiet)
+    return EXIT_OK
+
+
+def _calibrate_images(man, args) -> int:
+    import matplotlib.pyplot as plt
+
+    from .._io import Outputs, check_writable
+    from ..gaze.images import calibrate_from_images, plot_image_calibration
+
+    figure = None if args.no_figures else figure_path(None, args.json, f"{man.path.stem}_images.png", args.figure_dir)
+    check_writable(args.json, figure)
+    res = calibrate_from_images(man, progress=None if args.quiet else print)
+    d = res.to_dict()
+    if not args.quiet:
+        cal = d["calibration"]
+        for s in ("left", "right"):
+            c = cal[s]
+            print(f"  {s} camera: rotation {_v(c['rotation_deg'])} deg, offset {_v(c['offset_mm'])} mm "
+                  f"({c['views']} views, reprojection RMS {c['reprojection_rms_px']:.2f} px); adjust its pose module by "
+                  f"{_v(c['adjustment']['rotation_deg'])} deg, {_v(c['adjustment']['offset_mm'])} mm")
+        print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f}" for j, v in cal["servo_zero_deg"].items())
+              + f" from {cal['zero_images']['used']} ring images")
+        for name in cal["zero_images"]["ring_not_found"]:
+            print(f"  {name}: the camera's ring is not found; not used")
+    outputs = Outputs()
+    if args.json:
+        outputs.add_json(args.json, d)
+    if figure:
+        fig = plot_image_calibration(res)
+        outputs.add_figure(figure, fig)
+        plt.close(fig)
+    for p in outputs.commit():
+        say(f"wrote {p}", args.quiet)
+    return EXIT_OK

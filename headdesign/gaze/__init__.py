@@ -5,14 +5,16 @@ Takes in a design's model (its cameras at the URDF's ``left_camera_optical`` and
 servos' static error, through :mod:`headdesign.servo.simulate`) and injected assembly errors.
 Gives out rendered views of textured scenes (:mod:`.scene`), the camera-pose and servo-zero
 calibration (:mod:`.calibrate`), interest points by frequency-tuned saliency and template
-matching (:mod:`.interest`), cooperative gaze (:mod:`.cooperative`), and the gaze study
-(:mod:`.study`, ``kind = "gaze"``).
+matching (:mod:`.interest`), cooperative gaze (:mod:`.cooperative`), the gaze study
+(:mod:`.study`, ``kind = "gaze"``) and the same calibration from real images with a manifest
+of their joint angles (:mod:`.images`, ``kind = "calibration_images"``).
 """
 
 from .camera import Intrinsics
 from .rig import CameraError, Rig, RigErrors, rot_zyx, zyx_angles
+from .images import ImageCalibrationResult, ImageManifest, calibrate_from_images, load_image_manifest
 from .servo_drive import ServoDrive
 from .study import GazeStudy, GazeStudyResult, load_gaze_study, run_gaze_study
 
-__all__ = ["CameraError", "GazeStudy", "GazeStudyResult", "Intrinsics", "Rig", "RigErrors", "ServoDrive", "load_gaze_study",
-           "rot_zyx", "run_gaze_study", "zyx_angles"]
+__all__ = ["CameraError", "GazeStudy", "GazeStudyResult", "ImageCalibrationResult", "ImageManifest", "Intrinsics", "Rig", "RigErrors",
+           "ServoDrive", "calibrate_from_images", "load_gaze_study", "load_image_manifest", "rot_zyx", "run_gaze_study", "zyx_angles"]

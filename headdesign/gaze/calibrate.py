@@ -38,11 +38,11 @@ about the optical centre whatever the corners' depths, non-zero only by parallax
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .rig import JOINTS, SIDES, CameraError, Rig, rot_zyx, zyx_angles
+from .rig import JOINTS, SIDES, CameraError, Rig, RigErrors, rot_zyx, zyx_angles
 from . import scene as S
 
 
@@ -94,6 +94,17 @@ def find_corners(image: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
     # for even x odd inner corners only up to its colours): put the first one top-left.
     if c[0, 0] + c[0, 1] > c[-1, 0] + c[-1, 1]:
         c = c[::-1].copy()
+    if (pattern[0] + pattern[1]) % 2 == 1:  # a board whose colours tell its top from its bottom
+        # the square up-left of the first corner is black (the board's first), the one up-right
+        # white; a board seen turned by 180 deg has them the other way round
+        a, b = c[1] - c[0], c[pattern[0]] - c[0]
+        inside = np.array([c[0] - (a + b) / 2, c[0] + (a - b) / 2])
+        h, w = gray.shape
+        if np.all((inside >= 0) & (inside < [w, h])):
+            first, second = (float(gray[int(round(y)), int(round(x))]) for x, y in inside)
+            if first > second:
+                raise CalibrationError("the checkerboard is seen turned by 180 deg (its black corner square at the "
+                                       "bottom right): an upside-down camera's image not turned upright")
     return c
 
 
@@ -118,8 +129,11 @@ def board_pose(corners: np.ndarray, board: Board, intrinsics) -> tuple[np.ndarra
     return cv2.Rodrigues(rvec)[0], tvec.ravel()
 
 
-def board_in_world(plane: S.Plane) -> np.ndarray:
-    """The board frame's axes in the base frame (its orientation, known by construction)."""
+def board_in_world(plane: S.Plane | None = None) -> np.ndarray:
+    """The board frame's axes in the base frame: its orientation, known by construction (Sec.
+    4.1: parallel to the rings' plane, the base's y-z plane, facing the head, top edge up)."""
+    if plane is None:
+        plane = S.facing_plane(np.zeros((2, 2, 3), np.uint8), np.zeros(3), 1.0)
     return np.column_stack((plane.right, plane.down, plane.normal))
 
 
@@ -139,13 +153,67 @@ TRANSLATION_VIEWS_DEG = ((0, 0), (0, 5), (0, -5), (0, 10), (0, -10), (4, 0), (-4
 """(tilt, pan) increments from the initial position of the translation calibration's views."""
 
 
+def view_command(side: str, tilt_deg: float, pan_deg: float) -> np.ndarray:
+    """The joint command (rad) of a (tilt, pan) increment for one camera's pan."""
+    cmd = np.zeros(3)
+    cmd[0], cmd[1 if side == "left" else 2] = math.radians(tilt_deg), math.radians(pan_deg)
+    return cmd
+
+
+def rotation_from_corners(model: Rig, side: str, corners: np.ndarray, board: Board, joints=np.zeros(3)) -> np.ndarray:
+    """Eq. 4-6: the camera's rotation relative to its frame (ZYX angles, rad) from the board's
+    corners in one view at ``joints`` (the initial position: q = 0)."""
+    R_f, _ = model.frame_pose(side, joints)
+    R_cb, _ = board_pose(corners, board, model.intrinsics)
+    return zyx_angles(R_f.T @ board_in_world() @ R_cb.T)
+
+
+def pose_from_views(model: Rig, side: str, board: Board, views, rotation0_rad=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 7-12 in their exact form, then refined jointly (see the module docstring).
+
+    Args:
+        model: The design's rig (only its kinematics and intrinsics are used).
+        side: The camera.
+        board: The checkerboard (its orientation known, its position not).
+        views: ``[(command, corners)]``: joint angles (rad) the calibration believes, and the
+            corners seen there.
+        rotation0_rad: The camera's rotation relative to its frame as the images were taken
+            (ZYX, rad): what the rotation step found, or zero after the modules were turned.
+
+    Returns:
+        (rotation, offset, rms): the camera's rotation relative to its frame (ZYX, rad) and its
+        optical centre's offset (m), both in the upright camera frame; the corners' RMS
+        reprojection error after the fit, px.
+    """
+    Rwb = board_in_world()
+    A, b = [], []
+    for cmd, corners in views:
+        R_cb, t_cb = board_pose(corners, board, model.intrinsics)
+        C = -R_cb.T @ t_cb  # camera centre in the board frame
+        R_f, F = model.frame_pose(side, cmd)
+        # Rwb·C + p_board = F + R_f·o  ->  [R_f, -I] [o; p_board] = Rwb·C - F
+        A.append(np.hstack((R_f, -np.eye(3))))
+        b.append(Rwb @ C - F)
+    A = np.vstack(A)
+    sv = np.linalg.svd(A, compute_uv=False)
+    if sv[-1] < 1e-3 * sv[0]:
+        raise CalibrationError(f"the {side} camera's pose views do not fix its optical centre: "
+                               "they need rotations about both the tilt and the pan axis")
+    x, *_ = np.linalg.lstsq(A, np.concatenate(b), rcond=None)
+    # Refined jointly over every corner of every view (a bundle adjustment with the
+    # kinematics: the camera's rotation, its offset, the board's position; its orientation is
+    # known): a single view's rotation is weak (a small board tilts with its position), the
+    # views at known increments pin it.
+    return _bundle(model, side, board, views, np.asarray(rotation0_rad, float), x[:3], x[3:])
+
+
 def calibrate_camera_poses(rig: Rig, drive, board: Board | None = None, views_deg=TRANSLATION_VIEWS_DEG,
                            render_kw: dict | None = None) -> PoseCalibration:
     """Sec. 4.1 on a rig at its initial position: rotations from the board at q = 0, then the
     pose modules turned; offsets from views at known pan/tilt increments, then moved.
 
     Args:
-        rig: The rig as built.
+        rig: The rig as built (it renders the images; the estimates use only its design).
         drive: Moves the joints to physical angles (:class:`~headdesign.gaze.servo_drive.ServoDrive`
             or :func:`exact_drive`): increments from the initial position are commanded, the
             joints reach them within the servos' static error.
@@ -157,43 +225,19 @@ def calibrate_camera_poses(rig: Rig, drive, board: Board | None = None, views_de
     """
     board = board or Board()
     kw = render_kw or {}
+    model = rig.with_errors(RigErrors())
     cal = PoseCalibration()
-    est_rot = {}
-    for side in SIDES:
-        R_f, p_f = rig.frame_pose(side, np.zeros(3))
-        plane = board.plane(_in_view(rig, side, board.distance_m))
-        q = drive(np.zeros(3))
-        img = S.render([plane], rig.intrinsics, *rig.world_to_camera(side, q), **kw)
-        R_cb, _ = board_pose(find_corners(img, board.pattern), board, rig.intrinsics)
-        R_wc = board_in_world(plane) @ R_cb.T
-        est_rot[side] = CameraError(tuple(zyx_angles(R_f.T @ R_wc)), (0.0, 0.0, 0.0))
+
+    def look(r: Rig, side: str, cmd) -> np.ndarray:
+        plane = board.plane(_in_view(r, side, board.distance_m))
+        return find_corners(S.render([plane], r.intrinsics, *r.world_to_camera(side, drive(cmd)), **kw), board.pattern)
+
+    est_rot = {s: CameraError(tuple(rotation_from_corners(model, s, look(rig, s, np.zeros(3)), board))) for s in SIDES}
     rig_r = rig.adjusted(est_rot, offset=False)
     est = {}
     for side in SIDES:
-        R_f0, p_f0 = rig_r.frame_pose(side, np.zeros(3))
-        plane = board.plane(_in_view(rig_r, side, board.distance_m))
-        Rwb = board_in_world(plane)
-        A, b, views = [], [], []
-        pan_i = 1 if side == "left" else 2
-        for tilt_deg, pan_deg in views_deg:
-            cmd = np.zeros(3)
-            cmd[0], cmd[pan_i] = math.radians(tilt_deg), math.radians(pan_deg)
-            q = drive(cmd)
-            img = S.render([plane], rig_r.intrinsics, *rig_r.world_to_camera(side, q), **kw)
-            corners = find_corners(img, board.pattern)
-            R_cb, t_cb = board_pose(corners, board, rig_r.intrinsics)
-            C = -R_cb.T @ t_cb  # camera centre in the board frame
-            R_f, F = rig_r.frame_pose(side, cmd)  # where the calibration believes the joints are: the command
-            # Rwb·C + p_board = F + R_f·o  ->  [R_f, -I] [o; p_board] = Rwb·C - F
-            A.append(np.hstack((R_f, -np.eye(3))))
-            b.append(Rwb @ C - F)
-            views.append((cmd, corners))
-        x, *_ = np.linalg.lstsq(np.vstack(A), np.concatenate(b), rcond=None)
-        # Refined jointly over every corner of every view (a bundle adjustment with the
-        # kinematics: the camera's residual rotation and its offset, the board's position; its
-        # orientation is known): a single view's rotation is weak (a small board tilts with
-        # its position), the views at known increments pin it.
-        d_rot, off, p_board = _bundle(rig_r, side, plane, board, views, x[:3], x[3:])
+        views = [(cmd, look(rig_r, side, cmd)) for cmd in (view_command(side, *v) for v in views_deg)]
+        d_rot, off, _ = pose_from_views(model, side, board, views)
         R_total = rot_zyx(est_rot[side].rotation_rad) @ rot_zyx(d_rot)  # R_err = R_adjusted · dR
         est[side] = CameraError(tuple(zyx_angles(R_total)), tuple(off))
         cal.residual_rotation_rad[side] = d_rot
@@ -204,30 +248,31 @@ def calibrate_camera_poses(rig: Rig, drive, board: Board | None = None, views_de
     return cal, rig_t
 
 
-def _bundle(rig: Rig, side: str, plane, board: Board, views, offset0, p_board0):
+def _bundle(model: Rig, side: str, board: Board, views, rotation0, offset0, p_board0):
     """Least squares of the corners' reprojection over all views: unknowns the camera's
-    rotation relative to its (already adjusted) pose, its offset, the board's position."""
+    rotation relative to its frame (from ``rotation0``), its offset, the board's position.
+    Returns (rotation ZYX, offset, RMS reprojection error px)."""
     from scipy.optimize import least_squares
 
-    Rwb = board_in_world(plane)
+    Rwb = board_in_world()
     obj = board.object_points()
-    cmds = [v[0] for v in views]
-    seen = np.vstack([v[1] for v in views])
-    frames = [rig.frame_pose(side, c) for c in cmds]
-    K = rig.intrinsics
+    seen = np.vstack([model.intrinsics.undistort(v[1]) for v in views])
+    frames = [model.frame_pose(side, v[0]) for v in views]
+    K = replace(model.intrinsics, distortion=())
+    R0 = rot_zyx(rotation0)
 
     def residual(x):
-        dR = rot_zyx(x[:3])
+        Rc0 = R0 @ rot_zyx(x[:3])
         out = []
         W = obj @ Rwb.T + x[6:9]
         for R_f, F in frames:
-            Rc = R_f @ dR
-            P = (W - (F + R_f @ x[3:6])) @ Rc
+            P = (W - (F + R_f @ x[3:6])) @ (R_f @ Rc0)
             out.append(K.project(P))
         return (np.vstack(out) - seen).ravel()
 
     sol = least_squares(residual, np.concatenate((np.zeros(3), offset0, p_board0)), x_scale=np.r_[[1e-3] * 3, [1e-3] * 3, [1e-2] * 3])
-    return sol.x[:3], sol.x[3:6], sol.x[6:9]
+    rms = float(np.sqrt(np.mean(sol.fun.reshape(-1, 2) ** 2) * 2))
+    return zyx_angles(R0 @ rot_zyx(sol.x[:3])), sol.x[3:6], rms
 
 
 def _in_view(rig: Rig, side: str, distance_m: float) -> np.ndarray:
@@ -429,12 +474,10 @@ SEARCH_STEPS_DEG = (0, 10, -10, 20, -20, 30, -30, 40, -40)
 
 def calibrate_servo_zeros(rig: Rig, drive, distance_m: float, render_kw=None) -> ZeroCalibration:
     """Sec. 4.2 (see the module docstring). ``drive`` maps a command to the joints' physical
-    angles (zeros and static error included); the rig's cameras are already adjusted."""
-    from scipy.optimize import least_squares
-
+    angles (zeros and static error included); the rig's cameras are already adjusted (it
+    renders the images; the solve knows only its design)."""
     kw = render_kw or {}
     rings = ring_planes(rig, distance_m)
-    centres = ring_centres(rig, distance_m)
 
     def look(side, q):
         return find_ring(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw), side)
@@ -442,42 +485,66 @@ def calibrate_servo_zeros(rig: Rig, drive, distance_m: float, render_kw=None) ->
     p_c = {s: look(s, np.zeros(3)) for s in SIDES}  # the ideal initial position: q = 0
     if any(v is None for v in p_c.values()):
         raise CalibrationError("a calibration ring is not seen at the initial position")
-    # Fig. 8: from the servos' zero, turn by known steps until both rings are seen: for each tilt
-    # step m, each pan on its own (the two pans are independent) by steps n
-    p_0, steps = None, None
-    for m in SEARCH_STEPS_DEG:
+    steps, p_0 = zero_search(look, drive)
+    model = rig.with_errors(RigErrors())  # the design, its cameras as adjusted: what the solve knows
+    est = solve_zeros(model, [(s, steps, p_0[s]) for s in SIDES], distance_m)
+    return ZeroCalibration(est, eq13_zeros(model, steps, p_c, p_0), {j: float(steps[i]) for i, j in enumerate(JOINTS)}, p_c, p_0)
+
+
+def zero_search(look, drive, steps_deg=SEARCH_STEPS_DEG):
+    """Fig. 8: from the servos' zero, turn by known steps until both rings are seen — for each
+    tilt step m, each pan on its own (the two pans are independent) by steps n. ``look(side,
+    q)`` is the ring centre seen at physical joints q (or None), ``drive(command)`` the joints
+    a command reaches. Returns (the steps, rad; {side: ring centre}) at the one command where
+    both are seen; CalibrationError when none is within the steps."""
+    for m in steps_deg:
         found = {}
         for side, i in (("left", 1), ("right", 2)):
-            for n in SEARCH_STEPS_DEG:
+            for n in steps_deg:
                 step = np.radians([m, 0.0, 0.0])
                 step[i] = math.radians(n)
-                seen = look(side, drive(step))
-                if seen is not None:
-                    found[side] = (n, seen)
+                if look(side, drive(step)) is not None:
+                    found[side] = n
                     break
         if len(found) == 2:
-            steps = np.radians([m, found["left"][0], found["right"][0]])
+            steps = np.radians([m, found["left"], found["right"]])
             q = drive(steps)
             p_0 = {s: look(s, q) for s in SIDES}  # both at the one command the solve uses
             if all(v is not None for v in p_0.values()):
-                break
-            p_0 = None
-    if p_0 is None:
-        raise CalibrationError("the rings are not found within ±40 deg of the servos' zeros")
+                return steps, p_0
+    raise CalibrationError(f"the rings are not found within ±{max(steps_deg)} deg of the servos' zeros")
+
+
+def solve_zeros(model: Rig, observations, distance_m: float) -> dict:
+    """The servos' zero offsets (rad) from where the rings are seen: ``observations``
+    ``[(side, command, ring centre px)]``, commands from the servos' zero (rad). At a command
+    the joints stand at command + zero; the rings' design positions must project where they
+    are seen — two equations per observation, three unknowns (the tilt is shared), through
+    the model's forward kinematics."""
+    from scipy.optimize import least_squares
+
+    centres = ring_centres(model, distance_m)
+    if {s for s, _, _ in observations} != set(SIDES):
+        raise CalibrationError("the servo zeros need each camera's ring seen at least once")
 
     def residual(z):
-        return np.concatenate([rig.project(s, steps + z, centres[s][None])[0] - p_0[s] for s in SIDES])
+        return np.concatenate([model.project(s, np.asarray(cmd) + z, centres[s][None])[0] - np.asarray(p) for s, cmd, p in observations])
 
     sol = least_squares(residual, np.zeros(3), x_scale=0.1)
-    est = {j: float(sol.x[i]) for i, j in enumerate(JOINTS)}
-    # Eq. 13 (signs by Sec. 4.2's convention; positive pan turns left, positive tilt up)
-    f = rig.intrinsics.fx_px
+    if not np.all(np.isfinite(sol.fun)):
+        raise CalibrationError("a ring seen where the design puts it behind the camera")
+    return {j: float(sol.x[i]) for i, j in enumerate(JOINTS)}
+
+
+def eq13_zeros(model: Rig, steps, p_c: dict, p_0: dict) -> dict:
+    """The paper's Eq. 13 (the small-angle form) from the ring centres at the initial
+    position (``p_c``) and at the search steps from the zeros (``p_0``), for comparison. Signs by
+    Sec. 4.2's convention: positive pan turns left, positive tilt up; a joint turned by γ (left,
+    up) moves the ring by f·tan γ (right, down): zero = atan(Δ/f) − step, the paper's n + γ."""
+    f = model.intrinsics.fx_px
     dl, dr = p_0["left"] - p_c["left"], p_0["right"] - p_c["right"]
-    # the joint stands at step + zero, and a joint turned by γ (left, up) moves the ring by
-    # f·tan γ (right, down): zero = atan(Δ/f) − step, the paper's n + γ with our signs
-    eq13 = {"left_pan": math.atan(dl[0] / f) - steps[1], "right_pan": math.atan(dr[0] / f) - steps[2],
+    return {"left_pan": math.atan(dl[0] / f) - steps[1], "right_pan": math.atan(dr[0] / f) - steps[2],
             "tilt": math.atan((dl[1] + dr[1]) / 2 / f) - steps[0]}
-    return ZeroCalibration(est, eq13, {j: float(steps[i]) for i, j in enumerate(JOINTS)}, p_c, p_0)
 
 
 ZEROING_GROUPS_DEG = (3, 5, 6, 15, 10, 13)

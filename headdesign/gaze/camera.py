@@ -79,3 +79,33 @@ class Intrinsics:
         px = self.undistort(pixels)
         d = np.column_stack(((px[:, 0] - self.cx_px) / self.fx_px, (px[:, 1] - self.cy_px) / self.fy_px, np.ones(len(px))))
         return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def read_camera(path, table: dict, rendering: bool = False):
+    from .._toml import Reader
+    from ..errors import StudyError
+
+    """The ``[camera]`` table, checked: the cameras' intrinsics (both alike), with
+    ``rendering`` also the rendered images' ``(noise_std, blur_px)``. Defaults: Sec. 6.1."""
+    cam = Reader(path, table, "camera.", StudyError)
+    cam.allow({"width_px", "height_px", "focal_px", "principal_px", "distortion"} | ({"noise_std", "blur_px"} if rendering else set()))
+    w, h = cam.int("width_px", 640), cam.int("height_px", 480)
+    if not (64 <= w <= 4096 and 64 <= h <= 4096):
+        raise StudyError(path, "camera.width_px" if not 64 <= w <= 4096 else "camera.height_px", f"64..4096 px, got {w} x {h}")
+    f = cam.float("focal_px", 532.0)
+    if not f > 0:
+        raise StudyError(path, "camera.focal_px", f"must be > 0, got {f}")
+    pp = cam.vector("principal_px", 2, default=(319.0, 242.0))
+    if not (0 <= pp[0] < w and 0 <= pp[1] < h):
+        raise StudyError(path, "camera.principal_px", f"inside the {w} x {h} image, got {list(pp)}")
+    dist = cam.vector("distortion", None, default=())
+    if len(dist) not in (0, 4, 5):
+        raise StudyError(path, "camera.distortion", f"OpenCV's (k1, k2, p1, p2[, k3]): 4 or 5 numbers, got {len(dist)}")
+    intrinsics = Intrinsics(w, h, f, f, pp[0], pp[1], tuple(dist))
+    if not rendering:
+        return intrinsics
+    noise, blur = cam.float("noise_std", 1.0), cam.float("blur_px", 0.0)
+    for k, v in (("noise_std", noise), ("blur_px", blur)):
+        if v < 0:
+            raise StudyError(path, f"camera.{k}", f"must be >= 0, got {v}")
+    return intrinsics, (noise, blur)

@@ -34,7 +34,7 @@ import numpy as np
 from .._frozen import freeze_fields
 from .._toml import Reader
 from ..errors import StudyError
-from .camera import Intrinsics
+from .camera import Intrinsics, read_camera
 from .rig import JOINTS, SIDES, RigErrors
 
 SMALL_VIEWPOINT_DEG = 20.0
@@ -76,6 +76,10 @@ class GazeStudy:
     def rig_errors(self) -> RigErrors:
         return RigErrors.from_units(self.errors)
 
+    def render_kw(self, rng) -> dict:
+        """The rendering options of the study's cameras (sensor noise, blur) with ``rng``."""
+        return {"noise_std": self.noise_std, "blur_px": self.blur_px, "rng": rng}
+
 
 def read_errors(path, table: dict, prefix: str = "errors.") -> tuple[dict, int]:
     """The ``[errors]`` table, checked: (the table in file units, seed)."""
@@ -116,24 +120,8 @@ def load_gaze_study(path: Path, doc: dict) -> GazeStudy:
     if not gains.is_file():
         raise StudyError(path, "gains", f"gains file {gains} not found (relative to the study file)")
     errors, seed = read_errors(path, r.table("errors", default={}))
-    cam = Reader(path, r.table("camera", default={}), "camera.", StudyError)
-    cam.allow({"width_px", "height_px", "focal_px", "principal_px", "distortion", "noise_std", "blur_px"})
-    w, h = cam.int("width_px", 640), cam.int("height_px", 480)
-    if not (64 <= w <= 4096 and 64 <= h <= 4096):
-        raise StudyError(path, "camera.width_px" if not 64 <= w <= 4096 else "camera.height_px", f"64..4096 px, got {w} x {h}")
-    f = cam.float("focal_px", 532.0)
-    if not f > 0:
-        raise StudyError(path, "camera.focal_px", f"must be > 0, got {f}")
-    pp = cam.vector("principal_px", 2, default=(319.0, 242.0))
-    if not (0 <= pp[0] < w and 0 <= pp[1] < h):
-        raise StudyError(path, "camera.principal_px", f"inside the {w} x {h} image, got {list(pp)}")
-    dist = cam.vector("distortion", None, default=())
-    if len(dist) not in (0, 4, 5):
-        raise StudyError(path, "camera.distortion", f"OpenCV's (k1, k2, p1, p2[, k3]): 4 or 5 numbers, got {len(dist)}")
-    noise, blur = cam.float("noise_std", 1.0), cam.float("blur_px", 0.0)
-    for k, v in (("noise_std", noise), ("blur_px", blur)):
-        if v < 0:
-            raise StudyError(path, f"camera.{k}", f"must be >= 0, got {v}")
+    intrinsics, (noise, blur) = read_camera(path, r.table("camera", default={}), rendering=True)
+    w, h = intrinsics.size
     cal = Reader(path, r.table("calibration", default={}), "calibration.", StudyError)
     cal.allow({"board_square_mm", "board_distance_m", "e_t_square_mm", "e_t_distance_m"})
     nums = {k: cal.float(k, d) for k, d in (("board_square_mm", 15.0), ("board_distance_m", 0.25), ("e_t_square_mm", 20.0), ("e_t_distance_m", 0.5))}
@@ -164,7 +152,7 @@ def load_gaze_study(path: Path, doc: dict) -> GazeStudy:
             raise StudyError(path, f"{rr.prefix}{key}", f"8..{min(w, h) // 4} px, got {t}")
         templates[rr.prefix] = t
     return GazeStudy(path, r.str("title", default=path.stem), design, gains, errors, seed,
-                     Intrinsics(w, h, f, f, pp[0], pp[1], tuple(dist)), noise, blur,
+                     intrinsics, noise, blur,
                      nums["board_square_mm"] * 1e-3, nums["board_distance_m"], nums["e_t_square_mm"] * 1e-3, nums["e_t_distance_m"],
                      templates["matching."], tuple(vps), tuple(images), trials, scenes, templates["gaze."], tuple(depth), iters,
                      r.str("figure", default=f"{path.stem}.png"))
@@ -198,10 +186,6 @@ class GazeStudyResult:
     def meets_paper(self) -> bool:
         """The paper's headline: six trials, mean E_g < 3 px (Sec. 6.2.4)."""
         return self.gaze["mean_E_g_px"] < 3.0
-
-
-def _render_kw(study: GazeStudy, rng) -> dict:
-    return {"noise_std": study.noise_std, "blur_px": study.blur_px, "rng": rng}
 
 
 def random_scene(rng, depth_m=(0.8, 3.0), k: int = 0) -> list:
@@ -245,7 +229,7 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
 
     say = progress or (lambda _m: None)
     rng = np.random.default_rng(study.seed)
-    kw = _render_kw(study, rng)
+    kw = study.render_kw(rng)
     design = load_design(study.design)
     head = build_head_model(design)
     truth = Rig(head, study.intrinsics, study.rig_errors)
@@ -290,6 +274,12 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     calib["E_t_groups_deg"] = [list(g) for g in C.E_T_GROUPS_DEG]
     calib["E_l_px"], calib["E_r_px"] = zeroing["left"], zeroing["right"]
     calib["zeroing_groups_deg"] = list(C.ZEROING_GROUPS_DEG)
+    calib["ring_distance_m"] = dist
+
+    say("the hardware route: the same calibration from image files and a manifest")
+    t0 = time.perf_counter()
+    calib["from_images"] = _from_images(study)
+    t["from_images_s"] = time.perf_counter() - t0
 
     say("template matching under viewpoint change (Sec. 6.2.3)")
     t0 = time.perf_counter()
@@ -357,6 +347,37 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
 
     out = GazeStudyResult(study, design.name, calib, matching, gz, scenes, t, trials=trials, matching_table=table, e_t_rad=e_t)
     _views(out, rig_a, rig_c, board, dist, kw, trials)
+    return out
+
+
+def _from_images(study: GazeStudy) -> dict:
+    """The rig's calibration images written as PNG files with their manifest (what a real
+    session captures, :func:`~headdesign.gaze.images.write_calibration_images`), calibrated
+    from the files alone, against what was injected."""
+    import tempfile
+
+    from .._toml import read_toml
+    from .images import calibrate_from_images, load_image_manifest, write_calibration_images
+    from .rig import rot_zyx, zyx_angles
+
+    inj = study.rig_errors
+    with tempfile.TemporaryDirectory(prefix="headdesign-images-") as tmp:
+        folder = Path(tmp)
+        files = write_calibration_images(study, folder)
+        for name, data in files.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_bytes(data)
+        man = load_image_manifest(folder / "manifest.toml", read_toml(folder / "manifest.toml", StudyError))
+        cal = calibrate_from_images(man).calibration
+    out = {"images": len(files) - 1, "zero_images_used": cal["zero_images"]["used"]}
+    for s in SIDES:
+        c, e = cal[s], inj.camera(s)
+        d = rot_zyx(np.radians(c["rotation_deg"])).T @ e.R
+        out[s] = {"rotation_deg": c["rotation_deg"], "offset_mm": c["offset_mm"], "reprojection_rms_px": c["reprojection_rms_px"],
+                  "rotation_error_deg": float(np.degrees(np.linalg.norm(zyx_angles(d)))),
+                  "offset_error_mm": float(np.linalg.norm(np.asarray(c["offset_mm"]) - e.o * 1e3))}
+    out["servo_zero_deg"] = {j: {"estimated": v["estimated"], "injected": math.degrees(inj.servo_zero_rad[j])}
+                             for j, v in cal["servo_zero_deg"].items()}
     return out
 
 

@@ -1,0 +1,409 @@
+"""Calibration from real images (``kind = "calibration_images"``): the same Sec. 4 estimates
+as the virtual rig's, from a folder of PNG/JPG images and a manifest of the joint angles each
+was taken at — so the code calibrates hardware.
+
+The manifest::
+
+    schema_version = 1
+    kind = "calibration_images"
+    title = "BBCPD #3, 2026-12-16"
+    design = "../designs/bbcpd.toml"   # relative to this file
+    images_upright = true              # false: a camera the design mounts upside down delivers
+                                       # its images unturned; they are turned by 180 deg here
+    adjusted_before_zero = true        # the pose modules were adjusted by the pose result
+                                       # before the [[zero]] images were taken (the paper's order)
+    [camera]    # the cameras' intrinsics (both alike): width_px, height_px, focal_px,
+                # principal_px, distortion; defaults: Sec. 6.1
+    [board]     # rows = 8, cols = 11 (squares), square_mm = 15
+    [rings]     # distance_m: the rings' plane ahead of the tilt axis (default: the design's)
+
+    # Sec. 4.1: the head at its ideal initial position (q = 0, found by other means), then
+    # turned by known increments (commanded, deg); the pose modules untouched meanwhile. Each
+    # camera needs one image at q = 0 and views about both the tilt and its pan axis.
+    [[pose]]
+    camera = "left"
+    image = "pose/left_00.png"         # relative to this file
+    joints_deg = { tilt = 0.0, left_pan = 0.0 }   # joints not named: 0
+
+    # Sec. 4.2: commands from the servos' zero (the n, m of Fig. 8) at which the rings were
+    # looked for; an image in which the camera's own ring is not found is listed, not used.
+    [[zero]]
+    camera = "left"
+    image = "zero/left_00.png"
+    joints_deg = { tilt = 10.0, left_pan = 0.0, right_pan = 10.0 }
+
+Every image is checked when the manifest is loaded: it exists, OpenCV reads it, and it has the
+camera's size. A checkerboard that is not found in a pose image is bad input, naming the image.
+
+The estimates are :mod:`headdesign.gaze.calibrate`'s, from the same functions the virtual rig
+uses: the rotation from the q = 0 view (Eq. 4-6), the offset from every view by the exact form
+of Eq. 7-12 and the joint refinement, and the zeros by the exact solve of Sec. 4.2 through the
+design's kinematics (every image in which a ring is seen adds two equations). One difference
+from the virtual procedure: the pose images are all taken before any adjustment, so the
+rotation the q = 0 view finds is the refinement's starting point rather than a turn of the
+modules between the two sets of images.
+
+:func:`write_calibration_images` renders such a folder from a virtual rig (``headdesign gaze
+STUDY.toml --save-images DIR``): what a real session would capture, with a manifest, so that
+the hardware route is tested against injected errors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._frozen import freeze_fields
+from .._toml import Reader
+from ..errors import StudyError
+from .calibrate import (Board, CalibrationError, eq13_zeros, find_corners, find_ring, pose_from_views, ring_centres,
+                        rotation_from_corners, solve_zeros)
+from .camera import Intrinsics
+from .rig import ADJUST_OFFSET_STEP_M, ADJUST_ROTATION_STEP_RAD, JOINTS, SIDES, CameraError, Rig, RigErrors, zyx_angles
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+@dataclass(frozen=True)
+class Shot:
+    """One image of the manifest: which camera, the file, the joint command (rad) and the
+    manifest field it came from (for error messages)."""
+
+    camera: str
+    image: Path
+    command: tuple
+    field: str
+
+
+@dataclass(frozen=True)
+class ImageManifest:
+    path: Path
+    title: str
+    design: Path
+    intrinsics: Intrinsics
+    board: Board
+    ring_distance_m: float | None
+    images_upright: bool
+    adjusted_before_zero: bool
+    pose: tuple
+    zero: tuple
+
+    def __post_init__(self):
+        freeze_fields(self)
+
+
+def read_image(manifest_path, shot: Shot, intrinsics: Intrinsics, upside_down: bool = False) -> np.ndarray:
+    """The image of a shot as RGB uint8, upright; a StudyError naming the shot's field when
+    it is missing, unreadable or not the camera's size."""
+    import cv2
+
+    p = shot.image
+    if p.suffix.lower() not in IMAGE_SUFFIXES:
+        raise StudyError(manifest_path, shot.field, f"{p.name}: a PNG or JPG image (.png, .jpg), got {p.suffix or 'no suffix'}")
+    if not p.is_file():
+        raise StudyError(manifest_path, shot.field, f"image file {p} not found (relative to the manifest)")
+    bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise StudyError(manifest_path, shot.field, f"{p.name}: not an image OpenCV can read")
+    h, w = bgr.shape[:2]
+    if (w, h) != intrinsics.size:
+        raise StudyError(manifest_path, shot.field, f"{p.name} is {w} x {h} px; the camera's is {intrinsics.width_px} x "
+                                                    f"{intrinsics.height_px} (camera.width_px, camera.height_px)")
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(rgb[::-1, ::-1]) if upside_down else rgb
+
+
+def _shots(path, r: Reader, key: str, intrinsics: Intrinsics) -> tuple:
+    entries = r.t.get(key, [])
+    if not isinstance(entries, list) or any(not isinstance(e, dict) for e in entries):
+        raise StudyError(path, key, f"an array of tables ([[{key}]]), got {type(entries).__name__}")
+    out = []
+    for k, e in enumerate(entries):
+        er = Reader(path, e, f"{key}[{k}].", StudyError)
+        er.allow({"camera", "image", "joints_deg"})
+        cam = er.str("camera")
+        if cam not in SIDES:
+            raise er.err("camera", f"one of {', '.join(SIDES)}, got {cam!r}")
+        jr = Reader(path, er.table("joints_deg", default={}), f"{key}[{k}].joints_deg.", StudyError)
+        jr.allow(set(JOINTS))
+        q = []
+        for j in JOINTS:
+            v = jr.float(j, 0.0)
+            if abs(v) > 90:
+                raise jr.err(j, f"a joint command within ±90 deg, got {v:g}")
+            q.append(math.radians(v))
+        out.append(Shot(cam, path.parent / er.str("image"), tuple(q), f"{key}[{k}].image"))
+    return tuple(out)
+
+
+def load_image_manifest(path: Path, doc: dict) -> ImageManifest:
+    """Read and check a manifest (see the module docstring), every image included."""
+    from .camera import read_camera
+
+    r = Reader(path, doc, "", StudyError)
+    r.allow({"schema_version", "kind", "title", "design", "images_upright", "adjusted_before_zero", "camera", "board", "rings", "pose", "zero"})
+    design = path.parent / r.str("design")
+    if not design.is_file():
+        raise StudyError(path, "design", f"design file {design} not found (relative to the manifest)")
+    flags = {}
+    for k in ("images_upright", "adjusted_before_zero"):
+        v = doc.get(k, True)
+        if not isinstance(v, bool):
+            raise StudyError(path, k, f"must be true or false, got {v!r}")
+        flags[k] = v
+    intrinsics = read_camera(path, r.table("camera", default={}))
+    b = Reader(path, r.table("board", default={}), "board.", StudyError)
+    b.allow({"rows", "cols", "square_mm"})
+    rows, cols, square = b.int("rows", 8), b.int("cols", 11), b.float("square_mm", 15.0)
+    for k, v in (("rows", rows), ("cols", cols)):
+        if not 3 <= v <= 40:
+            raise b.err(k, f"3..40 squares, got {v}")
+    if not square > 0:
+        raise b.err("square_mm", f"must be > 0, got {square:g}")
+    rg = Reader(path, r.table("rings", default={}), "rings.", StudyError)
+    rg.allow({"distance_m"})
+    dist = rg.float("distance_m", None)
+    if dist is not None and not 0.05 <= dist <= 5:
+        raise rg.err("distance_m", f"0.05..5 m, got {dist:g}")
+    pose, zero = _shots(path, r, "pose", intrinsics), _shots(path, r, "zero", intrinsics)
+    for side in SIDES:
+        mine = [s for s in pose if s.camera == side]
+        if not any(not any(s.command) for s in mine):
+            raise StudyError(path, "pose", f"no {side}-camera image at the initial position (every joint 0): the rotation (Eq. 4-6) needs one")
+        if not any(s.camera == side for s in zero):
+            raise StudyError(path, "zero", f"no {side}-camera image of the rings (Sec. 4.2)")
+    m = ImageManifest(path, r.str("title", default=path.stem), design, intrinsics, Board(rows, cols, square * 1e-3),
+                      dist, flags["images_upright"], flags["adjusted_before_zero"], pose, zero)
+    for shot in pose + zero:  # every image readable, of the camera's size: before any work
+        read_image(path, shot, intrinsics)
+    return m
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass
+class ImageCalibrationResult:
+    """What :func:`calibrate_from_images` estimated; ``to_dict`` is the JSON of ``headdesign
+    gaze MANIFEST.toml``."""
+
+    manifest: ImageManifest
+    design: str
+    calibration: dict
+    views: dict = field(default_factory=dict)
+    """Images for the figure, with what was found in them: name -> (RGB, points (N, 2))."""
+
+    def to_dict(self) -> dict:
+        return {"schema_version": 1, "kind": "calibration_images", "title": self.manifest.title, "design": self.design,
+                "calibration": self.calibration,
+                "units": "deg, mm and px as the field names say; the adjustment is what to turn and move each pose "
+                         "module by (ZYX angles of the estimate's inverse, the negated offset; in the modules' 0.01 deg "
+                         "and 0.01 mm steps)"}
+
+
+def estimate_poses(model: Rig, board: Board, shots) -> dict:
+    """Sec. 4.1 from images: ``shots`` ``[(side, command, RGB image, field)]`` taken before any
+    adjustment. Returns {side: (CameraError, RMS px, views)}; a checkerboard not found is a
+    CalibrationError naming the shot's field."""
+    out = {}
+    for side in SIDES:
+        views = []
+        for s, cmd, img, fld in shots:
+            if s != side:
+                continue
+            try:
+                views.append((np.asarray(cmd, float), find_corners(img, board.pattern)))
+            except CalibrationError as e:
+                raise CalibrationError(f"{fld}: {e}") from None
+        at_zero = next(c for q, c in views if not np.any(q))
+        rot0 = rotation_from_corners(model, side, at_zero, board)
+        rot, off, rms = pose_from_views(model, side, board, views, rot0)
+        out[side] = (CameraError(tuple(rot), tuple(off)), rms, views)
+    return out
+
+
+def adjustment(estimate: CameraError) -> CameraError:
+    """What to turn and move a pose module by, in the module's steps: the rotation whose ZYX
+    angles undo the estimate exactly (``Rz·Ry·Rx`` of them is ``R_estᵀ``) and the negated
+    offset. The paper's "negated parameters" are the inverse only to first order: for
+    rotations of a few degrees about two axes they differ by their product (3 deg x 3 deg:
+    0.16 deg), more than the calibration's error."""
+    inverse = zyx_angles(estimate.R.T)
+    return CameraError(tuple(np.round(inverse / ADJUST_ROTATION_STEP_RAD) * ADJUST_ROTATION_STEP_RAD),
+                       tuple(-np.round(np.asarray(estimate.offset_m) / ADJUST_OFFSET_STEP_M) * ADJUST_OFFSET_STEP_M))
+
+
+def zero_model(model: Rig, poses: dict, adjusted: bool) -> Rig:
+    """The rig the zero solve sees through: the design with the estimated camera errors, less
+    the adjustment when the modules were adjusted before the ring images."""
+    m = model.with_errors(RigErrors(poses["left"], poses["right"]))
+    return m.adjusted(poses) if adjusted else m
+
+
+def calibrate_from_images(man: ImageManifest, progress=None) -> ImageCalibrationResult:
+    """The manifest's images through Sec. 4.1 and 4.2 (see the module docstring). Bad input (a
+    board or ring not found) is a :class:`StudyError` naming the image's field."""
+    from ..design import load_design
+    from ..dynamics import build_head_model
+
+    say = progress or (lambda _m: None)
+    design = load_design(man.design)
+    model = Rig(build_head_model(design), man.intrinsics)
+    dist = man.ring_distance_m if man.ring_distance_m is not None else design.layout.calibration_distance_m
+
+    def image(shot):
+        return read_image(man.path, shot, man.intrinsics, upside_down=not man.images_upright and model.upside_down(shot.camera))
+
+    say(f"camera poses (Sec. 4.1) from {len(man.pose)} images")
+    try:
+        poses = estimate_poses(model, man.board, [(s.camera, s.command, image(s), s.field) for s in man.pose])
+    except CalibrationError as e:
+        field_, _, reason = str(e).partition(": ")
+        raise StudyError(man.path, field_, reason) if field_.startswith("pose[") else StudyError(man.path, "pose", str(e)) from None
+    est = {s: poses[s][0] for s in SIDES}
+    cal = {}
+    for s in SIDES:
+        e, rms, views = poses[s]
+        a = adjustment(e)
+        cal[s] = {"rotation_deg": list(np.degrees(e.rotation_rad)), "offset_mm": list(np.asarray(e.offset_m) * 1e3),
+                  "adjustment": {"rotation_deg": list(np.degrees(a.rotation_rad)), "offset_mm": list(np.asarray(a.offset_m) * 1e3)},
+                  "views": len(views), "reprojection_rms_px": rms}
+    say(f"servo zeros (Sec. 4.2) from {len(man.zero)} images")
+    mz = zero_model(model, est, man.adjusted_before_zero)
+    obs, missed, by_cmd = [], [], {}
+    for shot in man.zero:
+        p = find_ring(image(shot), shot.camera)
+        if p is None:
+            missed.append(str(shot.image.relative_to(man.path.parent)) if shot.image.is_relative_to(man.path.parent) else str(shot.image))
+            continue
+        obs.append((shot.camera, np.asarray(shot.command), p))
+        by_cmd.setdefault(shot.command, {})[shot.camera] = p
+    try:
+        zeros = solve_zeros(mz, obs, dist)
+    except CalibrationError as e:
+        raise StudyError(man.path, "zero", f"{e} (not found in: {', '.join(missed) or 'none'})") from None
+    both = next(((c, seen) for c, seen in by_cmd.items() if len(seen) == 2), None)
+    eq13 = None
+    if both:  # Eq. 13 against where the design (as calibrated) puts the rings at q = 0
+        centres = ring_centres(mz, dist)
+        p_c = {s: mz.project(s, np.zeros(3), centres[s][None])[0] for s in SIDES}
+        eq13 = eq13_zeros(mz, np.asarray(both[0]), p_c, both[1])
+    cal["servo_zero_deg"] = {j: {"estimated": math.degrees(zeros[j]), "eq13": None if eq13 is None else math.degrees(eq13[j])} for j in JOINTS}
+    cal["zero_images"] = {"used": len(obs), "ring_not_found": missed}
+    cal["adjusted_before_zero"] = man.adjusted_before_zero
+    cal["ring_distance_m"] = dist
+    res = ImageCalibrationResult(man, design.name, cal)
+    for s in SIDES:
+        first = next(sh for sh in man.pose if sh.camera == s and not any(sh.command))
+        res.views[f"corners_{s}"] = (image(first), next(c for q, c in poses[s][2] if not np.any(q)))
+    for shot in man.zero:
+        key = f"rings_{shot.camera}"
+        if key not in res.views:
+            p = find_ring(image(shot), shot.camera)
+            if p is not None:
+                res.views[key] = (image(shot), p[None])
+    return res
+
+
+def plot_image_calibration(res: ImageCalibrationResult):
+    """The manifest's q = 0 pose images with the corners found, and a ring image per camera
+    with its ring's centre."""
+    import matplotlib.pyplot as plt
+
+    names = [n for n in ("corners_left", "corners_right", "rings_left", "rings_right") if n in res.views]
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4), squeeze=False)
+    for ax, n in zip(axes[0], names):
+        img, pts = res.views[n]
+        ax.imshow(img)
+        ax.plot(pts[:, 0], pts[:, 1], "r+", ms=5 if n.startswith("corners") else 16, mew=1 if n.startswith("corners") else 2)
+        ax.set_title(n.replace("_", ", ").replace("corners", "checkerboard at q = 0").replace("rings", "own ring"), fontsize=9)
+        ax.set_axis_off()
+    fig.tight_layout()
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
+    """The images a real session would capture of the gaze study's rig as built (its
+    ``[errors]``, its servos through the simulation), and their manifest: ``{relative path:
+    bytes}``, the manifest at ``manifest.toml`` (its design path relative to ``folder``). With ``adjusted``, the pose modules are
+    adjusted by what the pose images give before the ring images are taken (the paper's order).
+    """
+    import cv2
+
+    from ..design import load_design
+    from ..dynamics import build_head_model
+    from . import calibrate as C
+    from . import scene as S
+    from .servo_drive import ServoDrive
+
+    rng = np.random.default_rng(study.seed)
+    kw = study.render_kw(rng)
+    design = load_design(study.design)
+    head = build_head_model(design)
+    truth = Rig(head, study.intrinsics, study.rig_errors)
+    model = Rig(head, study.intrinsics)
+    board = C.Board(square_m=study.board_square_m, distance_m=study.board_distance_m)
+    dist = design.layout.calibration_distance_m
+    files, pose, zero = {}, [], []
+
+    def png(img) -> bytes:
+        ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise OSError("cannot encode a PNG")
+        return buf.tobytes()
+
+    move = C.from_initial_position(ServoDrive(truth, study.gains))
+    shots = []
+    for side in SIDES:
+        plane = board.plane(C._in_view(truth, side, board.distance_m))
+        for k, v in enumerate(C.TRANSLATION_VIEWS_DEG):
+            cmd = C.view_command(side, *v)
+            img = S.render([plane], truth.intrinsics, *truth.world_to_camera(side, move(cmd)), **kw)
+            name = f"pose/{side}_{k:02d}.png"
+            files[name] = png(img)
+            pose.append((side, name, cmd))
+            shots.append((side, cmd, img, name))
+    rig = truth
+    if adjusted:
+        est = {s: e for s, (e, _, _) in estimate_poses(model, board, shots).items()}
+        rig = truth.adjusted(est)
+    drive = C.from_zero(ServoDrive(rig, study.gains))
+    rings = C.ring_planes(rig, dist)
+
+    def look(side, q):
+        return C.find_ring(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw), side)
+
+    steps, _ = C.zero_search(look, drive)
+    for k, d in enumerate((np.zeros(3), np.radians([3.0, 3.0, 3.0]), np.radians([-3.0, -3.0, -3.0]))):
+        cmd = steps + d
+        q = drive(cmd)
+        for side in SIDES:
+            name = f"zero/{side}_{k:02d}.png"
+            files[name] = png(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw))
+            zero.append((side, name, cmd))
+    files["manifest.toml"] = _manifest_text(study, Path(folder) / "manifest.toml", design.name, board, adjusted, pose, zero).encode()
+    return files
+
+
+def _manifest_text(study, manifest: Path, design_name, board, adjusted, pose, zero) -> str:
+    from .._io import relative_to_file
+
+    e = study.errors
+    lines = ["# Calibration images rendered by headdesign from the virtual rig of", f"# {study.path.name} ({design_name}), built with:"]
+    for s in SIDES:
+        lines.append(f"#   {s} camera: rotation {list(e[f'{s}_camera_rotation_deg'])} deg, offset {list(e[f'{s}_camera_offset_mm'])} mm")
+    lines.append("#   servo zeros " + ", ".join(f"{j} {v:g}" for j, v in e["servo_zero_deg"].items()) + " deg")
+    lines += ["# Run: headdesign gaze manifest.toml --json calibration.json", "schema_version = 1", 'kind = "calibration_images"',
+              f'title = "rendered from {study.path.name}"', f'design = "{relative_to_file(study.design, manifest)}"',
+              "images_upright = true", f"adjusted_before_zero = {'true' if adjusted else 'false'}", "", "[camera]"]
+    K = study.intrinsics
+    lines += [f"width_px = {K.width_px}", f"height_px = {K.height_px}", f"focal_px = {K.fx_px!r}",
+              f"principal_px = [{K.cx_px!r}, {K.cy_px!r}]", f"distortion = [{', '.join(repr(float(d)) for d in K.distortion)}]", "",
+              "[board]", f"rows = {board.rows}", f"cols = {board.cols}", f"square_mm = {board.square_m * 1e3!r}"]
+    for key, entries in (("pose", pose), ("zero", zero)):
+        for side, name, cmd in entries:
+            j = ", ".join(f"{n} = {math.degrees(v)!r}" for n, v in zip(JOINTS, cmd))
+            lines += ["", f"[[{key}]]", f'camera = "{side}"', f'image = "{name}"', f"joints_deg = {{ {j} }}"]
+    return "\n".join(lines) + "\n"
