@@ -92,6 +92,7 @@ ID = "studies/identify_synthetic.toml"
 FIG = "studies/fig12.toml"
 TQ = "studies/romeo_head.toml"
 GZ = "studies/gaze.toml"
+OG = "studies/optimal_gaze.toml"
 
 
 def _png(w=640, h=480, value=128) -> bytes:
@@ -344,6 +345,37 @@ CASES = [
     images_case("images-board-rows", "manifest.toml", "board.rows", old="[[pose]]", new="[board]\nrows = 1\n\n[[pose]]"),
     images_case("images-scenes-flag", "--scenes", argv=f"gaze {MF} --json c.json --scenes 3"),
     C("gaze-not-adjusted-alone", f"gaze {GZ} --json g.json --not-adjusted", "--not-adjusted"),
+    # ------------------------------------------------------------------ optimal_gaze profile (design motions)
+    C("profile-og-no-cameras", f"torque {TQ} --json t.json", "romeo_head.toml", "profile.kind", "left_camera_optical",
+      edits={TQ: ('kind = "trapezoid"\njoint = "NeckPitch"\nstart_deg = -20.0\nend_deg = 40.0\nspeed_deg_s = 60.0\naccel_deg_s2 = 240.0',
+                  'kind = "optimal_gaze"\nfrom_m = [1.0, 0.2, 0.5]\nto_m = [1.0, -0.2, 0.5]')}),
+    C("profile-og-same-point", f"envelope {ENV}", "envelope.toml", "motions.optimal_gaze_shift.to_m",
+      edits={ENV: ("to_m = [0.8, -0.7, -0.14]", "to_m = [0.8, 0.7, 0.78]")}),
+    C("profile-og-behind", f"envelope {ENV}", "envelope.toml", "motions.optimal_gaze_shift.from_m", "ahead",
+      edits={ENV: ("from_m = [0.8, 0.7, 0.78]", "from_m = [-0.8, 0.7, 0.78]")}),
+    C("profile-og-duration", f"envelope {ENV}", "envelope.toml", "motions.optimal_gaze_shift.duration_s",
+      edits={ENV: ("duration_s = 0.8 ", "duration_s = -0.8 ")}),
+    C("profile-og-point-short", f"envelope {ENV}", "envelope.toml", "motions.optimal_gaze_shift.to_m",
+      edits={ENV: ("to_m = [0.8, -0.7, -0.14]", "to_m = [0.8, -0.7]")}),
+    # ------------------------------------------------------------------ optimal gaze study
+    C("og-D-equals-C", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "shifts.example_2.D", "same point",
+      edits={OG: ("D = [5.7, -0.5, 2.3]", "D = [1.0, 2.0, 1.0]")}),
+    C("og-D-below-the-eyes", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "shifts.example_3.D", "above the eyes",
+      edits={OG: ("D = [6.0, 0.0, 4.0]", "D = [-1.0, 0.0, 4.0]")}),
+    C("og-D-short", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "shifts.example_3.D",
+      edits={OG: ("D = [6.0, 0.0, 4.0]", "D = [6.0, 0.0]")}),
+    C("og-shift-unknown-field", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "shifts.example_2.wobble",
+      edits={OG: ("D = [5.7, -0.5, 2.3]", "D = [5.7, -0.5, 2.3]\nwobble = 1")}),
+    C("og-lut-inverted", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "lut.upper",
+      edits={OG: ("upper = [7.0, 1.0, 4.0]", "upper = [4.0, 1.0, 4.0]")}),
+    C("og-lut-too-fine", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "lut.edge", "512",
+      edits={OG: ("edge = 2.0", "edge = 0.05")}),
+    C("og-refine-negative", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "lut.refine[1]",
+      edits={OG: ("refine = [1.0, 0.5]", "refine = [1.0, -0.5]")}),
+    C("og-no-shifts", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "shifts",
+      edits={OG: "schema_version = 1\nkind = \"optimal_gaze\"\n[shifts]\n[lut]\nC = [1.0, 2.0, 1.0]\n"}),
+    C("og-of-another-kind", f"optimal-gaze {GZ} --json o.json", "gaze.toml", "kind"),
+    C("og-workers-zero", f"optimal-gaze {OG} --json o.json --workers 0", "--workers"),
     C("envelope-gaze-calibrated", f"envelope {ENV}", "envelope.toml", "requirements.gaze_error.calibrated",
       edits={ENV: ("calibrated = true", 'calibrated = "yes"')}),
     C("envelope-gaze-tolerance", f"envelope {ENV}", "envelope.toml", "tolerances.camera_rotation_deg",

@@ -36,7 +36,7 @@ from ..servo import compute_step_metrics, load_pid, shipped_gains, simulate, ste
 from .envelope_file import DesignEntry, EnvelopeStudy
 from .envelope_result import EnvelopeResult, RequirementResult
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
-from .motions import build_motions
+from .motions import build_motions, motion_table
 from .requirements import NEEDS_GAZE, NOT_EVALUATED, Requirement, passes, requirement_values
 from .tolerances import ToleranceSamples, sample_tolerances, split_samples
 
@@ -83,6 +83,7 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
         if not res.motions:
             res.motions = {m.name: {"duration_s": m.trajectory.duration_s, "gaze_shift": m.gaze_shift, "kind": study.motions[m.name][0].kind}
                            for m in motions}
+        res.motion_tables[dname] = motion_table(basis.head, motions, study.dt_s, _human_speed(study, basis.head))
         terms = {j: ServoTerms.from_model(s, study.servos[s]) for j, s in entry.servos.items()}
         ev = build_evaluator(basis, motions, {"servos": terms}, study.dt_s)
         check_memory(memory_estimate_bytes(ev, basis, tol, n), study.path if samples is None else None,
@@ -107,6 +108,19 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
                 continue
             res.results.extend(_evaluate_requirement(req, dname, entry, study, raw, motions, steps))
     return res
+
+
+def _human_speed(study: EnvelopeStudy, head) -> dict:
+    """Each optimal gaze motion that gives its own duration, again at the human main sequence
+    (its default): not in the motion set, shown beside it."""
+    out = {}
+    for name, (prof, _) in study.motions.items():
+        if prof.kind == "optimal_gaze" and "duration_s" in prof.params:
+            p = dict(prof.params)
+            del p["duration_s"]
+            out[f"{name} (human main sequence)"] = type(prof)(prof.kind, prof.joint, p, prof.hold_rad, prof.file, prof.prefix).build(
+                head.joint_names, head)
+    return out
 
 
 def _gaze_requirement(req: Requirement, dname, entry, study, design, res, workers, scheduler, progress) -> RequirementResult:

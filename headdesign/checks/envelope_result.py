@@ -64,6 +64,8 @@ class EnvelopeResult:
     motions: dict
     results: list = field(default_factory=list)
     worst_postures: dict = field(default_factory=dict)
+    motion_tables: dict = field(default_factory=dict)
+    """Per design: each motion's peak torque per joint and mechanical energy (nominal design)."""
     gaze_budgets: dict = field(default_factory=dict)
     """Per design: the gaze-error budget's samples and ablation (``gaze_error``)."""
     gains_from: dict = field(default_factory=dict)
@@ -88,7 +90,7 @@ class EnvelopeResult:
             "motions": self.motions, "passed": self.passed,
             "designs": {d: {"passed": all(r.status != "fail" for r in self.results if r.design == d),
                             "worst_holding_posture_deg": self.worst_postures.get(d), "gains_from": self.gains_from.get(d),
-                            "gaze_budget": self.gaze_budgets.get(d),
+                            "gaze_budget": self.gaze_budgets.get(d), "motions": self.motion_tables.get(d),
                             "requirements": [r.to_dict() for r in self.results if r.design == d]} for d in self.design_names()},
         }
 

@@ -290,7 +290,7 @@ def run_fig12(study) -> Fig12Result:
         for name, d in designs.items():
             head = build_head_model(d)
             if name not in trajectories:
-                trajectories[name] = study.profile.build(head.joint_names)
+                trajectories[name] = study.profile.build(head.joint_names, head)
                 check_within_limits(head, trajectories[name], study.path)
             try:
                 out[name] = compute_readouts(head, trajectories[name], study.joint, [float(a) for a in study.readout_deg])
@@ -331,7 +331,7 @@ def run_fig12(study) -> Fig12Result:
     for name, d in fitted.items():
         head = heads[name] = build_head_model(d)
         asm = build_assembly(d)
-        traj = study.profile.build(head.joint_names)
+        traj = study.profile.build(head.joint_names, head)
         studies[name] = compute_torque_study(
             head, traj, study.joint, study.readout_deg, name=name, load_joints=(study.joint,),
             solids_for=lambda j, q, head=head, asm=asm: design_load_solids(head, asm, j, q),

@@ -5,7 +5,8 @@ its fields and runs it: ``torque`` (:mod:`headdesign.dynamics.torque_study`), ``
 (:mod:`headdesign.checks.fig12`), ``pid`` (:mod:`headdesign.servo.pid_study`), ``identify``
 (:mod:`headdesign.servo.identify_study`), ``envelope`` (:mod:`headdesign.checks.envelope_file`),
 ``sweep`` (:mod:`headdesign.checks.sweep_file`), ``gaze`` (:mod:`headdesign.gaze.study`) and
-``calibration_images`` (a manifest of real images, :mod:`headdesign.gaze.images`).
+``calibration_images`` (a manifest of real images, :mod:`headdesign.gaze.images`) and
+``optimal_gaze`` (:mod:`headdesign.optimal_gaze.study`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Callable
 from .._toml import read_study_head
 from ..dynamics import TorqueStudy, load_torque_study, run_torque_study
 from ..errors import StudyError
+from ..optimal_gaze import OptimalGazeStudy, load_optimal_gaze_study, run_optimal_gaze_study
 from ..gaze import GazeStudy, ImageManifest, calibrate_from_images, load_gaze_study, load_image_manifest, run_gaze_study
 from ..servo import IdentifyStudy, PidStudy, load_identify_study, load_pid_study, run_identify_study, run_pid_study
 from .envelope import run_envelope
@@ -46,6 +48,7 @@ KINDS = {
     "sweep": StudyKind(SweepStudy, lambda path, doc: load_sweep(path), lambda s, progress: run_sweep(s)),
     "gaze": StudyKind(GazeStudy, load_gaze_study, run_gaze_study),
     "calibration_images": StudyKind(ImageManifest, load_image_manifest, calibrate_from_images),
+    "optimal_gaze": StudyKind(OptimalGazeStudy, load_optimal_gaze_study, run_optimal_gaze_study),
 }
 """Every study kind, in the order the CLI lists them."""
 

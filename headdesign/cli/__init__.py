@@ -17,6 +17,7 @@ from ..errors import InputError
 from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, non_negative_int, pairs, positive_int, scheduler_address
 from .check_commands import cmd_envelope, cmd_sweep
 from .gaze_commands import cmd_gaze
+from .optimal_gaze_commands import cmd_optimal_gaze
 from .design_commands import cmd_urdf
 from .report_commands import cmd_report, cmd_run
 from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_servo_recover, cmd_tune
@@ -114,6 +115,20 @@ def build_parser() -> argparse.ArgumentParser:
                                                                 "pose modules first (adjusted_before_zero = false)")
     common(gz)
     gz.set_defaults(func=cmd_gaze)
+
+    og = sub.add_parser("optimal-gaze", help="minimum-energy binocular gaze shifts (seed 002), the pyramid lookup table "
+                                             "(a kind = \"optimal_gaze\" study); exit 1 when the BVP and the independent method disagree",
+                        description="Solve each named gaze shift of the study as the boundary-value problem of Pontryagin's "
+                                    "principle on LBIN (scipy's solve_bvp), check it by direct transcription in another chart, "
+                                    "measure its linear approximation, build the pyramid lookup table over the working volume "
+                                    "and map its gaze error. Exit 1 when the two methods disagree by more than 1e-6.")
+    og.add_argument("study", metavar="STUDY.toml")
+    og.add_argument("--json", metavar="OUT.json")
+    og.add_argument("--figure-dir", help="folder for the shifts and error-map figures (default: beside --json; none without it)")
+    og.add_argument("--no-figures", action="store_true")
+    og.add_argument("--workers", type=positive_int, default=None, help="local processes for the table's BVP solves (default: one per CPU)")
+    common(og)
+    og.set_defaults(func=cmd_optimal_gaze)
 
     sv = sub.add_parser("servo", help="servo models and the bus: identify, synthetic logs, emulator, step recording")
     ssub = sv.add_subparsers(dest="servo_command", required=True, metavar="SERVO_COMMAND")

@@ -99,7 +99,7 @@ def figure_path(figure: str | None, json_path: str | None, name: str, figure_dir
 
 STUDY_COMMANDS = {"fig12": "torque", "torque": "torque", "pid": "tune", "envelope": "envelope", "sweep": "sweep",
                   "identify": "report (it runs every study)", "gaze": "gaze",
-                  "calibration_images": "gaze"}
+                  "calibration_images": "gaze", "optimal_gaze": "optimal-gaze"}
 """Every study kind and the command that runs it."""
 
 

@@ -19,7 +19,7 @@ from .._toml import Reader
 from ..errors import StudyError
 from .trajectory import Trajectory, build_ramp_cruise, build_s_curve, build_saccade, build_spline, build_trapezoid, load_csv
 
-PROFILE_KINDS = ("ramp_cruise", "trapezoid", "s_curve", "saccade", "csv", "waypoints")
+PROFILE_KINDS = ("ramp_cruise", "trapezoid", "s_curve", "saccade", "csv", "waypoints", "optimal_gaze")
 
 
 @dataclass(frozen=True)
@@ -40,9 +40,17 @@ class ProfileSpec:
     def __post_init__(self):
         freeze_fields(self)
 
-    def build(self, joints) -> Trajectory:
+    def build(self, joints, head=None) -> Trajectory:
+        """The trajectory on ``joints``; an ``optimal_gaze`` profile also needs the model
+        ``head`` (its cameras' baseline and its joints' signs)."""
         p, j, hold = self.params, self.joint, self.hold_rad
         try:
+            if self.kind == "optimal_gaze":
+                from .gaze_shift import build_optimal_gaze
+
+                if head is None:
+                    raise StudyError(None, "profile.kind", "an optimal_gaze profile is built on a head model")
+                return build_optimal_gaze(p["from_m"], p["to_m"], head, p.get("duration_s"), hold)
             if self.kind == "ramp_cruise":
                 return build_ramp_cruise(j, p["speed_rad_s"], p["accel_time_s"], p["end_rad"], p["start_rad"], joints, hold, p["overrun_s"])
             if self.kind == "trapezoid":
@@ -101,6 +109,13 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
         sr = Reader(file, st, f"{prefix}start_deg.", StudyError)
         er = Reader(file, en, f"{prefix}end_deg.", StudyError)
         params["moves"] = {j: (rad(sr.float(j)), rad(er.float(j))) for j in st}
+    elif kind == "optimal_gaze":
+        r.allow(common | {"from_m", "to_m", "duration_s"})
+        params = dict(from_m=list(r.vector("from_m", 3)), to_m=list(r.vector("to_m", 3)))
+        if "duration_s" in r.t:
+            params["duration_s"] = r.float("duration_s")
+        if np.linalg.norm(np.subtract(params["from_m"], params["to_m"])) < 1e-6:
+            raise StudyError(file, f"{prefix}to_m", "the same point as from_m: no gaze shift")
     elif kind == "csv":
         r.allow(common | {"path"})
         params = dict(path=(Path(file).parent / r.str("path")) if file else Path(r.str("path")))
@@ -113,7 +128,7 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
             vals = Reader(file, qt, f"{prefix}q_deg.", StudyError).vector(jn, len(t))
             q[jn] = [rad(v) for v in vals]
         params = dict(t_s=list(t), q_rad=q)
-    for key in ("speed_deg_s", "accel_time_s", "accel_deg_s2", "jerk_deg_s3"):
+    for key in ("speed_deg_s", "accel_time_s", "accel_deg_s2", "jerk_deg_s3", "duration_s"):
         if key in r.t and not r.float(key) > 0:
             raise StudyError(file, f"{prefix}{key}", f"must be > 0, got {r.float(key):g}")
     if "overrun_s" in r.t and r.float("overrun_s") < 0:

@@ -106,7 +106,7 @@ def run_torque_study(study: TorqueStudy):
         raise
     if study.readout_joint is not None and study.readout_joint not in head.joint_names:
         raise StudyError(study.path, "readout.joint", f"{study.readout_joint!r} is not a studied joint ({', '.join(head.joint_names)})")
-    traj = study.profile.build(head.joint_names)
+    traj = study.profile.build(head.joint_names, head)
     check_within_limits(head, traj, study.path)
     solids_for = None
     if design is not None:
