@@ -380,3 +380,24 @@ duration_s = 0.5
     assert r.returncode == 0, r.stderr
     d = json.loads((tmp_path / "t.json").read_text())
     assert d["duration_s"] == pytest.approx(0.5)
+
+
+def test_a_shift_that_does_not_converge_is_named(tmp_path, monkeypatch):
+    """An injected failure of the BVP: the study refuses with the shift's field, not a traceback."""
+    from headdesign.checks import load_study
+    from headdesign.errors import StudyError
+    from headdesign.optimal_gaze import shift as SH
+    from headdesign.optimal_gaze.study import run_optimal_gaze_study
+
+    p = tmp_path / "og.toml"
+    p.write_text('schema_version = 1\nkind = "optimal_gaze"\n[shifts.far]\nC = [1.0, 2.0, 1.0]\nD = [5.7, -0.5, 2.3]\n'
+                 '[lut]\nC = [1.0, 2.0, 1.0]\nlower = [5.0, -1.0, 2.0]\nupper = [7.0, 1.0, 4.0]\nedge = 2.0\n')
+    study = load_study(p)
+
+    def fail(C, D, **kw):
+        raise ValueError("the gaze shift did not converge: injected")
+
+    monkeypatch.setattr(SH, "solve_shift", fail)
+    with pytest.raises(StudyError) as e:
+        run_optimal_gaze_study(study, workers=1)
+    assert e.value.field == "shifts.far" and "injected" in e.value.reason

@@ -214,3 +214,22 @@ def test_sweep_rows_equal_a_plain_rnea_loop_on_the_rebuilt_design(studies_copy, 
         assert c["peak_torque_Nm.tilt"][k] == pytest.approx(float(np.max(np.abs(tau))), rel=1e-6), k
         checked += 1
     assert checked >= 4
+
+
+def test_a_sweep_runs_an_optimal_gaze_motion(studies_copy, tmp_path):
+    """Seed 002's gaze shift as a sweep motion: the sweep builds it on its basis design and holds
+    every point to the requirements with it, as any other motion."""
+    p = _small_sweep(studies_copy, masses="values = [0.4, 1.0]")
+    text = p.read_text().replace("[[axes]]", '''[motions.optimal_gaze_shift]
+kind = "optimal_gaze"
+from_m = [0.8, 0.7, 0.78]
+to_m = [0.8, -0.7, -0.14]
+duration_s = 0.8
+
+[[axes]]''', 1)
+    p.write_text(text)
+    out = tmp_path / "s.csv"
+    assert main(["sweep", str(p), "-o", str(out), "--workers", "1", "-q"]) == 0
+    with out.open() as f:
+        rows = [r for r in csv.DictReader(f) if r["status"] == "ok"]
+    assert rows

@@ -43,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="headdesign",
         description="Design studies for biomimetic binocular camera heads: parametric URDFs, Pinocchio torque studies, "
-                    "servo models, identification and PID tuning, firmware export over an RS485 bus.",
+                    "servo models, identification and PID tuning, firmware export over an RS485 bus; the virtual "
+                    "camera rig (calibration, interest points, cooperative gaze, the gaze-error budget) and "
+                    "minimum-energy binocular gaze shifts as design motions.",
         epilog="Exit codes: 0 ok, 1 a requirement not met, 2 bad input. SI units inside; degrees and N·mm only at the edges.",
     )
     p.add_argument("--version", action="version", version=f"headdesign {__version__}")

@@ -144,7 +144,10 @@ def build_optimal_gaze(from_m, to_m, head, duration_s: float | None = None, hold
             raise StudyError(None, f"profile.{key}", f"a fixation point ahead of the cameras, got {list(P)}")
         pts.append(p)
     chart = PlaneChart()
-    shift = solve_shift(pts[0], pts[1], chart=chart)
+    try:
+        shift = solve_shift(pts[0], pts[1], chart=chart)
+    except ValueError as e:
+        raise StudyError(None, "profile.to_m", str(e)) from None
     u = np.linspace(0.0, 1.0, samples)
     psi = shift.state(u)[0]
     sign = joint_signs(head)

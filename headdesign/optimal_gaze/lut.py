@@ -130,7 +130,7 @@ def build_table(C, lower, upper, edge: float, workers: int | None = None, progre
     corners = [lower + np.array(i) * edge for i in idx]
     chunks = [corners[k:k + 2] for k in range(0, len(corners), 2)]
     done = [r for part in map_chunks(_solve_corners, np.asarray(C, float), chunks, workers=workers, label="BVP corners",
-                                     progress=progress) for r in part]
+                                     progress=progress) for r in part]  # a corner that does not converge raises ValueError
     T0 = np.empty((*(n + 1 for n in shape), 6))
     for i, (T, _) in zip(idx, done):
         T0[i] = T

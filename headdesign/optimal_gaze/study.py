@@ -153,6 +153,22 @@ def _grid(lower, upper, n):
 
 
 def run_optimal_gaze_study(study: OptimalGazeStudy, progress=None, workers: int | None = None) -> OptimalGazeResult:
+    """Solve, check, tabulate and map (see the module docstring). A shift or a table corner
+    whose BVP does not converge is reported as a :class:`StudyError` naming it."""
+    try:
+        return _run(study, progress, workers)
+    except _Unsolved as e:
+        raise StudyError(study.path, e.field, e.reason) from None
+    except ValueError as e:  # a table corner's or an error-map point's BVP (solve_shift's only ValueError)
+        raise StudyError(study.path, "lut", str(e)) from None
+
+
+class _Unsolved(Exception):
+    def __init__(self, field: str, reason: str):
+        self.field, self.reason = field, reason
+
+
+def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
     from .lbin import gaze_error_rad
     from ..parallel import map_chunks
     from .lut import _solve_corners, build_table, error_map, linear_replay_error_rad
@@ -168,7 +184,10 @@ def run_optimal_gaze_study(study: OptimalGazeStudy, progress=None, workers: int 
     for name, (C, D) in study.shifts.items():
         say(f"optimal gaze shift {name}: {list(C)} -> {list(D)}")
         t0 = time.perf_counter()
-        s = solve(C, D)
+        try:
+            s = solve(C, D)
+        except ValueError as e:
+            raise _Unsolved(f"shifts.{name}", str(e)) from None
         bvp_s.append(time.perf_counter() - t0)
         tr = transcribe(C, D, degree=study.degree)
         sols[name] = s
