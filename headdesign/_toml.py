@@ -99,6 +99,16 @@ class Reader:
             out.append(_finite(x, lambda reason: self.err(f"{key}[{i}]", reason)))
         return tuple(out)
 
+    def existing_file(self, key, what: str, relative_to: str | None = None) -> Path:
+        """A path field, relative to the file being read (never to the current folder), that
+        must name an existing file; the error says ``"<what> <path> not found"`` (and, when
+        given, what it was looked for relative to)."""
+        p = Path(self.file).parent / self.str(key)
+        if not p.is_file():
+            where = f" (relative to {relative_to})" if relative_to else ""
+            raise self.err(key, f"{what} {p} not found{where}")
+        return p
+
     def table(self, key, default=_REQUIRED) -> dict:
         if self._absent(key, default):
             return default

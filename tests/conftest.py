@@ -15,6 +15,32 @@ STUDIES = ROOT / "studies"
 DESIGNS = STUDIES / "designs"
 
 
+def write_random_gaze_study(path: Path, rng_seed: int, seed: int, extra: str = "") -> tuple:
+    """A ``kind = "gaze"`` study of the BBCPD at ``path`` with camera and servo-zero errors
+    drawn at random (the size of the paper's Table 1: ±3 deg, ±20 mm, ±25 deg), ``seed`` its
+    own, ``extra`` appended tables. Returns the errors in file units: (rotations (2, 3) deg,
+    offsets (2, 3) mm, zeros (3,) deg)."""
+    import numpy as np
+
+    rng = np.random.default_rng(rng_seed)
+    rot = rng.uniform(-3, 3, (2, 3)).round(2).tolist()
+    off = rng.uniform(-20, 20, (2, 3)).round(2).tolist()
+    zero = rng.uniform(-25, 25, 3).round(1).tolist()
+    path.write_text(f'''schema_version = 1
+kind = "gaze"
+design = "{(DESIGNS / "bbcpd.toml").as_posix()}"
+gains = "{(STUDIES / "gains" / "bbcpd_tuning.json").as_posix()}"
+[errors]
+left_camera_rotation_deg = {rot[0]}
+left_camera_offset_mm = {off[0]}
+right_camera_rotation_deg = {rot[1]}
+right_camera_offset_mm = {off[1]}
+servo_zero_deg = {{ tilt = {zero[0]}, left_pan = {zero[1]}, right_pan = {zero[2]} }}
+seed = {seed}
+''' + extra)
+    return rot, off, zero
+
+
 @pytest.fixture(scope="session")
 def root() -> Path:
     return ROOT

@@ -16,7 +16,7 @@ from headdesign.gaze import cooperative as G
 from headdesign.gaze import scene as S
 from headdesign.gaze.rig import CameraError, Rig, RigErrors, rot_zyx, zyx_angles
 
-from conftest import DESIGNS, STUDIES
+from conftest import DESIGNS, write_random_gaze_study
 
 
 @pytest.fixture(scope="module")
@@ -237,23 +237,8 @@ def test_gaze_study_cli_writes_the_json_and_meets_the_paper(tmp_path, root):
     import subprocess
     import sys
 
-    rng = np.random.default_rng(2024)
-    rot = rng.uniform(-3, 3, (2, 3)).round(2).tolist()
-    off = rng.uniform(-20, 20, (2, 3)).round(2).tolist()
-    zero = rng.uniform(-25, 25, 3).round(1).tolist()
     study = tmp_path / "g.toml"
-    study.write_text(f'''schema_version = 1
-kind = "gaze"
-design = "{(STUDIES / "designs" / "bbcpd.toml").as_posix()}"
-gains = "{(STUDIES / "gains" / "bbcpd_tuning.json").as_posix()}"
-[errors]
-left_camera_rotation_deg = {rot[0]}
-left_camera_offset_mm = {off[0]}
-right_camera_rotation_deg = {rot[1]}
-right_camera_offset_mm = {off[1]}
-servo_zero_deg = {{ tilt = {zero[0]}, left_pan = {zero[1]}, right_pan = {zero[2]} }}
-seed = 5
-[matching]
+    rot, _, _ = write_random_gaze_study(study, 2024, 5, extra='''[matching]
 viewpoints_deg = [0, 10, 40]
 images = ["coffee", "rocket"]
 [gaze]

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import STUDIES
+from conftest import STUDIES, write_random_gaze_study
 from headdesign.errors import StudyError
 from headdesign.gaze import calibrate as C
 from headdesign.gaze.images import adjustment, calibrate_from_images, write_calibration_images
@@ -30,23 +30,8 @@ def _study(tmp: Path, seed: int):
     """A gaze study of the BBCPD with random errors (Table 1's size), and those errors."""
     from headdesign.checks import load_study
 
-    rng = np.random.default_rng(seed)
-    rot = rng.uniform(-3, 3, (2, 3)).round(2).tolist()
-    off = rng.uniform(-20, 20, (2, 3)).round(2).tolist()
-    zero = rng.uniform(-25, 25, 3).round(1).tolist()
     p = tmp / "rig.toml"
-    p.write_text(f'''schema_version = 1
-kind = "gaze"
-design = "{(STUDIES / "designs" / "bbcpd.toml").as_posix()}"
-gains = "{(STUDIES / "gains" / "bbcpd_tuning.json").as_posix()}"
-[errors]
-left_camera_rotation_deg = {rot[0]}
-left_camera_offset_mm = {off[0]}
-right_camera_rotation_deg = {rot[1]}
-right_camera_offset_mm = {off[1]}
-servo_zero_deg = {{ tilt = {zero[0]}, left_pan = {zero[1]}, right_pan = {zero[2]} }}
-seed = {seed}
-''')
+    write_random_gaze_study(p, seed, seed)
     study = load_study(p)
     return study, study.rig_errors
 

@@ -116,10 +116,8 @@ def _human_speed(study: EnvelopeStudy, head) -> dict:
     out = {}
     for name, (prof, _) in study.motions.items():
         if prof.kind == "optimal_gaze" and "duration_s" in prof.params:
-            p = dict(prof.params)
-            del p["duration_s"]
-            out[f"{name} (human main sequence)"] = type(prof)(prof.kind, prof.joint, p, prof.hold_rad, prof.file, prof.prefix).build(
-                head.joint_names, head)
+            human = replace(prof, params={k: v for k, v in prof.params.items() if k != "duration_s"})
+            out[f"{name} (human main sequence)"] = human.build(head.joint_names, head)
     return out
 
 

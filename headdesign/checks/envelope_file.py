@@ -99,9 +99,7 @@ def load_envelope(path: str | Path) -> EnvelopeStudy:
         if not isinstance(entry, dict):
             raise StudyError(path, f"designs.{name}", "must be a table with file and servos")
         er.allow({"file", "servos", "tuning"})
-        f = path.parent / er.str("file")
-        if not f.is_file():
-            raise StudyError(path, f"designs.{name}.file", f"design file {f} not found")
+        f = er.existing_file("file", "design file")
         st = er.table("servos")
         Reader(path, st, f"designs.{name}.servos.", StudyError).allow(set(JOINTS))
         ds = {}

@@ -72,9 +72,7 @@ def load_sweep(path: str | Path) -> SweepStudy:
         raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
     if r.str("kind") != "sweep":
         raise StudyError(path, "kind", 'must be "sweep"')
-    dfile = path.parent / r.str("design")
-    if not dfile.is_file():
-        raise StudyError(path, "design", f"design file {dfile} not found")
+    dfile = r.existing_file("design", "design file")
     design = load_design(dfile)
     servos = read_servo_models(path, r)
     motions = read_motions(path, r)

@@ -85,6 +85,26 @@ def as_flags(e, flags: dict[str, str]):
     return InputError(None, e.field, e.reason)
 
 
+def write_result(json_path, doc: dict, figures, result, quiet: bool = False) -> None:
+    """Stage ``doc`` at ``json_path`` (when given) and each figure ``(path, plot)`` whose path
+    is given — ``plot(result)`` drawn only then, and closed — and move them all into place
+    together (:class:`~headdesign._io.Outputs`); says what was written."""
+    import matplotlib.pyplot as plt
+
+    from .._io import Outputs
+
+    outputs = Outputs()
+    if json_path:
+        outputs.add_json(json_path, doc)
+    for path, plot in figures:
+        if path:
+            fig = plot(result)
+            outputs.add_figure(path, fig)
+            plt.close(fig)
+    for p in outputs.commit():
+        say(f"wrote {p}", quiet)
+
+
 def figure_path(figure: str | None, json_path: str | None, name: str, figure_dir: str | None = None) -> Path | None:
     """Where an ad-hoc run's figure goes: ``--figure``, else FIGURE_DIR/<name>, else beside
     ``--json``; None when none is given (ad-hoc runs never write into the report)."""

@@ -7,13 +7,11 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind
+from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind, write_result
 
 
 def cmd_gaze(args) -> int:
-    import matplotlib.pyplot as plt
-
-    from .._io import Outputs, check_writable
+    from .._io import check_writable
     from ..gaze import run_gaze_study
     from ..gaze.study import plot_errors, plot_views
 
@@ -56,16 +54,7 @@ def cmd_gaze(args) -> int:
               f"uncalibrated: {gz['uncalibrated_closed_loop']['mean_E_g_px']:.2f} px)")
         print(f"  {sc['scenes']} random scenes, closed loop: E_g mean {sc['closed_loop']['mean_E_g_px']:.2f} px, "
               f"max {sc['closed_loop']['max_E_g_px']:.2f} px")
-    outputs = Outputs()
-    if args.json:
-        outputs.add_json(args.json, d)
-    for path, plot in zip(figures, (plot_views, plot_errors)):
-        if path:
-            fig = plot(res)
-            outputs.add_figure(path, fig)
-            plt.close(fig)
-    for p in outputs.commit():
-        say(f"wrote {p}", args.quiet)
+    write_result(args.json, d, zip(figures, (plot_views, plot_errors)), res, args.quiet)
     if not res.meets_paper:
         print(f"{study.path}: gaze: six-trial mean E_g {d['gaze']['mean_E_g_px']:.2f} px, not under the paper's 3 px", file=sys.stderr)
         return EXIT_FAILED
@@ -98,9 +87,7 @@ def _save_images(study, args) -> int:
 
 
 def _calibrate_images(man, args) -> int:
-    import matplotlib.pyplot as plt
-
-    from .._io import Outputs, check_writable
+    from .._io import check_writable
     from ..gaze.images import calibrate_from_images, plot_image_calibration
 
     figure = None if args.no_figures else figure_path(None, args.json, f"{man.path.stem}_images.png", args.figure_dir)
@@ -118,13 +105,5 @@ def _calibrate_images(man, args) -> int:
               + f" from {cal['zero_images']['used']} ring images")
         for name in cal["zero_images"]["ring_not_found"]:
             print(f"  {name}: the camera's ring is not found; not used")
-    outputs = Outputs()
-    if args.json:
-        outputs.add_json(args.json, d)
-    if figure:
-        fig = plot_image_calibration(res)
-        outputs.add_figure(figure, fig)
-        plt.close(fig)
-    for p in outputs.commit():
-        say(f"wrote {p}", args.quiet)
+    write_result(args.json, d, [(figure, plot_image_calibration)], res, args.quiet)
     return EXIT_OK

@@ -5,16 +5,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind
+from ._common import EXIT_FAILED, EXIT_OK, figure_path, study_of_kind, write_result
 
 AGREEMENT = 1e-6
 """The BVP and the independent transcription must agree this closely on T(0) and the cost."""
 
 
 def cmd_optimal_gaze(args) -> int:
-    import matplotlib.pyplot as plt
-
-    from .._io import Outputs, check_writable
+    from .._io import check_writable
     from ..optimal_gaze.study import plot_error_map, plot_shifts, plot_torsion, run_optimal_gaze_study
 
     study = study_of_kind(args.study, ("optimal_gaze",), "optimal-gaze")
@@ -39,16 +37,7 @@ def cmd_optimal_gaze(args) -> int:
         ind = s["independent"]
         if ind["T0_difference"] > AGREEMENT or ind["cost_difference"] > AGREEMENT:
             bad.append(name)
-    outputs = Outputs()
-    if args.json:
-        outputs.add_json(args.json, d)
-    for path, plot in zip(figures, (plot_shifts, plot_error_map, plot_torsion)):
-        if path:
-            fig = plot(res)
-            outputs.add_figure(path, fig)
-            plt.close(fig)
-    for p in outputs.commit():
-        say(f"wrote {p}", args.quiet)
+    write_result(args.json, d, zip(figures, (plot_shifts, plot_error_map, plot_torsion)), res, args.quiet)
     if bad:
         print(f"{study.path}: optimal gaze: the BVP and the independent transcription disagree by more than {AGREEMENT:g} "
               f"for {', '.join(bad)}", file=sys.stderr)

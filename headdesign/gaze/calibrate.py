@@ -47,7 +47,12 @@ from . import scene as S
 
 
 class CalibrationError(ValueError):
-    """A calibration image in which the pattern is not found."""
+    """A calibration image in which the pattern is not found. ``field``: where the image came
+    from (a manifest's ``pose[3].image``), when known."""
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
 
 
 # --------------------------------------------------------------------------------------------

@@ -145,9 +145,7 @@ def load_image_manifest(path: Path, doc: dict) -> ImageManifest:
 
     r = Reader(path, doc, "", StudyError)
     r.allow({"schema_version", "kind", "title", "design", "images_upright", "adjusted_before_zero", "camera", "board", "rings", "pose", "zero"})
-    design = path.parent / r.str("design")
-    if not design.is_file():
-        raise StudyError(path, "design", f"design file {design} not found (relative to the manifest)")
+    design = r.existing_file("design", "design file", "the manifest")
     flags = {}
     for k in ("images_upright", "adjusted_before_zero"):
         v = doc.get(k, True)
@@ -215,7 +213,7 @@ def estimate_poses(model: Rig, board: Board, shots) -> dict:
             try:
                 views.append((np.asarray(cmd, float), find_corners(img, board.pattern)))
             except CalibrationError as e:
-                raise CalibrationError(f"{fld}: {e}") from None
+                raise CalibrationError(str(e), fld) from None
         at_zero = next(c for q, c in views if not np.any(q))
         rot0 = rotation_from_corners(model, side, at_zero, board)
         rot, off, rms = pose_from_views(model, side, board, views, rot0)
@@ -256,11 +254,11 @@ def calibrate_from_images(man: ImageManifest, progress=None) -> ImageCalibration
         return read_image(man.path, shot, man.intrinsics, upside_down=not man.images_upright and model.upside_down(shot.camera))
 
     say(f"camera poses (Sec. 4.1) from {len(man.pose)} images")
+    pose_images = [image(s) for s in man.pose]
     try:
-        poses = estimate_poses(model, man.board, [(s.camera, s.command, image(s), s.field) for s in man.pose])
-    except CalibrationError as e:
-        field_, _, reason = str(e).partition(": ")
-        raise StudyError(man.path, field_, reason) if field_.startswith("pose[") else StudyError(man.path, "pose", str(e)) from None
+        poses = estimate_poses(model, man.board, [(s.camera, s.command, img, s.field) for s, img in zip(man.pose, pose_images)])
+    except CalibrationError as e:  # a board not found names its image; views that fix no centre name the list
+        raise StudyError(man.path, e.field or "pose", str(e)) from None
     est = {s: poses[s][0] for s in SIDES}
     cal = {}
     for s in SIDES:
@@ -272,13 +270,16 @@ def calibrate_from_images(man: ImageManifest, progress=None) -> ImageCalibration
     say(f"servo zeros (Sec. 4.2) from {len(man.zero)} images")
     mz = zero_model(model, est, man.adjusted_before_zero)
     obs, missed, by_cmd = [], [], {}
+    res = ImageCalibrationResult(man, design.name, cal)
     for shot in man.zero:
-        p = find_ring(image(shot), shot.camera)
+        img = image(shot)
+        p = find_ring(img, shot.camera)
         if p is None:
             missed.append(str(shot.image.relative_to(man.path.parent)) if shot.image.is_relative_to(man.path.parent) else str(shot.image))
             continue
         obs.append((shot.camera, np.asarray(shot.command), p))
         by_cmd.setdefault(shot.command, {})[shot.camera] = p
+        res.views.setdefault(f"rings_{shot.camera}", (img, p[None]))  # the first image of each camera's ring
     try:
         zeros = solve_zeros(mz, obs, dist)
     except CalibrationError as e:
@@ -293,16 +294,9 @@ def calibrate_from_images(man: ImageManifest, progress=None) -> ImageCalibration
     cal["zero_images"] = {"used": len(obs), "ring_not_found": missed}
     cal["adjusted_before_zero"] = man.adjusted_before_zero
     cal["ring_distance_m"] = dist
-    res = ImageCalibrationResult(man, design.name, cal)
     for s in SIDES:
-        first = next(sh for sh in man.pose if sh.camera == s and not any(sh.command))
-        res.views[f"corners_{s}"] = (image(first), next(c for q, c in poses[s][2] if not np.any(q)))
-    for shot in man.zero:
-        key = f"rings_{shot.camera}"
-        if key not in res.views:
-            p = find_ring(image(shot), shot.camera)
-            if p is not None:
-                res.views[key] = (image(shot), p[None])
+        k = next(i for i, sh in enumerate(man.pose) if sh.camera == s and not any(sh.command))
+        res.views[f"corners_{s}"] = (pose_images[k], next(c for q, c in poses[s][2] if not np.any(q)))
     return res
 
 

@@ -113,12 +113,8 @@ def read_errors(path, table: dict, prefix: str = "errors.") -> tuple[dict, int]:
 def load_gaze_study(path: Path, doc: dict) -> GazeStudy:
     r = Reader(path, doc, "", StudyError)
     r.allow({"schema_version", "kind", "title", "figure", "design", "gains", "errors", "camera", "calibration", "matching", "gaze"})
-    design = path.parent / r.str("design")
-    if not design.is_file():
-        raise StudyError(path, "design", f"design file {design} not found (relative to the study file)")
-    gains = path.parent / r.str("gains")
-    if not gains.is_file():
-        raise StudyError(path, "gains", f"gains file {gains} not found (relative to the study file)")
+    design = r.existing_file("design", "design file", "the study file")
+    gains = r.existing_file("gains", "gains file", "the study file")
     errors, seed = read_errors(path, r.table("errors", default={}))
     intrinsics, (noise, blur) = read_camera(path, r.table("camera", default={}), rendering=True)
     w, h = intrinsics.size

@@ -107,7 +107,9 @@ CORNER_TOL = 1e-6
 interpolation and the linear history (Eq. 38) cost."""
 
 
-def _solve_corners(C, chunk):
+def solve_T0(C, chunk) -> list:
+    """``[(T(0), seconds)]`` of the optimal shifts from C to each point of ``chunk``, solved at
+    :data:`CORNER_TOL` (a task of :func:`headdesign.parallel.map_chunks`)."""
     import time
 
     from .shift import solve_shift
@@ -129,7 +131,7 @@ def build_table(C, lower, upper, edge: float, workers: int | None = None, progre
     idx = list(np.ndindex(*(n + 1 for n in shape)))
     corners = [lower + np.array(i) * edge for i in idx]
     chunks = [corners[k:k + 2] for k in range(0, len(corners), 2)]
-    done = [r for part in map_chunks(_solve_corners, np.asarray(C, float), chunks, workers=workers, label="BVP corners",
+    done = [r for part in map_chunks(solve_T0, np.asarray(C, float), chunks, workers=workers, label="BVP corners",
                                      progress=progress) for r in part]  # a corner that does not converge raises ValueError
     T0 = np.empty((*(n + 1 for n in shape), 6))
     for i, (T, _) in zip(idx, done):
@@ -137,14 +139,19 @@ def build_table(C, lower, upper, edge: float, workers: int | None = None, progre
     return LookupTable(np.asarray(C, float), lower, float(edge), shape, T0, [s for _, s in done])
 
 
-def linear_replay_error_rad(C, T0, D) -> float:
-    """The gaze error at D at the end of Eq. 38's linear history ``T0 (1 − 2t)`` replayed from
-    rest at C (Eq. 30), rad."""
-    from .lbin import gaze_error_rad
+def linear_replay(C, T0):
+    """Eq. 38's linear history ``T0 (1 − 2t)`` replayed from rest at C (Eq. 30): solve_ivp's
+    solution and the pair's final quaternions."""
     from .shift import replay
 
-    _, q = replay(C, lambda t: T0 * (1 - 2 * t))
-    return gaze_error_rad(q, D)
+    return replay(C, lambda t: T0 * (1 - 2 * t))
+
+
+def linear_replay_error_rad(C, T0, D) -> float:
+    """The gaze error at D at the end of :func:`linear_replay`, rad."""
+    from .lbin import gaze_error_rad
+
+    return gaze_error_rad(linear_replay(C, T0)[1], D)
 
 
 def lut_gaze_error_rad(table: LookupTable, D) -> float:

@@ -85,7 +85,8 @@ def _guess(model: Model, x0, x1, t):
     L2 = 0.25 * np.einsum("ij...,j...->i...", model.G(x), a)
     dL2 = np.gradient(L2, t, axis=1)
     L1 = -dL2 + 2 * np.einsum("i...,ijk...,k...->j...", L2, Gam, dx)
-    cost = np.concatenate(([0.0], np.cumsum(np.diff(t) * 0.5 * (_half_T2(model, x, L2)[1:] + _half_T2(model, x, L2)[:-1]))))
+    half_T2 = _half_T2(model, x, L2)
+    cost = np.concatenate(([0.0], np.cumsum(np.diff(t) * 0.5 * (half_T2[1:] + half_T2[:-1]))))
     return np.vstack((x, dx, L1, L2, cost[None]))
 
 

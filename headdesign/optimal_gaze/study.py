@@ -171,8 +171,8 @@ class _Unsolved(Exception):
 def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
     from .lbin import gaze_error_rad
     from ..parallel import map_chunks
-    from .lut import _solve_corners, build_table, error_map, linear_replay_error_rad
-    from .shift import replay, solve_shift
+    from .lut import build_table, error_map, linear_replay, linear_replay_error_rad, solve_T0
+    from .shift import solve_shift
     from .transcription import transcribe
 
     say = progress or (lambda _m: None)
@@ -203,7 +203,7 @@ def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
     for name, (C, D) in study.shifts.items():
         if np.allclose(C, table.C) and table.contains(D):
             corners, mu, T = table.lookup(D)
-            sol, q = replay(C, lambda t, T=T: T * (1 - 2 * t))
+            sol, q = linear_replay(C, T)
             out[name].update({"pyramid": corners.tolist(), "weights": mu.tolist(), "lut_T0": T.tolist(),
                               "lut_gaze_error_deg": math.degrees(gaze_error_rad(q, D))})
             res.replays[name], res.lookups[name] = sol, T
@@ -219,7 +219,7 @@ def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
     lookup_s = (time.perf_counter() - t0) / reps
     points = _grid(study.lower, study.upper, study.error_map)
     say(f"error map: {len(points)} points (their own BVPs, then the replays)")
-    exact = np.array([T for part in map_chunks(_solve_corners, np.asarray(study.lut_C, float), [list(points[k:k + 2])
+    exact = np.array([T for part in map_chunks(solve_T0, np.asarray(study.lut_C, float), [list(points[k:k + 2])
                       for k in range(0, len(points), 2)], workers=workers, label="BVP", progress=False) for T, _ in part])
     # the floor no table removes: the linear history itself (Eq. 38 with each point's exact T(0))
     floor = np.array([linear_replay_error_rad(study.lut_C, T, p) for T, p in zip(exact, points)])

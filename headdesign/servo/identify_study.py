@@ -58,9 +58,7 @@ def load_identify_study(path: Path, doc: dict) -> IdentifyStudy:
     lg = Reader(path, r.table("logs"), "logs.", StudyError)
     lg.allow({"gains", "amplitudes_deg", "holdout_deg", "noise_counts", "seed"})
     gains = lg.vector("gains", 3)
-    nominal = path.parent / r.str("nominal")
-    if not nominal.is_file():
-        raise StudyError(path, "nominal", f"servo model file {nominal} not found")
+    nominal = r.existing_file("nominal", "servo model file")
     amps = tuple(math.radians(a) for a in lg.vector("amplitudes_deg", None))
     hold = tuple(math.radians(a) for a in lg.vector("holdout_deg", None, default=()))
     noise, seed = lg.float("noise_counts", 0.3), lg.int("seed", 0)
@@ -74,9 +72,7 @@ def load_identify_study(path: Path, doc: dict) -> IdentifyStudy:
     tolerance = r.float("tolerance", 0.05)
     if not tolerance > 0:
         raise StudyError(path, "tolerance", f"the largest relative error accepted, > 0; got {tolerance}")
-    design = path.parent / r.str("design")
-    if not design.is_file():
-        raise StudyError(path, "design", f"design file {design} not found")
+    design = r.existing_file("design", "design file")
     joint = r.str("joint")
     if joint not in JOINTS:
         raise StudyError(path, "joint", f"{joint!r} is not a joint of a head design ({', '.join(JOINTS)})")
