@@ -9,8 +9,9 @@ forward. The minimum-energy shift is solved in the regular plane chart ``(β, γ
 paper's chart is singular for a gaze level with the eyes, where a head's targets usually are —
 and that chart is an ideal gimbal's inverse kinematics: a common tilt about the line between
 the cameras turns both gaze lines' plane (β), and each pan turns its camera within it (γ). A
-real head's optical centres are not on its axes (the low-CoG assembly hangs them 145 mm below
-the tilt axis), so the motion is the optimal *fixation-point* trajectory (where the gaze lines
+real head's optical centres are not on its axes (the low-CoG assembly hangs them 72.6 mm below
+the tilt axis, by forward kinematics; the ideal gimbal's tilt then misses a target raised by β by
+r·(1 − cos β) at 1 m, 2.5 cm at 49°, nothing for a level one), so the motion is the optimal *fixation-point* trajectory (where the gaze lines
 meet, at the optimal timing), each sample aimed at exactly through the model's kinematics
 (:func:`aim_joints`, from the ideal gimbal's angles). The joints' signs are read from the model.
 
