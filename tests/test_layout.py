@@ -19,7 +19,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "headdesign"
 STAGES = {
     # foundation: used by every stage, imports none
     "headdesign": 0, "headdesign.errors": 0, "headdesign._io": 0, "headdesign._toml": 0, "headdesign._csv": 0, "headdesign.parallel": 0,
-    "headdesign.__main__": 9,
+    "headdesign._signals": 0,
+    "headdesign._console": 8, "headdesign.__main__": 9,
     "headdesign.design": 1,
     "headdesign.optimal_gaze": 1,
     "headdesign.dynamics": 2,

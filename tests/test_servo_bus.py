@@ -256,7 +256,8 @@ def test_map_without_a_required_register(root, tmp_path, servo_model):
 
 def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_model, monkeypatch):
     """A read-back whose bytes do not decode (a bit set above the sign bit: a ProtocolError in
-    the register map) fails the transaction like any bad reply: the servo is restored and the
+    the register map) is a bad reply like any other: read again, and when every read-back of
+    the register is bad (eight in a row) the transaction fails: the servo is restored and the
     outcome names it and the register; nothing escapes as a traceback."""
     from headdesign.servo import protocol as P
 
@@ -269,7 +270,7 @@ def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_
     def decode(self, data):
         if self.name == "position_offset":
             reads["n"] += 1
-            if reads["n"] == 3:  # the snapshot reads it twice alike; the first read-back gets a bad word
+            if 3 <= reads["n"] <= 10:  # the snapshot reads it twice alike; every read-back of the RAM phase gets a bad word
                 data = (0x1000 | int.from_bytes(bytes(data), "little")).to_bytes(self.size, "little")
         return real(self, data)
 
@@ -277,7 +278,7 @@ def test_an_undecodable_reply_during_the_transaction_is_rolled_back(rmap, servo_
     with PtyServer(Emulator([s])) as srv, Bus(srv.path, rmap) as bus:
         o = write_configuration(bus, CONFIG)
     monkeypatch.setattr(P.Register, "decode", real)
-    assert reads["n"] >= 3
+    assert reads["n"] > 10
     assert o.status == "unchanged", o
     assert "servo 2" in o.error and "position_offset" in o.error
     s.power_cycle()

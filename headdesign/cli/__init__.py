@@ -13,6 +13,7 @@ import argparse
 import sys
 
 from .. import __version__
+from .._signals import EXIT_INTERRUPTED, INTERRUPTED
 from ..errors import InputError
 from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, non_negative_int, pairs, positive_int, scheduler_address
 from .check_commands import cmd_envelope, cmd_sweep
@@ -101,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Build the design's virtual binocular rig with the study's [errors], calibrate its camera poses "
                                     "(Sec. 4.1) and servo zeros (Sec. 4.2), measure template matching under viewpoint change "
                                     "(Sec. 6.2.3) and run the cooperative gaze (Sec. 6.2.4) through the servo simulation. "
-                                    "Exit 1 when the six-trial mean gaze error is not under the paper's 3 px. "
+                                    "Exit 1 when the mean gaze error over the trials (gaze.trials; the paper's six) is not under the paper's 3 px; exit 2 on bad input, a study whose every random scene is skipped included. "
                                     "Given a kind = \"calibration_images\" manifest (real images and the joint angles each was "
                                     "taken at), run the same calibration on those images and print the pose modules' adjustment "
                                     "and the servo zeros.")
@@ -109,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     gz.add_argument("--json", metavar="OUT.json")
     gz.add_argument("--figure-dir", help="folder for the views and errors figures (default: beside --json; none without it)")
     gz.add_argument("--no-figures", action="store_true")
-    gz.add_argument("--scenes", type=positive_int, help="random scenes after the six trials (default: the file's gaze.scenes)")
+    gz.add_argument("--scenes", type=positive_int, help="random scenes after the trials (default: the file's gaze.scenes)")
     gz.add_argument("--save-images", metavar="DIR", help="write the calibration images of the study's rig as built, and their "
                                                          "manifest (DIR/manifest.toml), as a real session would capture them; "
                                                          "nothing else is run")
@@ -151,7 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="joint=ID pairs (default left_pan=1,tilt=2,right_pan=3)")
     se.add_argument("--truth-scale", type=pairs(float, "NAME=FACTOR"), help="hidden parameters: name=factor pairs applied to the model")
     se.add_argument("--faults", type=pairs(float, "NAME=VALUE"), help="drop=0.1,corrupt=0.05,bad_checksum=...,late=...,late_s=...,reset_mid_write=...,collision=...,"
-                         "twin_bits=... (probabilities per request; twin_bits: two bit errors the checksum cannot see)")
+                         "twin_bits=...,lost=... (probabilities per request; twin_bits: two bit errors the checksum cannot see; "
+                         "lost: a request that never reaches the servo)")
     se.add_argument("--duplicate-id", type=int, metavar="ID", help="a second device answering at this servo's ID (a wiring mistake)")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
@@ -256,37 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-INTERRUPTED = "headdesign: interrupted; no file is half-written (those reported as written are complete)"
-
-
 def main(argv=None) -> int:
-    """Run one command; its exit code. Ctrl-C ends it in one line and exit 130 — also when a
-    library the command was in swallows the KeyboardInterrupt or fails on it (an import cut
-    half-way: scipy then raises a NameError), which the handler notes before raising it."""
-    import signal
-    import threading
+    """Run one command; its exit code. Ctrl-C and SIGTERM end it in one line and exit 130
+    (:func:`headdesign._signals.run`, which the console script enters before importing this)."""
+    from .._signals import run
 
-    noted = []
-
-    def on_sigint(signum, frame):
-        noted.append(signum)
-        raise KeyboardInterrupt
-
-    ours = threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    previous = signal.signal(signal.SIGINT, on_sigint) if ours else None
-    try:
-        rc = _main(argv)
-    except Exception:
-        if not noted:
-            raise
-        rc = None
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    if noted and rc != 130:
-        print(INTERRUPTED, file=sys.stderr)
-        return 130
-    return rc
+    return run(lambda: _main(argv))
 
 
 def _main(argv) -> int:
@@ -306,7 +283,7 @@ def _main(argv) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:  # Ctrl-C: every output is written whole or not at all (atomic renames)
         print(INTERRUPTED, file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except OSError as e:  # outputs and the files read say so themselves; this is what is left
         where = f"{e.filename}: " if e.filename else ""
         print(f"headdesign: {where}{e.strerror or e}", file=sys.stderr)

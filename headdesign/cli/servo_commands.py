@@ -215,20 +215,47 @@ def check_census(bus, ids, port) -> None:
                                          "give each servo its own ID, one servo on the bus at a time; nothing written")
 
 
-def _say_unlocked(bus, ids, journal) -> None:
+def _say_unlocked(bus, ids, journal) -> set[int]:
     """A servo found unlocked that no journal names (another host, a deleted journal, another
-    tool): its EEPROM may hold part of another configuration. Said; the export writes it whole."""
+    tool): its EEPROM may hold part of another configuration. Said; the export writes it whole,
+    and it stays in the journal until it is ``configured``. Returns those IDs."""
     from ..servo import BusError
 
     known = {s["id"] for s in (journal.load() or {}).get("servos", []) if s["state"] in ("writing", "failed-rollback")}
     try:
         lock = bus.sync_read(["lock"], ids)
     except BusError:
-        return  # the transactions will name it
-    for sid in ids:
-        if lock[sid]["lock"] == 0 and sid not in known:
-            print(f"headdesign: servo {sid}: found unlocked, and no journal names it: an interrupted save by another host or tool? "
-                  "Its EEPROM may hold part of another configuration; this export writes it whole", file=sys.stderr)
+        return set()  # the transactions will name it
+    found = {sid for sid in ids if lock[sid]["lock"] == 0 and sid not in known}
+    for sid in sorted(found):
+        print(f"headdesign: servo {sid}: found unlocked, and no journal names it: an interrupted save by another host or tool? "
+              "Its EEPROM may hold part of another configuration; this export writes it whole", file=sys.stderr)
+    return found
+
+
+def _say_interrupted(outcomes, what: str = "the others were not written") -> None:
+    """The one line of a command a signal stopped between two servos."""
+    left = [o.servo_id for o in outcomes if o.status == "not-written"]
+    if left:
+        print(f"headdesign: interrupted: the servo in flight finished its transaction; servo(s) {', '.join(map(str, left))}: {what}",
+              file=sys.stderr)
+    else:
+        print("headdesign: interrupted during the last servo: it finished its transaction; no servo was left to write", file=sys.stderr)
+
+
+def _check_journal_matches(journal, doc) -> None:
+    """A journal in doubt is completed with this export's bus (its map, its baud rate): they
+    must be the journal's own."""
+    from ..servo.journal import JournalError
+
+    if journal.doc is None or not journal.in_doubt():
+        return
+    if str(Path(journal.doc["register_map"]).resolve()) != str(Path(doc["bus"]["register_map"]).resolve()):
+        raise JournalError(journal.path, "register_map", f"{journal.doc['register_map']} is not this export's map "
+                                                         f"({doc['bus']['register_map']}): run headdesign servo recover first")
+    if journal.doc["baud_rate"] != doc["bus"]["baud_rate"]:
+        raise JournalError(journal.path, "baud_rate", f"{journal.doc['baud_rate']} bit/s is not this export's "
+                                                      f"({doc['bus']['baud_rate']}): run headdesign servo recover first")
 
 
 def write_to_port(doc, port, quiet, outputs=None, journal_path=None) -> int:
@@ -239,45 +266,59 @@ def write_to_port(doc, port, quiet, outputs=None, journal_path=None) -> int:
 
     rmap = load_register_map(doc["bus"]["register_map"])
     journal = Journal(journal_path or default_journal(port))
+    journal.load()  # checked whole before the bus is touched
+    _check_journal_matches(journal, doc)
     with _bus(port, rmap, doc["bus"]["baud_rate"]) as bus:
         ids = [s["id"] for s in doc["servos"]]
         check_census(bus, ids, port)
-        _say_unlocked(bus, ids, journal)
+        unlocked = _say_unlocked(bus, ids, journal)
         with _Deferred() as stop:
-            earlier = recover(bus, journal)
+            earlier = recover(bus, journal, stop)
             _say_outcomes(earlier, quiet, "an interrupted export, completed: ")
+            if stop():
+                _say_interrupted(earlier, "still in doubt; run headdesign servo recover")
+                return 130
             if any(o.status != "configured" for o in earlier):
                 print(f"headdesign: {journal.path}: servos of an interrupted export are still in doubt; run headdesign servo recover",
                       file=sys.stderr)
                 return EXIT_FAILED
-            outcomes = write_firmware(bus, doc, journal, stop)
+            outcomes = write_firmware(bus, doc, journal, stop, in_doubt=unlocked)
     for p in (outputs.commit() if outputs is not None else []):
         say(f"wrote {p}", quiet)
     _say_outcomes(outcomes, quiet)
     if stop():
-        print("headdesign: interrupted: the servo in flight finished its transaction; the others were not written", file=sys.stderr)
+        _say_interrupted(outcomes)
         return 130
     return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
 
 
 def cmd_servo_recover(args) -> int:
-    """Complete an interrupted export on ``--port`` from its journal."""
-    from ..servo import Journal, default_journal, load_register_map, recover
+    """Complete an interrupted export on ``--port`` from its journal (checked whole first: bad
+    input names the journal and the field; a failed recovery keeps it)."""
+    from ..servo import Journal, default_journal, recover
 
     journal = Journal(args.journal or default_journal(args.port))
     doc = journal.load()
-    if doc is None:
+    if doc is None or not journal.in_doubt():
+        if doc is not None:  # killed after its last servo ended whole: nothing to do but remove it
+            journal.finish()
         say(f"{journal.path}: no interrupted export on {args.port}", args.quiet)
         return EXIT_OK
-    rmap = load_register_map(doc["register_map"])
-    with _bus(args.port, rmap, doc["baud_rate"]) as bus, _Deferred():
+    with _bus(args.port, journal.rmap, doc["baud_rate"]) as bus, _Deferred() as stop:
         check_census(bus, [s["id"] for s in journal.in_doubt()], args.port)
-        outcomes = recover(bus, journal)
+        outcomes = recover(bus, journal, stop)
     _say_outcomes(outcomes, args.quiet)
-    return EXIT_OK if all(o.status == "configured" for o in outcomes) else EXIT_FAILED
+    if stop():
+        _say_interrupted(outcomes, "still in doubt; run headdesign servo recover again")
+        return 130
+    if any(o.status != "configured" for o in outcomes):
+        print(f"headdesign: {journal.path}: kept: servo(s) {', '.join(str(o.servo_id) for o in outcomes if o.status != 'configured')} "
+              "still in doubt; run headdesign servo recover again", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
 
 
-FAULT_PROBABILITIES = ("drop", "corrupt", "bad_checksum", "late", "reset_mid_write", "collision", "twin_bits")
+FAULT_PROBABILITIES = ("drop", "corrupt", "bad_checksum", "late", "reset_mid_write", "collision", "twin_bits", "lost")
 
 
 def _faults(given: dict | None, seed: int):

@@ -7,7 +7,8 @@ register.
 
 Writing a configuration is a transaction (:func:`write_configuration`): snapshot the current
 values, write them to RAM with the EEPROM locked, read every register back and compare, and only
-then unlock, write the EEPROM-area registers again and lock (the family's EEPROM save). A failure
+then save the EEPROM-area registers (markers in RAM first, so that the read-back after the save
+can tell the saved values from the RAM phase's: :func:`_save_eeprom`). A failure
 before the save restores the RAM snapshot (the EEPROM was never unlocked: the servo is
 ``unchanged``); a failure during the save completes it (saving the RAM snapshot would write
 values the servo may never have saved), and the outcome says which servo and register failed.
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 try:
     from termios import error as _TermiosError
@@ -117,6 +118,24 @@ class Bus:
         self.port.flush()
         return self.parser
 
+    def _quiet(self) -> None:
+        """After a timeout: read and drop whatever comes until the line has been quiet for
+        ``guard_s`` (at most four guards in all), so that a late reply to the request that timed
+        out is dropped here, not taken for the next request's. A reply later than that cannot
+        be told from the next request's by its bytes (a write's acknowledgement is ``FF FF ID
+        02 ERR CHK`` for every write): no claim rests on an acknowledgement alone (see
+        :func:`write_configuration`)."""
+        parser = P.PacketParser(status=True)
+        start = time.monotonic()
+        quiet_since = start
+        while (now := time.monotonic()) - quiet_since < self.guard_s and now - start < 4 * self.guard_s:
+            data = self.port.read(max(1, self.port.in_waiting or 1))
+            if data:
+                quiet_since = time.monotonic()
+                self.stats["stray_replies"] += len(parser.feed(data))
+            elif not isinstance(self.port.timeout, (int, float)) or self.port.timeout == 0:
+                time.sleep(0.001)
+
     def _replies(self, parser: "P.PacketParser", seconds: float):
         """The packets that arrive within ``seconds``, as they arrive (a half-duplex adapter,
         or loop://, echoes the request itself: the caller tells it from a reply)."""
@@ -144,8 +163,7 @@ class Bus:
                     return pkt
                 self.stats["stray_replies"] += 1
             self.stats["timeouts"] += 1
-            # A late reply must not be taken for the next request's: let the line go quiet.
-            time.sleep(self.guard_s)
+            self._quiet()
         raise BusError(sid, what, f"no valid reply after {self.retries + 1} tries ({self.timeout_s * 1e3:.0f} ms each)")
 
     # operations -----------------------------------------------------------------------
@@ -157,19 +175,30 @@ class Bus:
             return False
 
     def census(self, sid: int) -> int:
-        """How many devices answer to ``sid``: a ping, and every valid status from ``sid`` for
-        the whole timeout (a second device set to the same ID answers too). Retried while none
-        answers."""
+        """How many devices answer to ``sid``: pings, each followed by every valid status from
+        ``sid`` for the whole timeout (a second device set to the same ID answers every ping).
+        One window can also hold the late answer to an earlier ping (one that timed out, or
+        that a busy host or adapter delayed): so the count is the one two pings in a row agree
+        on (after a silent window the line must go quiet first); 0 when ``retries + 1`` pings in a row get no
+        answer. If no two agree, the count seen most often (the larger on a tie)."""
         packet = P.build_ping(sid)
+        counts: list[int] = []
+        silent = 0
         with self._port_guard(sid):
-            for _ in range(self.retries + 1):
+            for _ in range(2 * (self.retries + 1)):
                 self.stats["requests"] += 1
                 parser = self._send(packet)
                 n = sum(1 for p in self._replies(parser, self.timeout_s) if p.id == sid and bytes(p.raw) != packet and not p.params)
-                if n:
+                if n and counts and counts[-1] == n:
                     return n
-                time.sleep(self.guard_s)
-        return 0
+                counts.append(n)
+                silent = 0 if n else silent + 1
+                if silent > self.retries:
+                    return 0
+                if not n:
+                    self._quiet()
+        seen = [c for c in counts if c]
+        return max(seen, key=lambda c: (seen.count(c), c)) if seen else 0
 
     def read(self, sid: int, name: str) -> int:
         """One register (see :meth:`read_block`)."""
@@ -261,7 +290,8 @@ class Bus:
                 if len(got) == len(ids):
                     break
         if len(got) < len(ids):
-            time.sleep(self.guard_s)  # the missing replies may still come: let the line go quiet
+            with self._port_guard("-"):
+                self._quiet()  # the missing replies may still come: let the line go quiet
         return {sid: got[sid] if sid in got else self.read_block(sid, [r.name for r in regs]) for sid in ids}
 
     def _run(self, sid, names) -> list:
@@ -310,15 +340,22 @@ READ_ONLY_IN_CONFIG = ("id", "baud_rate")
 cut the servo off the bus. Set them first, one servo on the bus at a time."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class Outcome:
     """What a configuration write did to one servo."""
 
     servo_id: int
     joint: str
-    status: str  # "configured", "unchanged" (rolled back), "failed-rollback"
+    status: str
+    """``configured`` (verified, locked), ``unchanged`` (rolled back: its EEPROM as it was),
+    ``failed-rollback``, ``not-written`` (interrupted before it), ``in-doubt`` (a servo whose
+    EEPROM an earlier, interrupted save may have left part old, part new, and this
+    transaction did not end ``configured``: it stays in the journal)."""
     error: str | None = None
-    written: list[str] = field(default_factory=list)
+    written: tuple[str, ...] = ()
+
+
+IN_DOUBT_NOTE = "still in doubt: its EEPROM may be part old, part new from the interrupted save; run headdesign servo recover"
 
 
 def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
@@ -349,9 +386,9 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
             bus.write_block(sid, {n: regs[n] for n in run})
         _verify(bus, sid, regs, names)
         saving = True
-        _save_eeprom(bus, sid, {n: regs[n] for n in names if rmap.registers[n].area == "eeprom"})
-        _verify(bus, sid, regs, names)
-        return Outcome(sid, joint, "configured", None, names)
+        _save_eeprom(bus, sid, {n: regs[n] for n in names if rmap.registers[n].area == "eeprom"}, snapshot)
+        _verify(bus, sid, regs, [n for n in names if rmap.registers[n].area != "eeprom"])  # the save verified the others
+        return Outcome(sid, joint, "configured", None, tuple(names))
     except BusError as e:
         if saving:
             # The EEPROM save had begun: its old image is not known (a servo's saved values cannot
@@ -361,7 +398,7 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
                 _restore(bus, sid, regs, names, eeprom=True)
             except BusError as e2:
                 return Outcome(sid, joint, "failed-rollback", f"{e}; completing the save: {e2}")
-            return Outcome(sid, joint, "configured", f"completed after: {e}", names)
+            return Outcome(sid, joint, "configured", f"completed after: {e}", tuple(names))
         try:
             _restore(bus, sid, snapshot, names, eeprom=False)
         except BusError as e2:  # the EEPROM was never unlocked: a power cycle brings the old values back
@@ -381,32 +418,59 @@ def neighbour_runs(rmap, names) -> list[list[str]]:
     return [[r.name for r in run] for run in runs]
 
 
-def _save_eeprom(bus: Bus, sid: int, values: dict) -> None:
-    """Unlock, write, lock; registers at neighbouring addresses go in one packet each, so the
-    save takes as few packets as the map allows (the window in which an interruption leaves the
-    EEPROM part old, part new). A servo that resets meanwhile comes back locked with part of
-    the values saved: check that it is still unlocked before locking, else fail."""
+def save_markers(rmap, values: dict, before: dict | None = None) -> dict:
+    """What RAM holds just before the save, per EEPROM register: a value that is not the one
+    to save — what the servo had (``before``) where that differs, else one count beside it,
+    inside the register's range (a gain 0.01 firmware unit off, a limit one encoder count)."""
+    out = {}
+    for n, v in values.items():
+        reg = rmap.registers[n]
+        b = (before or {}).get(n, v)
+        out[n] = b if b != v and reg.min <= b <= reg.max else (v - 1 if v > reg.min else v + 1)
+    return out
+
+
+def _save_eeprom(bus: Bus, sid: int, values: dict, before: dict | None = None) -> None:
+    """Save ``values`` to the EEPROM so that the read-back proves it.
+
+    READ returns RAM, and after the RAM phase RAM already holds the new values: a write lost on
+    the line whose acknowledgement was a late one of an earlier write (every acknowledgement
+    is the same six bytes) would read back as saved. So the save first writes *markers* to RAM
+    with the EEPROM locked (values that are not the new ones, :func:`save_markers`) and reads
+    them back; then it unlocks, writes each run of neighbouring registers in one packet (the
+    window in which an interruption leaves the EEPROM part old, part new), reads the lock
+    (still 0: the servo did not reset, so it was unlocked for every write — nothing else sets
+    it to 0), locks and reads every value back: a register that reads the new value after
+    reading its marker was written while unlocked, so saved (or the servo reloaded it from an
+    EEPROM that holds it). Every read here is confirmed (two replies of different lengths that
+    agree), so one late reply cannot stand for the servo's answer."""
+    markers = save_markers(bus.rmap, values, before)
+    for run in neighbour_runs(bus.rmap, values):
+        bus.write_block(sid, {n: markers[n] for n in run})
+    _verify(bus, sid, markers, values)
     bus.write(sid, "lock", 0)
     for run in neighbour_runs(bus.rmap, values):
         bus.write_block(sid, {n: values[n] for n in run})
-    if bus.read(sid, "lock") != 0:
-        raise BusError(sid, "lock", "the servo reset during the EEPROM save")
+    if bus.read_confirmed(sid, ["lock"])["lock"] != 0:
+        raise BusError(sid, "lock", "locked after the EEPROM writes: the unlock was lost or the servo reset during the save")
     _lock(bus, sid)
+    _verify(bus, sid, values, values)
 
 
 def _lock(bus: Bus, sid: int) -> None:
-    """Lock the EEPROM and read the lock back: a write that reached the servo changed (bit
-    errors the checksum cannot see) must not leave RAM writes going to the EEPROM."""
+    """Lock the EEPROM and read the lock back (two replies that agree): a write that reached
+    the servo changed (bit errors the checksum cannot see), or was lost with a late
+    acknowledgement taken for its own, must not leave RAM writes going to the EEPROM."""
     bus.write(sid, "lock", 1)
-    if bus.read(sid, "lock") != 1:
+    if bus.read_confirmed(sid, ["lock"])["lock"] != 1:
         raise BusError(sid, "lock", "still unlocked after writing 1")
 
 
 def _verify(bus: Bus, sid: int, regs: dict, names) -> None:
-    for run in neighbour_runs(bus.rmap, names):
-        for n, got in bus.read_block(sid, run).items():
-            if got != regs[n]:
-                raise BusError(sid, n, f"read back {got}, wrote {regs[n]}")
+    """Every register of ``names`` reads ``regs[name]`` (two replies that agree)."""
+    for n, got in bus.read_confirmed(sid, names).items():
+        if got != regs[n]:
+            raise BusError(sid, n, f"read back {got}, wrote {regs[n]}")
 
 
 def _restore(bus: Bus, sid: int, snapshot: dict, names, eeprom: bool, attempts: int = 10) -> None:
@@ -417,25 +481,30 @@ def _restore(bus: Bus, sid: int, snapshot: dict, names, eeprom: bool, attempts: 
             _lock(bus, sid)
             for run in neighbour_runs(bus.rmap, names):
                 bus.write_block(sid, {n: snapshot[n] for n in run})
+            _verify(bus, sid, snapshot, names)
             if eeprom:
                 _save_eeprom(bus, sid, {n: snapshot[n] for n in names if bus.rmap.registers[n].area == "eeprom"})
-            _verify(bus, sid, snapshot, names)
+                _verify(bus, sid, snapshot, [n for n in names if bus.rmap.registers[n].area != "eeprom"])
             return
         except BusError as e:
             last = e
     raise last
 
 
-def write_firmware(bus: Bus, doc: dict, journal=None, stop=None) -> list[Outcome]:
+def write_firmware(bus: Bus, doc: dict, journal=None, stop=None, in_doubt=()) -> list[Outcome]:
     """Configure every servo of a firmware file; each one is its own transaction.
 
     With a :class:`~headdesign.servo.journal.Journal`, each servo's state is recorded before
     and after its transaction, so that an export killed at any byte can be found and completed
     (:func:`recover`); the journal goes once every servo ended whole. ``stop`` (a callable) is
     asked before each servo: when it says so (Ctrl-C, SIGTERM), the servo in flight has
-    finished and the rest are left untouched (status ``not-written``)."""
+    finished and the rest are left untouched (status ``not-written``). ``in_doubt``: IDs of
+    servos whose EEPROM may already be part old, part new (found unlocked): such a servo
+    leaves the journal only ``configured``."""
     if journal is not None:
         journal.begin(doc, bus.url)
+        for sid in in_doubt:
+            journal.mark(sid, "writing")
     out = []
     for s in doc["servos"]:
         if stop is not None and stop():
@@ -444,24 +513,35 @@ def write_firmware(bus: Bus, doc: dict, journal=None, stop=None) -> list[Outcome
         if journal is not None:
             journal.mark(s["id"], "writing")
         o = write_configuration(bus, s)
+        if o.status != "configured" and s["id"] in in_doubt:
+            o = replace(o, status="in-doubt", error=f"{o.error}; {IN_DOUBT_NOTE}")
         if journal is not None:
-            journal.mark(s["id"], o.status)
+            journal.mark(s["id"], "writing" if o.status == "in-doubt" else o.status)
         out.append(o)
     if journal is not None and not journal.in_doubt():
         journal.finish()
     return out
 
 
-def recover(bus: Bus, journal) -> list[Outcome]:
+def recover(bus: Bus, journal, stop=None) -> list[Outcome]:
     """Complete what an interrupted export left: every servo the journal has in doubt is
-    written its configuration again (a whole transaction, verified); the journal goes when none
-    is left in doubt. Returns the outcomes (empty: nothing was in doubt)."""
+    written its configuration again (a whole transaction, verified). A servo stays in doubt
+    until a transaction on it ends ``configured``: one that fails before its own save restores
+    RAM, but its EEPROM is still as the interrupted save left it (status ``in-doubt``). The
+    journal goes when none is left in doubt. ``stop`` is asked before each servo, as in
+    :func:`write_firmware`. Returns the outcomes (empty: nothing was in doubt)."""
     if journal.load() is None:
         return []
     out = []
     for s in journal.in_doubt():
+        if stop is not None and stop():
+            out.append(Outcome(s["id"], s["joint"], "not-written", f"interrupted before this servo; {IN_DOUBT_NOTE}"))
+            continue
         o = write_configuration(bus, {"id": s["id"], "joint": s["joint"], "registers": s["registers"]})
-        journal.mark(s["id"], o.status)
+        if o.status == "configured":
+            journal.mark(s["id"], "configured")
+        else:
+            o = replace(o, status="in-doubt", error=f"{o.error}; {IN_DOUBT_NOTE}")
         out.append(o)
     if not journal.in_doubt():
         journal.finish()

@@ -40,8 +40,15 @@ class Faults:
     reset_mid_write: float = 0.0  # a write is half applied, then the servo resets (RAM lost)
     collision: float = 0.0       # garbage from another talker precedes the reply
     twin_bits: float = 0.0       # two reply bits changed so that the checksum still holds
+    lost: float = 0.0            # the request never reaches the servo (not executed, no reply)
     missing_ids: tuple[int, ...] = ()
+    schedule: tuple[tuple[int, str], ...] = ()
+    """Faults at given requests: ``(n, kind)`` hits the emulator's ``n``-th request (from 1)
+    with ``kind`` — ``"lost"``, ``"drop"`` or ``"late"`` (by ``late_s``) — on top of the
+    probabilities: a fault a test places exactly."""
     seed: int = 0
+
+    SCHEDULED = ("lost", "drop", "late")
 
 
 class EmulatedServo:
@@ -244,6 +251,14 @@ class Emulator:
         self.faults = faults or Faults()
         self.rng = random.Random(self.faults.seed)
         self.log: list[str] = []
+        self.requests = 0
+        """Requests received so far (what ``Faults.schedule`` counts)."""
+        self._schedule = dict(self.faults.schedule)
+        for n, kind in self._schedule.items():
+            if kind not in Faults.SCHEDULED:
+                raise ValueError(f"Faults.schedule: request {n}: {kind!r} is not one of {', '.join(Faults.SCHEDULED)}")
+        self._parser = P.PacketParser()
+        self._forced: str | None = None  # the scheduled fault of the request being handled
         self._late: list[tuple[float, bytes]] = []
         self.virtual_dt_s = virtual_dt_s
         self.vclock = 0.0
@@ -259,14 +274,35 @@ class Emulator:
             return []
         return [s for s in self.servos if s.servo_id == sid]
 
+    def place(self, request: int, kind: str) -> None:
+        """A fault at the ``request``-th request (from 1), as ``Faults.schedule`` places them:
+        for a test that decides where while the bus runs."""
+        if kind not in Faults.SCHEDULED:
+            raise ValueError(f"{kind!r} is not one of {', '.join(Faults.SCHEDULED)}")
+        self._schedule[request] = kind
+
+    def receive(self, data: bytes) -> bytes:
+        """Bytes from the host, in pieces of any size: the replies to the requests they
+        complete (what a pty or a port carries back)."""
+        out = b""
+        for pkt in self._parser.feed(data):
+            out += self.handle(pkt) or b""
+        return out
+
     def handle(self, pkt: "P.Packet") -> bytes | None:
         """The reply bytes to a request (None: no reply), with faults applied. A reply the
         ``late`` fault delays is not returned: :meth:`late_replies` gives it when it is due.
-        Every device that answers to the ID replies, one after the other."""
+        Every device that answers to the ID replies, one after the other. A request the
+        ``lost`` fault hits never reached the servos: nothing is executed."""
         f, rng = self.faults, self.rng
         if self.virtual_dt_s:
             self.vclock += self.virtual_dt_s
+        self.requests += 1
+        self._forced = self._schedule.get(self.requests)
         ins, sid = pkt.instruction_or_error, pkt.id
+        if self._forced == "lost" or (f.lost and rng.random() < f.lost):
+            self.log.append(f"request {self.requests} to {sid} lost")
+            return None
         if ins == P.SYNC_WRITE:
             addr, length = pkt.params[0], pkt.params[1]
             body = pkt.params[2:]
@@ -303,7 +339,8 @@ class Emulator:
     def _faulty(self, sid: int, reply: bytes) -> bytes | None:
         """A reply with the injected faults applied (None: lost or delayed)."""
         f, rng = self.faults, self.rng
-        if rng.random() < f.drop:
+        forced = self._forced
+        if rng.random() < f.drop or forced == "drop":
             self.log.append(f"dropped reply to {sid}")
             return None
         out = bytearray(reply)
@@ -320,7 +357,7 @@ class Emulator:
             out[i], out[j] = (out[i] + d) & 0xFF, (out[j] - d) & 0xFF
         if rng.random() < f.collision:
             out = bytearray(rng.randbytes(rng.randrange(1, 6))) + out
-        if rng.random() < f.late:
+        if rng.random() < f.late or forced == "late":
             self._late.append((time.monotonic() + f.late_s, bytes(out)))
             self.log.append(f"late reply to {sid}")
             return None
@@ -365,7 +402,6 @@ class PtyServer:
     def _run(self):
         import select
 
-        parser = P.PacketParser()
         try:
             while not self._stop.is_set():
                 wait = self.emulator.next_late_s()
@@ -376,11 +412,9 @@ class PtyServer:
                     os.write(self.master, reply)
                 if not r:
                     continue
-                data = os.read(self.master, 1024)
-                for pkt in parser.feed(data):
-                    reply = self.emulator.handle(pkt)
-                    if reply:
-                        os.write(self.master, reply)
+                reply = self.emulator.receive(os.read(self.master, 1024))
+                if reply:
+                    os.write(self.master, reply)
         except BaseException as e:  # noqa: BLE001 - kept for whoever stops the server, and said
             if not self._stop.is_set():
                 self.error = e

@@ -37,15 +37,23 @@ def load_schema(name: str = "firmware") -> dict:
     return json.loads(resources.files("headdesign").joinpath(f"schemas/{name}.schema.json").read_text(encoding="utf-8"))
 
 
-def _validate(doc, file, name: str) -> None:
+def validate_schema(doc, file, name: str, error: type[InputError] = None) -> None:
+    """Raise ``error`` (default :class:`ExportError`) naming the file and the deepest field
+    unless ``doc`` validates against ``headdesign/schemas/<name>.schema.json``."""
     import jsonschema
 
     schema = load_schema(name)
     errors = sorted(jsonschema.validators.validator_for(schema)(schema).iter_errors(doc), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path))))
     if errors:
         e = errors[-1]  # the deepest: it names the field
-        where = ".".join(str(p) for p in e.absolute_path) or "(root)"
-        raise ExportError(file, where, f"does not match the {name} schema: {e.message}")
+        path = [str(p) for p in e.absolute_path]
+        if e.validator == "required" and isinstance(e.instance, dict):  # name the missing field itself
+            missing = next(k for k in e.validator_value if k not in e.instance)
+            raise (error or ExportError)(file, ".".join([*path, missing]), f"missing (the {name} schema requires it)")
+        raise (error or ExportError)(file, ".".join(path) or "(root)", f"does not match the {name} schema: {e.message}")
+
+
+_validate = validate_schema
 
 
 def validate_firmware(doc: dict, file=None) -> None:

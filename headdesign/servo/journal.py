@@ -13,9 +13,11 @@ naming every servo of the export with its state:
 - ``failed-rollback``: its transaction failed and its rollback did too.
 
 Recovery writes the journal's configuration again to every servo that is ``writing`` or
-``failed-rollback`` (a transaction ends with the servo locked and its configuration verified, or
-rolled back), and removes the journal once no servo is left in doubt. A servo never touched
-(``pending``) needs nothing.
+``failed-rollback``; a servo stays in doubt until a transaction on it ends ``configured``
+(verified, locked) — one that fails before its own save leaves the EEPROM as the interrupted
+save did — and the journal is removed only once no servo is left in doubt, never by a failed
+recovery. A servo never touched (``pending``) needs nothing. The journal is a foreign file: it is
+checked whole (:func:`check_journal`) before any of it is used.
 """
 
 from __future__ import annotations
@@ -23,9 +25,13 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .._io import read_json, write_json
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from .protocol import RegisterMap
 
 FORMAT = "headdesign-journal"
 IN_DOUBT = ("writing", "failed-rollback")
@@ -42,25 +48,60 @@ def default_journal(port: str) -> Path:
     return base / f"bus-{re.sub(r'[^A-Za-z0-9._-]+', '_', port).strip('_') or 'port'}.journal.json"
 
 
+def check_journal(doc, path) -> tuple[dict, "RegisterMap"]:
+    """The one validator of a journal (a foreign file: another version, a hand edit, a disk
+    error may have made it): the whole document against ``headdesign/schemas/journal.schema.json``,
+    then what a schema cannot say — the register map it names loads, its baud rate is one of
+    the map's, no two servos share an ID, every register is in the map and every raw value
+    within the register's range. Returns (document, register map); a :class:`JournalError`
+    names the journal and the field."""
+    from .firmware import validate_schema
+    from .protocol import load_register_map
+
+    validate_schema(doc, path, "journal", JournalError)
+    where = Path(doc["register_map"])
+    if not where.is_file():
+        raise JournalError(path, "register_map", f"{where}: file not found")
+    try:
+        rmap = load_register_map(where)
+    except InputError as e:
+        raise JournalError(path, "register_map", " ".join(str(e).split())) from None
+    if rmap.baud_rates and doc["baud_rate"] not in rmap.baud_rates:
+        raise JournalError(path, "baud_rate", f"{doc['baud_rate']} bit/s is not a rate of the {rmap.family} map "
+                                              f"({', '.join(str(b) for b in sorted(rmap.baud_rates))})")
+    seen = {}
+    for k, s in enumerate(doc["servos"]):
+        if s["id"] in seen:
+            raise JournalError(path, f"servos.{k}.id", f"{s['id']} is also servos.{seen[s['id']]}'s")
+        seen[s["id"]] = k
+        for name, raw in s["registers"].items():
+            field = f"servos.{k}.registers.{name}"
+            reg = rmap.registers.get(name)
+            if reg is None:
+                raise JournalError(path, field, f"not in the register map {where}")
+            if isinstance(raw, bool) or not isinstance(raw, int) or not reg.min <= raw <= reg.max:
+                raise JournalError(path, field, f"raw value {raw!r} outside {reg.min}..{reg.max}")
+            if not reg.writable:
+                raise JournalError(path, field, "a read-only register")
+    return doc, rmap
+
+
 class Journal:
     """The journal file of one bus."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.doc: dict | None = None
+        self.rmap = None
+        """The register map the loaded journal names."""
 
     def load(self) -> dict | None:
-        """The journal left by an earlier export, or None."""
+        """The journal left by an earlier export, or None. Checked whole before any of it is
+        used (:func:`check_journal`); its register map is :attr:`rmap`."""
         if not self.path.exists():
             return None
-        doc = read_json(self.path, JournalError)
-        ok = (isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(doc.get("servos"), list)
-              and all(isinstance(s, dict) and isinstance(s.get("id"), int) and isinstance(s.get("registers"), dict)
-                      and s.get("state") in ("pending", "writing", "configured", "unchanged", "failed-rollback") for s in doc["servos"]))
-        if not ok:
-            raise JournalError(self.path, "", "not a headdesign journal (move it away to start afresh)")
-        self.doc = doc
-        return doc
+        self.doc, self.rmap = check_journal(read_json(self.path, JournalError), self.path)
+        return self.doc
 
     def begin(self, firmware: dict, port: str) -> None:
         """Record the configuration about to be written (before any byte goes to a servo)."""
