@@ -6,6 +6,7 @@ import math
 import tomllib
 from pathlib import Path
 
+from ._ranges import Range
 from .errors import DesignError, InputError
 
 
@@ -36,6 +37,11 @@ def _finite(v, err) -> float:
     return f
 
 
+def _short(v) -> str:
+    t = repr(v)
+    return t if len(t) <= 120 else t[:117] + "..."
+
+
 class Reader:
     """Typed, strict access to one TOML table; every error names file and field."""
 
@@ -60,15 +66,21 @@ class Reader:
             raise self.err(key, "missing")
         return True
 
-    def float(self, key, default=_REQUIRED) -> float:
+    def float(self, key, default=_REQUIRED, *, within: Range | None = None) -> float:
+        """A finite number; with ``within``, in that physical range (a default is returned as
+        is, unchecked)."""
         if self._absent(key, default):
             return default
         v = self.t[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.err(key, f"must be a number, got {v!r}")
-        return _finite(v, lambda reason: self.err(key, reason))
+        f = _finite(v, lambda reason: self.err(key, reason))
+        if within is not None and f not in within:
+            raise self.err(key, within.reason(v))
+        return f
 
-    def int(self, key, default=_REQUIRED) -> int:
+    def int(self, key, default=_REQUIRED, *, within: Range | None = None) -> int:
+        """An integer of at most 63 bits; with ``within``, in that range."""
         if self._absent(key, default):
             return default
         v = self.t[key]
@@ -76,6 +88,8 @@ class Reader:
             raise self.err(key, f"must be an integer, got {v!r}")
         if abs(v) >= 2**63:
             raise self.err(key, f"must be an integer of at most 63 bits, got one of {len(str(abs(v)))} digits")
+        if within is not None and v not in within:
+            raise self.err(key, within.reason(v))
         return v
 
     def str(self, key, default=_REQUIRED) -> str:
@@ -86,17 +100,25 @@ class Reader:
             raise self.err(key, f"must be a string, got {v!r}")
         return v
 
-    def vector(self, key, n: int | None, default=_REQUIRED) -> tuple[float, ...]:
+    def vector(self, key, n: int | None, default=_REQUIRED, *, within: Range | None = None,
+               max_len: int = 100_000) -> tuple[float, ...]:
+        """A list of ``n`` finite numbers (any number up to ``max_len`` when ``n`` is None);
+        with ``within``, each in that range (the error names the element, ``key[i]``)."""
         if self._absent(key, default):
             return tuple(default)
         v = self.t[key]
         if not isinstance(v, list) or (n is not None and len(v) != n):
-            raise self.err(key, f"must be a list of {n} numbers, got {v!r}")
+            raise self.err(key, f"must be a list of {n if n is not None else 'finite'} numbers, got {_short(v)}")
+        if len(v) > max_len:
+            raise self.err(key, f"at most {max_len:,} numbers, got {len(v):,}")
         out = []
         for i, x in enumerate(v):
             if isinstance(x, bool) or not isinstance(x, (int, float)):
                 raise self.err(f"{key}[{i}]", f"must be a number, got {x!r}")
-            out.append(_finite(x, lambda reason: self.err(f"{key}[{i}]", reason)))
+            f = _finite(x, lambda reason: self.err(f"{key}[{i}]", reason))
+            if within is not None and f not in within:
+                raise self.err(f"{key}[{i}]", within.reason(x))
+            out.append(f)
         return tuple(out)
 
     def existing_file(self, key, what: str, relative_to: str | None = None) -> Path:

@@ -110,20 +110,23 @@ design = "../studies/designs/bbcpd.toml"
 [[pose]]
 camera = "left"
 image = "l0.png"
+joints_deg = { tilt = 0.0, left_pan = 0.0 }
 [[pose]]
 camera = "right"
 image = "r0.png"
+joints_deg = { tilt = 0.0, right_pan = 0.0 }
 [[pose]]
 camera = "left"
 image = "l1.png"
-joints_deg = { tilt = 5.0 }
+joints_deg = { tilt = 5.0, left_pan = 0.0 }
 [[zero]]
 camera = "left"
 image = "zl.png"
-joints_deg = { tilt = 10.0 }
+joints_deg = { tilt = 10.0, left_pan = 0.0 }
 [[zero]]
 camera = "right"
 image = "zr.png"
+joints_deg = { tilt = 0.0, left_pan = 0.0, right_pan = 0.0 }
 """
 IMAGES = {f"cal/{n}.png": _png() for n in ("l0", "r0", "l1", "zl", "zr")}
 
@@ -335,15 +338,37 @@ CASES = [
     images_case("images-board-not-found", "manifest.toml", "pose[0].image", "checkerboard"),
     images_case("images-not-an-image", "manifest.toml", "zero[0].image", "not an image", files={"cal/zl.png": b"not a png"}),
     images_case("images-suffix", "manifest.toml", "pose[0].image", "PNG or JPG", old='image = "l0.png"', new='image = "l0.bmp"'),
-    images_case("images-no-initial-view", "manifest.toml", "pose", "initial position", old='image = "r0.png"',
-                new='image = "r0.png"\njoints_deg = { tilt = 5.0 }'),
+    images_case("images-no-initial-view", "manifest.toml", "pose", "initial position", old="{ tilt = 0.0, right_pan = 0.0 }",
+                new="{ tilt = 5.0, right_pan = 0.0 }"),
     images_case("images-no-zero-view", "manifest.toml", "zero", "right", old='camera = "right"\nimage = "zr.png"', new='camera = "left"\nimage = "zr.png"'),
     images_case("images-unknown-camera", "manifest.toml", "pose[0].camera", old='camera = "left"', new='camera = "middle"'),
-    images_case("images-unknown-joint", "manifest.toml", "pose[2].joints_deg.neck", old="{ tilt = 5.0 }", new="{ neck = 5.0 }"),
-    images_case("images-joint-range", "manifest.toml", "pose[2].joints_deg.tilt", "90 deg", old="{ tilt = 5.0 }", new="{ tilt = 500.0 }"),
+    images_case("images-unknown-joint", "manifest.toml", "pose[2].joints_deg.neck", old="{ tilt = 5.0,", new="{ neck = 5.0, tilt = 5.0,"),
+    images_case("images-joint-range", "manifest.toml", "pose[2].joints_deg.tilt", "90 deg", old="{ tilt = 5.0,", new="{ tilt = 500.0,"),
     images_case("images-upright-text", "manifest.toml", "images_upright", old='design = "../', new='images_upright = "yes"\ndesign = "../'),
     images_case("images-board-rows", "manifest.toml", "board.rows", old="[[pose]]", new="[board]\nrows = 1\n\n[[pose]]"),
     images_case("images-scenes-flag", "--scenes", argv=f"gaze {MF} --json c.json --scenes 3"),
+    # ------------------------------------------------------------------ finite but absurd values (the issue's findings)
+    C("absurd-gaze-depth", f"gaze {GZ} --json g.json", "gaze.toml", "gaze.depth_m[1]", "0.3..300 m",
+      edits={GZ: ("template_px = 30", "template_px = 30\ndepth_m = [0.8, 1e300]")}),
+    images_case("absurd-board-square", "manifest.toml", "board.square_mm", "1..200 mm", old="[[pose]]",
+                new="[board]\nsquare_mm = 1e300\n\n[[pose]]"),
+    C("absurd-og-duration-envelope", f"envelope {ENV}", "envelope.toml", "motions.optimal_gaze_shift.duration_s", "s",
+      edits={ENV: ("duration_s = 0.8 ", "duration_s = 1e300 ")}),
+    C("absurd-og-duration-sweep", f"sweep {SW} -o s.csv", "sweep.toml", "motions.fig12.duration_s",
+      edits={SW: ('kind = "ramp_cruise"\njoint = "tilt"\nspeed_deg_s = 60.0\naccel_time_s = 0.5\nend_deg = 90.0',
+                  'kind = "optimal_gaze"\nfrom_m = [0.8, 0.7, 0.78]\nto_m = [0.8, -0.7, -0.14]\nduration_s = 1e300')}),
+    C("absurd-og-shift-D", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "shifts.example_2.D[0]", "eye separations",
+      edits={OG: ("D = [5.7, -0.5, 2.3]", "D = [1e12, -0.5, 2.3]")}),
+    C("absurd-log-position", f"servo identify l.csv --nominal {SM}", "l.csv", "position_deg", "sample 3",
+      edits={"l.csv": _log(rows="0,0,0\n0.001,5,1\n0.002,5,1e300\n" + "\n".join(f"{k * 0.001:.6f},5,5" for k in range(3, 200)))}),
+    C("absurd-gaze-noise", f"gaze {GZ} --json g.json", "gaze.toml", "camera.noise_std", "grey levels",
+      edits={GZ: ("noise_std = 1.0", "noise_std = 1e300")}),
+    C("absurd-og-to-far", f"envelope {ENV}", "envelope.toml", "motions.optimal_gaze_shift.to_m[0]", "m",
+      edits={ENV: ("to_m = [0.8, -0.7, -0.14]", "to_m = [1e9, -0.7, -0.14]")}),
+    images_case("images-joints-missing", "manifest.toml", "pose[1].joints_deg", "missing",
+                old='image = "r0.png"\njoints_deg = { tilt = 0.0, right_pan = 0.0 }\n', new='image = "r0.png"\n'),
+    images_case("images-joint-of-its-camera-missing", "manifest.toml", "zero[0].joints_deg.tilt", "missing",
+                old="{ tilt = 10.0, left_pan = 0.0 }", new="{ left_pan = 0.0 }"),
     C("gaze-not-adjusted-alone", f"gaze {GZ} --json g.json --not-adjusted", "--not-adjusted"),
     # ------------------------------------------------------------------ optimal_gaze profile (design motions)
     C("profile-og-no-cameras", f"torque {TQ} --json t.json", "romeo_head.toml", "profile.kind", "left_camera_optical",
@@ -531,12 +556,15 @@ def _run(case: Case, tmp: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def outcomes(tmp_path_factory):
-    """Every case, run four at a time (each is a process that mostly imports): {id: outcome}."""
+def outcomes(request, tmp_path_factory):
+    """Every selected case (all, or those ``-k`` keeps), run four at a time (each is a process
+    that mostly imports): {id: outcome}."""
     from concurrent.futures import ThreadPoolExecutor
 
+    selected = {item.callspec.params["case"].id for item in request.session.items
+                if getattr(item, "module", None) is request.module and "case" in getattr(getattr(item, "callspec", None), "params", {})}
     with ThreadPoolExecutor(max_workers=4) as pool:
-        futures = {c.id: pool.submit(_run, c, tmp_path_factory.mktemp(c.id)) for c in CASES}
+        futures = {c.id: pool.submit(_run, c, tmp_path_factory.mktemp(c.id)) for c in CASES if c.id in selected}
         return {k: f.result() for k, f in futures.items()}
 
 

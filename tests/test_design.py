@@ -68,8 +68,8 @@ def _edit(path, pattern, replacement, count=1):
 BAD = {
     "missing field": ("catalogue.toml", r"^stall_torque_Nm = .*$", "", "catalogue.toml", "servo.stall_torque_Nm", "missing"),
     "unknown field": ("bbcpd.toml", r"^pan_offset_m = .*$", "pan_ofset_m = 0.064", "bbcpd.toml", "layout.pan_ofset_m", "unknown field"),
-    "zero mass": ("catalogue.toml", r"^mass_kg = 0.10$", "mass_kg = 0.0", "catalogue.toml", "camera.mass_kg", "> 0"),
-    "negative mass": ("catalogue.toml", r"^mass_kg = 0.065$", "mass_kg = -0.065", "catalogue.toml", "servo.mass_kg", "> 0"),
+    "zero mass": ("catalogue.toml", r"^mass_kg = 0.10$", "mass_kg = 0.0", "catalogue.toml", "camera.mass_kg", r"must be in 0\.0001\.\.100 kg"),
+    "negative mass": ("catalogue.toml", r"^mass_kg = 0.065$", "mass_kg = -0.065", "catalogue.toml", "servo.mass_kg", r"must be in 0\.0001\.\.100 kg"),
     "NaN": ("catalogue.toml", r"^mass_kg = 0.30$", "mass_kg = nan", "catalogue.toml", "braced_frame.mass_kg", "finite"),
     "inertia not positive definite": (
         "catalogue.toml", r"^density_kg_m3 = 2700.0\s+# aluminium housing.*$",

@@ -418,7 +418,7 @@ def _top(key, value):
     (_set("id", "min", -1), "registers.id.min", "does not fit"),
     (_set("id", "address", 256), "registers.id.address", "0..255"),
     (_set("max_torque", "address", 255), "registers.max_torque.address", "runs past address 255"),
-    (_set("id", "scale", 0.0), "registers.id.scale", "> 0"),
+    (_set("id", "scale", 0.0), "registers.id.scale", "must be in 1e-09..1e+06"),
     (_set("id", "unit", " "), "registers.id.unit", "say what"),
     (_pop("id", "scale"), "registers.id.scale", "missing"),
     (_top("colour", "red"), "colour", "unknown field"),

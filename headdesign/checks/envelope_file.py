@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._frozen import freeze_fields
+from .._ranges import SAMPLE_STEP_S
 from .._toml import Reader, read_toml
 from ..design import JOINTS
 from ..errors import StudyError
@@ -119,7 +120,7 @@ def load_envelope(path: str | Path) -> EnvelopeStudy:
     tol = read_tolerances(path, r.table("tolerances", default={}))
     reqs = read_requirements(path, r.table("requirements"), {n: d.servos for n, d in designs.items()}, servos,
                              tuning={n: d.tuning for n, d in designs.items()})
-    step_dt = r.float("dt_s", 1e-3)
+    step_dt = r.float("dt_s", 1e-3, within=SAMPLE_STEP_S)
     if step_dt <= 0:
         raise StudyError(path, "dt_s", f"must be > 0, got {step_dt}")
     return EnvelopeStudy(path, r.str("title", default=path.stem), servos, designs, motions, tol, reqs, step_dt)

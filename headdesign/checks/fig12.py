@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .._frozen import freeze_fields
+from .. import _ranges as R
 from .._toml import Reader
 from ..design import Design, build_assembly, compose, load_design
 from ..dynamics import (
@@ -34,12 +35,13 @@ from ..dynamics import (
     design_load_solids,
     read_profile_study,
 )
+from ..design.design_file import design_field_range
 from ..errors import DesignError, StudyError
 from .fig12_findings import compute_findings
 
 
 def _tolerance(fr) -> float:
-    tol = fr.float("tolerance", 0.02)
+    tol = fr.float("tolerance", 0.02, within=R.RELATIVE_TOLERANCE)
     if not 0 < tol < 1:
         raise StudyError(fr.file, "fit.tolerance", f"the largest relative error accepted, between 0 and 1; got {tol:g}")
     return tol
@@ -74,7 +76,7 @@ def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
     designs = doc.get("designs")
     if not isinstance(designs, list) or len(designs) < 2 or not all(isinstance(d, str) for d in designs):
         raise StudyError(path, "designs", "must list at least two design files")
-    readout = tuple(r.vector("readout_deg", None))
+    readout = tuple(r.vector("readout_deg", None, within=R.JOINT_ANGLE_DEG, max_len=1000))
     pr = Reader(path, r.table("paper"), "paper.", StudyError)
     readout_keys = {f"{a:g}" for a in readout}
     unit = pr.str("unit")
@@ -96,7 +98,7 @@ def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
                 raise StudyError(path, f"paper.{k}.{a}", "keys are angles in degrees, e.g. \"90\"") from None
             if key not in readout_keys:
                 raise StudyError(path, f"paper.{k}.{a}", f"angle not in readout_deg {list(readout)}")
-            paper[k][key] = vr.float(a) * scales[unit]
+            paper[k][key] = vr.float(a, within=R.SIGNED_TORQUE_NM.scaled(1 / scales[unit], unit)) * scales[unit]
     fr = Reader(path, r.table("fit"), "fit.", StudyError)
     fr.allow({"tolerance", "parameters"})
     params = []
@@ -108,7 +110,8 @@ def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
             raise StudyError(path, f"fit.parameters[{i}]", "must be a table")
         pr_ = Reader(path, p, f"fit.parameters[{i}].", StudyError)
         pr_.allow({"path", "start", "lower", "upper", "design", "label"})
-        lo, hi, st = pr_.float("lower"), pr_.float("upper"), pr_.float("start")
+        within = design_field_range(pr_.str("path"))  # the field's own range in the design file (SI)
+        lo, hi, st = pr_.float("lower", within=within), pr_.float("upper", within=within), pr_.float("start", within=within)
         if not lo < hi:
             raise StudyError(path, f"fit.parameters[{i}].lower", f"lower {lo} must be below upper {hi}")
         if not lo <= st <= hi:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _ranges as R
 from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import JOINTS
@@ -185,22 +186,21 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
             given = [k for k in kind.limit_units if k in tbl]
             if len(given) != 1:
                 raise StudyError(path, prefix, f"give exactly one limit of {', '.join(kind.limit_units)}")
-            limit = r.float(given[0]) * kind.limit_units[given[0]]
-            if limit <= 0:
-                raise StudyError(path, f"{prefix}.{given[0]}", f"must be > 0, got {tbl[given[0]]}")
+            limit = r.float(given[0], within=LIMIT_RANGES[given[0]]) * kind.limit_units[given[0]]
         gaze = {}
         if name in NEEDS_GAZE:
             cal = tbl.get("calibrated", True)
             if not isinstance(cal, bool):
                 raise StudyError(path, f"{prefix}.calibrated", f"true or false, got {cal!r}")
             gaze = {"calibrated": cal, "samples": r.int("samples", 8), "trials": r.int("trials", 3), "ablation_samples": r.int("ablation_samples", 2)}
+            # (each count's range, 0 or 1..10000, checked below)
             for k, lo in (("samples", 1), ("trials", 1), ("ablation_samples", 0)):
                 if not lo <= gaze[k] <= 10000:
                     raise StudyError(path, f"{prefix}.{k}", f"{lo}..10000, got {gaze[k]}")
             for dname in ds or tuple(assignments):
                 if (tuning or {}).get(dname) is None:
                     raise StudyError(path, f"designs.{dname}.tuning", f"missing: requirement {name} needs the gains the servos run (their static error)")
-        dwell = r.float("dwell_s", 0.0) if name == "rms_torque" else 0.0
+        dwell = r.float("dwell_s", 0.0, within=R.MOTION_TIME_S) if name == "rms_torque" else 0.0
         if dwell < 0:
             raise StudyError(path, f"{prefix}.dwell_s", f"must be >= 0, got {dwell}")
         if kind.rating:
@@ -212,6 +212,14 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
                                reserve_fraction=margin if name == "torque_speed" else None, absolute_limit=limit, dwell_s=dwell,
                                gaze=gaze))
     return tuple(out)
+
+
+LIMIT_RANGES = {"max_W": R.POWER_W, "max_mW": R.POWER_W.scaled(1e3, "mW"), "max_J": R.ENERGY_J, "max_mJ": R.ENERGY_J.scaled(1e3, "mJ"),
+                "max_kg": R.HEAD_MASS_KG, "max_g": R.HEAD_MASS_KG.scaled(1e3, "g"), "max_s": R.STEP_TIME_S,
+                "max_ms": R.STEP_TIME_S.scaled(1e3, "ms"), "max_deg": R.ERROR_ANGLE_DEG, "max_rad": R.ERROR_ANGLE_DEG.scaled(R.DEG, "rad")}
+"""The physical range of each absolute limit, in the unit of its key (the same quantity's range
+in every unit: a power budget of 1 µW..10 kW, an energy of 1 µJ..100 kJ, a head of at most
+1000 kg, a settling time of 1 ms..60 s, an angle error of 1e-6..180 deg)."""
 
 
 def _names(path, field_name, value, known, what):

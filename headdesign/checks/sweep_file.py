@@ -16,8 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from .._frozen import freeze_fields
+from .._ranges import SAMPLE_STEP_S
 from .._toml import Reader, read_toml
 from ..design import JOINTS, load_design
+from ..design.design_file import design_field_range
 from ..errors import DesignError, StudyError
 from ..parallel import check_memory
 from ._servo_table import read_servo_models
@@ -92,12 +94,13 @@ def load_sweep(path: str | Path) -> SweepStudy:
             design.get(p)
         except DesignError:
             raise StudyError(path, f"{pre}.path", f"{p!r} is not a numeric field of the design") from None
+        within = design_field_range(p)  # the field's own range in the design file (SI)
         if "values" in a:
             if any(k in a for k in ("start", "stop", "num")):
                 raise StudyError(path, pre, "give values, or start, stop and num, not both")
-            vals = ar.vector("values", None)
+            vals = ar.vector("values", None, within=within)
         else:
-            lo, hi, n = ar.float("start"), ar.float("stop"), ar.int("num")
+            lo, hi, n = ar.float("start", within=within), ar.float("stop", within=within), ar.int("num")
             if n < 1:
                 raise StudyError(path, f"{pre}.num", f"the range is empty: num = {n}")
             vals = tuple(np.linspace(lo, hi, n)) if n > 1 else (lo,)
@@ -109,7 +112,7 @@ def load_sweep(path: str | Path) -> SweepStudy:
     # Each servo choice drives every joint: its requirements are checked as that assignment.
     choices = {f"with {s}": {j: s for j in JOINTS} for s in servos}
     reqs = read_requirements(path, r.table("requirements"), choices, servos, sweep=True)
-    dt = r.float("dt_s", 1e-3)
+    dt = r.float("dt_s", 1e-3, within=SAMPLE_STEP_S)
     if dt <= 0:
         raise StudyError(path, "dt_s", f"must be > 0, got {dt}")
     return SweepStudy(path, r.str("title", default=path.stem), dfile, servos, motions, tuple(axes), reqs,

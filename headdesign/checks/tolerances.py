@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._frozen import freeze_fields
+from .. import _ranges as R
 from .._toml import Reader
 from ..design import COMPONENTS
 from ..errors import StudyError
@@ -64,7 +65,8 @@ def read_tolerances(path, t) -> Tolerances:
         if not 0 <= v <= hi:
             raise StudyError(path, f"tolerances.{key}", f"a +- bound in 0..{hi:g} (what the calibration covers), got {v:g}")
         gaze[key] = v * scale
-    samples, seed, steps = r.int("samples", 1000), r.int("seed", 0), r.int("step_samples", 100)
+    # samples: any count the machine's memory holds (refused by the memory check before a run)
+    samples, seed, steps = r.int("samples", 1000), r.int("seed", 0, within=R.SEED), r.int("step_samples", 100)
     for k, v in (("samples", samples), ("seed", seed), ("step_samples", steps)):
         if v < 0:
             raise StudyError(path, f"tolerances.{k}", f"must be >= 0, got {v}")
@@ -75,7 +77,7 @@ def read_tolerances(path, t) -> Tolerances:
         rr.allow(set(COMPONENTS) | {"default"})
         vals = {}
         for c in tt:
-            v = rr.float(c)
+            v = rr.float(c) if key == "mass_rel" else rr.float(c, within=R.TOLERANCE_OFFSET_M)
             if v < 0:
                 raise StudyError(path, f"tolerances.{key}.{c}", f"a tolerance is a +- bound, >= 0; got {v}")
             if key == "mass_rel" and v >= 1:

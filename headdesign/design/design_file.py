@@ -19,12 +19,34 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from .. import _ranges as R
 from .._toml import Reader, read_toml
 from ..errors import DesignError, InputError
 from .components import COMPONENT_CLASSES, COMPONENTS, BracedFrame, Camera, Catalogue, Component, PoseModule, Servo, TransmissionFrame
 from .description import DEFAULT_JOINT_RANGE_DEG, JOINTS, Design, JointLimits, Layout
 
 SCHEMA_VERSION = 1
+
+FIELD_RANGES = {
+    "mass_kg": R.MASS_KG, "size_m": R.PART_SIZE_M, "density_kg_m3": R.DENSITY_KG_M3, "inertia_kgm2": R.INERTIA_KGM2,
+    "com_m": R.PART_OFFSET_M, "optical_center_m": R.PART_OFFSET_M, "stall_torque_Nm": R.TORQUE_NM,
+    "no_load_speed_rad_s": R.SPEED_RAD_S, "range_deg": R.JOINT_ANGLE_DEG, "encoder_counts": R.ENCODER_COUNTS,
+    "travel_m": R.TRAVEL_M, "bar_thickness_m": R.PART_SIZE_M, "thickness_m": R.PART_SIZE_M,
+    "pan_offset_m": R.LAYOUT_M, "tilt_axis_height_m": R.LAYOUT_M, "optical_center_height_m": R.LAYOUT_M,
+    "tilt_axis_above_base_m": R.LAYOUT_M, "calibration_distance_m": R.CALIBRATION_DISTANCE_M,
+}
+"""The physical range of every numeric field of design and catalogue files, by field name (the
+README's tables give them beside the fields)."""
+
+
+def design_field_range(path: str) -> R.Range | None:
+    """The range of the design's numeric field at a dotted path of :meth:`Design.get`
+    (``catalogue.camera.mass_kg``, ``catalogue.servo.range_rad[0]``, ``joints.tilt.lower_rad``),
+    in the unit the path holds (SI: rad where the file says deg); None when it has none."""
+    name = path.rsplit(".", 1)[-1].split("[")[0].replace("_given", "")
+    if name in ("range_rad", "lower_rad", "upper_rad"):
+        return R.JOINT_ANGLE_RAD
+    return FIELD_RANGES.get(name)
 
 
 def load_design(path: str | Path) -> Design:
@@ -95,7 +117,7 @@ def load_design(path: str | Path) -> Design:
     lr = Reader(path, lt, "layout.")
     layout_fields = {f.name.replace("_given", "") for f in fields(Layout)}
     lr.allow(layout_fields)
-    kwargs = {k: lr.float(k) for k in layout_fields if k in lt}
+    kwargs = {k: lr.float(k, within=FIELD_RANGES[k]) for k in layout_fields if k in lt}
     if "optical_center_height_m" in kwargs:
         kwargs["optical_center_height_given_m"] = kwargs.pop("optical_center_height_m")
     layout = _construct(Layout, kwargs, path, "layout.")
@@ -108,7 +130,7 @@ def load_design(path: str | Path) -> Design:
         sub = jr.table(j, default={})
         sr = Reader(path, sub, f"joints.{j}.")
         sr.allow({"range_deg"})
-        lo, hi = sr.vector("range_deg", 2, default=DEFAULT_JOINT_RANGE_DEG[j])
+        lo, hi = sr.vector("range_deg", 2, default=DEFAULT_JOINT_RANGE_DEG[j], within=R.JOINT_ANGLE_DEG)
         joints[j] = _construct(JointLimits, {"lower_rad": math.radians(lo), "upper_rad": math.radians(hi)}, path, f"joints.{j}.")
 
     try:
@@ -144,31 +166,37 @@ def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: 
     def reader(key):
         return Reader(file_of(key), tbl, prefix_of(key))
 
+    def num(key):
+        return reader(key).float(key, within=FIELD_RANGES[key])
+
+    def vec(key, n):
+        return reader(key).vector(key, n, within=FIELD_RANGES[key])
+
     kw: dict[str, Any] = {"name": comp}
-    kw["mass_kg"] = reader("mass_kg").float("mass_kg")
-    kw["size_m"] = reader("size_m").vector("size_m", 3)
+    kw["mass_kg"] = num("mass_kg")
+    kw["size_m"] = vec("size_m", 3)
     kw["source"] = reader("source").str("source")
     if "density_kg_m3" in tbl:
-        kw["density_kg_m3"] = reader("density_kg_m3").float("density_kg_m3")
+        kw["density_kg_m3"] = num("density_kg_m3")
     if "inertia_kgm2" in tbl:
-        kw["inertia_kgm2"] = reader("inertia_kgm2").vector("inertia_kgm2", 6)
+        kw["inertia_kgm2"] = vec("inertia_kgm2", 6)
     if "com_m" in tbl:
-        kw["com_m"] = reader("com_m").vector("com_m", 3)
+        kw["com_m"] = vec("com_m", 3)
     if cls is Camera and "optical_center_m" in tbl:
-        kw["optical_center_m"] = reader("optical_center_m").vector("optical_center_m", 3)
+        kw["optical_center_m"] = vec("optical_center_m", 3)
     if cls is Servo:
         kw["model"] = reader("model").str("model")
-        kw["stall_torque_Nm"] = reader("stall_torque_Nm").float("stall_torque_Nm")
-        kw["no_load_speed_rad_s"] = reader("no_load_speed_rad_s").float("no_load_speed_rad_s")
-        lo, hi = reader("range_deg").vector("range_deg", 2)
+        kw["stall_torque_Nm"] = num("stall_torque_Nm")
+        kw["no_load_speed_rad_s"] = num("no_load_speed_rad_s")
+        lo, hi = vec("range_deg", 2)
         kw["range_rad"] = (math.radians(lo), math.radians(hi))
-        kw["encoder_counts"] = reader("encoder_counts").int("encoder_counts")
+        kw["encoder_counts"] = reader("encoder_counts").int("encoder_counts", within=R.ENCODER_COUNTS)
     if cls is PoseModule:
-        kw["travel_m"] = reader("travel_m").vector("travel_m", 3)
+        kw["travel_m"] = vec("travel_m", 3)
     if cls is TransmissionFrame:
-        kw["bar_thickness_m"] = reader("bar_thickness_m").float("bar_thickness_m")
+        kw["bar_thickness_m"] = num("bar_thickness_m")
     if cls is BracedFrame:
-        kw["thickness_m"] = reader("thickness_m").float("thickness_m")
+        kw["thickness_m"] = num("thickness_m")
     try:
         return cls(**kw)
     except InputError as e:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .._ranges import Range
 from ..design import build_urdf, check_inertia_tensor
 from ..errors import InertiaError, StudyError
 
@@ -169,6 +170,12 @@ def captured_stderr():
             text.append(tmp.read().decode("utf-8", "replace"))
 
 
+URDF_LINK_MASS_KG = Range(0.0, 1000.0, "kg", lo_open=True)
+"""A foreign URDF's link: a humanoid's torso is 20-30 kg, an industrial arm's base a few hundred."""
+URDF_INERTIA_KGM2 = Range(-1e4, 1e4, "kg·m^2")
+"""An element of a foreign link's inertia: 1000 kg at 3 m."""
+
+
 def check_urdf_file(path: str | Path) -> None:
     """Raise :class:`StudyError` unless a URDF file parses (yourdfpy) and is physical: every
     link's inertial has a finite mass > 0 (or is a massless frame: mass and inertia all 0) and a finite, positive-definite inertia tensor whose
@@ -199,9 +206,13 @@ def check_urdf_file(path: str | Path) -> None:
             continue  # a massless frame (URDF convention: a link that only carries a frame)
         if m is None or not math.isfinite(m) or m <= 0:
             raise StudyError(path, f"{where}.mass", f"must be a finite mass > 0 kg (or 0 with a zero inertia, a frame), got {m}")
+        if m > URDF_LINK_MASS_KG.hi:
+            raise StudyError(path, f"{where}.mass", URDF_LINK_MASS_KG.reason(m))
         for (a, b), name in zip(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)), ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")):
             if not math.isfinite(I[a, b]):
                 raise StudyError(path, f"{where}.inertia.{name}", f"must be finite, got {I[a, b]}")
+            if I[a, b] not in URDF_INERTIA_KGM2:
+                raise StudyError(path, f"{where}.inertia.{name}", URDF_INERTIA_KGM2.reason(I[a, b]))
         try:
             check_inertia_tensor(I, f"{where}.inertia", path, rtol=1e-6)
         except InertiaError as e:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _ranges as R
 from .._frozen import freeze_fields
 from .._toml import Reader
 from ..errors import StudyError
@@ -85,60 +86,79 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
         raise StudyError(file, f"{prefix}kind", f"unknown profile {kind!r}; expected one of {', '.join(PROFILE_KINDS)}")
     common = {"kind", "joint", "hold_deg"}
     hold_t = r.table("hold_deg", default={})
-    hold = {k: math.radians(Reader(file, hold_t, f"{prefix}hold_deg.", StudyError).float(k)) for k in hold_t}
+    hold = {k: math.radians(Reader(file, hold_t, f"{prefix}hold_deg.", StudyError).float(k, within=R.JOINT_ANGLE_DEG)) for k in hold_t}
     rad = math.radians
+    # Every number in its physical range (headdesign._ranges), sign checks included.
+    RNG = {"speed_deg_s": R.SPEED_DEG_S, "accel_deg_s2": R.ACCEL_DEG_S2, "jerk_deg_s3": R.JERK_DEG_S3,
+           "accel_time_s": R.MOTION_DURATION_S, "overrun_s": R.MOTION_TIME_S, "start_deg": R.JOINT_ANGLE_DEG,
+           "end_deg": R.JOINT_ANGLE_DEG, "duration_s": R.GAZE_SHIFT_S}
+
+    def num(key, default=Reader._REQUIRED):
+        return r.float(key, default, within=RNG[key])
+
     if kind == "ramp_cruise":
         r.allow(common | {"speed_deg_s", "accel_time_s", "start_deg", "end_deg", "overrun_s"})
-        params = dict(speed_rad_s=rad(r.float("speed_deg_s")), accel_time_s=r.float("accel_time_s"),
-                      start_rad=rad(r.float("start_deg", 0.0)), end_rad=rad(r.float("end_deg")), overrun_s=r.float("overrun_s", 0.0))
+        params = dict(speed_rad_s=rad(num("speed_deg_s")), accel_time_s=num("accel_time_s"),
+                      start_rad=rad(num("start_deg", 0.0)), end_rad=rad(num("end_deg")), overrun_s=num("overrun_s", 0.0))
+        duration = params["accel_time_s"] + abs(params["end_rad"] - params["start_rad"]) / params["speed_rad_s"] + params["overrun_s"]
     elif kind in ("trapezoid", "s_curve"):
         extra = {"jerk_deg_s3"} if kind == "s_curve" else set()
         r.allow(common | {"speed_deg_s", "accel_deg_s2", "start_deg", "end_deg"} | extra)
-        params = dict(speed_rad_s=rad(r.float("speed_deg_s")), accel_rad_s2=rad(r.float("accel_deg_s2")),
-                      start_rad=rad(r.float("start_deg", 0.0)), end_rad=rad(r.float("end_deg")))
+        params = dict(speed_rad_s=rad(num("speed_deg_s")), accel_rad_s2=rad(num("accel_deg_s2")),
+                      start_rad=rad(num("start_deg", 0.0)), end_rad=rad(num("end_deg")))
         if kind == "s_curve":
-            params["jerk_rad_s3"] = rad(r.float("jerk_deg_s3"))
+            params["jerk_rad_s3"] = rad(num("jerk_deg_s3"))
+        duration = _rest_to_rest_s(abs(params["end_rad"] - params["start_rad"]), params)
     elif kind == "saccade":
         r.allow(common | {"speed_deg_s", "accel_deg_s2", "jerk_deg_s3", "start_deg", "end_deg"})
-        params = dict(speed_rad_s=rad(r.float("speed_deg_s")), accel_rad_s2=rad(r.float("accel_deg_s2")))
+        params = dict(speed_rad_s=rad(num("speed_deg_s")), accel_rad_s2=rad(num("accel_deg_s2")))
         if "jerk_deg_s3" in r.t:
-            params["jerk_rad_s3"] = rad(r.float("jerk_deg_s3"))
+            params["jerk_rad_s3"] = rad(num("jerk_deg_s3"))
         st, en = r.table("start_deg"), r.table("end_deg")
         if set(st) != set(en):
             raise StudyError(file, f"{prefix}end_deg", f"must name the same joints as start_deg ({', '.join(sorted(st))})")
         sr = Reader(file, st, f"{prefix}start_deg.", StudyError)
         er = Reader(file, en, f"{prefix}end_deg.", StudyError)
-        params["moves"] = {j: (rad(sr.float(j)), rad(er.float(j))) for j in st}
+        params["moves"] = {j: (rad(sr.float(j, within=R.JOINT_ANGLE_DEG)), rad(er.float(j, within=R.JOINT_ANGLE_DEG))) for j in st}
+        duration = _rest_to_rest_s(max((abs(b - a) for a, b in params["moves"].values()), default=0.0), params)
     elif kind == "optimal_gaze":
         r.allow(common | {"from_m", "to_m", "duration_s"})
-        params = dict(from_m=list(r.vector("from_m", 3)), to_m=list(r.vector("to_m", 3)))
+        params = dict(from_m=list(r.vector("from_m", 3, within=R.FIXATION_M)), to_m=list(r.vector("to_m", 3, within=R.FIXATION_M)))
         if "duration_s" in r.t:
-            params["duration_s"] = r.float("duration_s")
+            params["duration_s"] = num("duration_s")
+        duration = 0.0
         if np.linalg.norm(np.subtract(params["from_m"], params["to_m"])) < 1e-6:
             raise StudyError(file, f"{prefix}to_m", "the same point as from_m: no gaze shift")
     elif kind == "csv":
         r.allow(common | {"path"})
         params = dict(path=(Path(file).parent / r.str("path")) if file else Path(r.str("path")))
+        duration = 0.0  # the CSV's t_s is checked where it is read (MOTION_TIME_S)
     else:
         r.allow(common | {"t_s", "q_deg"})
-        t = r.vector("t_s", None)
+        t = r.vector("t_s", None, within=R.MOTION_TIME_S)
         qt = r.table("q_deg")
         q = {}
         for jn in qt:
-            vals = Reader(file, qt, f"{prefix}q_deg.", StudyError).vector(jn, len(t))
+            vals = Reader(file, qt, f"{prefix}q_deg.", StudyError).vector(jn, len(t), within=R.JOINT_ANGLE_DEG)
             q[jn] = [rad(v) for v in vals]
         params = dict(t_s=list(t), q_rad=q)
-    for key in ("speed_deg_s", "accel_time_s", "accel_deg_s2", "jerk_deg_s3", "duration_s"):
-        if key in r.t and not r.float(key) > 0:
-            raise StudyError(file, f"{prefix}{key}", f"must be > 0, got {r.float(key):g}")
-    if "overrun_s" in r.t and r.float("overrun_s") < 0:
-        raise StudyError(file, f"{prefix}overrun_s", f"must be >= 0, got {r.float('overrun_s'):g}")
+        duration = 0.0  # within MOTION_TIME_S by its times
+    if duration > R.MOTION_TIME_S.hi:
+        key = "speed_deg_s" if "speed_deg_s" in r.t else "accel_time_s"
+        raise StudyError(file, f"{prefix}{key}", f"the motion would last {duration:.4g} s, more than the {R.MOTION_TIME_S.hi:g} s "
+                                                  "a study's motion may (a longer duty cycle repeats)")
     if kind in ("trapezoid", "s_curve") and r.float("end_deg") == r.float("start_deg", 0.0):
         raise StudyError(file, f"{prefix}end_deg", "equals start_deg: the move would not move")
     joint = r.str("joint", default=None)
     if kind in ("ramp_cruise", "trapezoid", "s_curve") and joint is None:
         raise StudyError(file, f"{prefix}joint", "missing: name the joint the profile drives")
     return ProfileSpec(kind, joint, params, hold, str(file) if file else None, prefix)
+
+
+def _rest_to_rest_s(span_rad: float, p: dict) -> float:
+    """An upper bound of a rest-to-rest move's duration (cruise, ramps, jerk phases)."""
+    v, a = p["speed_rad_s"], p["accel_rad_s2"]
+    return span_rad / v + v / a + (a / p["jerk_rad_s3"] if "jerk_rad_s3" in p else 0.0)
 
 
 def read_profile_study(path: Path, r: Reader) -> tuple[str, str, ProfileSpec]:

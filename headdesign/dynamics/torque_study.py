@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._frozen import freeze_fields
+from .._ranges import JOINT_ANGLE_DEG
 from .._toml import Reader
 from ..design import build_assembly, load_design
 from ..errors import StudyError
@@ -75,7 +76,7 @@ def load_torque_study(path: Path, doc: dict) -> TorqueStudy:
             raise StudyError(path, "model.joints", "must be a non-empty list of joint names")
         joints = tuple(js)
     lock_t = mr.table("lock_deg", default={})
-    lock = {k: math.radians(Reader(path, lock_t, "model.lock_deg.", StudyError).float(k)) for k in lock_t}
+    lock = {k: math.radians(Reader(path, lock_t, "model.lock_deg.", StudyError).float(k, within=JOINT_ANGLE_DEG)) for k in lock_t}
     if "design" in mr.t and (joints or lock):
         what = ", ".join(joints or lock)
         raise StudyError(path, "model.joints" if joints else "model.lock_deg",
@@ -93,7 +94,7 @@ def load_torque_study(path: Path, doc: dict) -> TorqueStudy:
     rd = Reader(path, r.table("readout", default={}), "readout.", StudyError)
     rd.allow({"joint", "angles_deg"})
     return TorqueStudy(path, title, src, profile, rd.str("joint", default=None),
-                       tuple(rd.vector("angles_deg", None, default=())), figure)
+                       tuple(rd.vector("angles_deg", None, default=(), within=JOINT_ANGLE_DEG)), figure)
 
 
 def run_torque_study(study: TorqueStudy):

@@ -296,7 +296,10 @@ def load_csv(path: str | Path, joints=None, hold_rad=None) -> Trajectory:
             cols.append(h[:-4]), scale.append(math.pi / 180)
         else:
             raise StudyError(path, h, "joint columns must end in _rad or _deg")
-    data = numeric_rows(path, header, rows[1:], StudyError)
+    from .._ranges import JOINT_ANGLE_DEG, JOINT_ANGLE_RAD, MOTION_TIME_S
+
+    ranges = {h: (JOINT_ANGLE_RAD if h.endswith("_rad") else JOINT_ANGLE_DEG) for h in header[1:]}
+    data = numeric_rows(path, header, rows[1:], StudyError, ranges={**ranges, "t_s": MOTION_TIME_S})
     joints = tuple(joints) if joints else tuple(cols)
     for c in cols:
         if c not in joints:

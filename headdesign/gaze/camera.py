@@ -82,6 +82,7 @@ class Intrinsics:
 
 
 def read_camera(path, table: dict, rendering: bool = False):
+    from .. import _ranges as R
     from .._toml import Reader
     from ..errors import StudyError
 
@@ -89,23 +90,17 @@ def read_camera(path, table: dict, rendering: bool = False):
     ``rendering`` also the rendered images' ``(noise_std, blur_px)``. Defaults: Sec. 6.1."""
     cam = Reader(path, table, "camera.", StudyError)
     cam.allow({"width_px", "height_px", "focal_px", "principal_px", "distortion"} | ({"noise_std", "blur_px"} if rendering else set()))
-    w, h = cam.int("width_px", 640), cam.int("height_px", 480)
-    if not (64 <= w <= 4096 and 64 <= h <= 4096):
-        raise StudyError(path, "camera.width_px" if not 64 <= w <= 4096 else "camera.height_px", f"64..4096 px, got {w} x {h}")
-    f = cam.float("focal_px", 532.0)
-    if not f > 0:
-        raise StudyError(path, "camera.focal_px", f"must be > 0, got {f}")
+    size = R.Range(64, 4096, "px")  # a sensor of 64 px (a thumbnail) to 4096 px (4K) a side
+    w, h = cam.int("width_px", 640, within=size), cam.int("height_px", 480, within=size)
+    f = cam.float("focal_px", 532.0, within=R.FOCAL_PX)
     pp = cam.vector("principal_px", 2, default=(319.0, 242.0))
     if not (0 <= pp[0] < w and 0 <= pp[1] < h):
         raise StudyError(path, "camera.principal_px", f"inside the {w} x {h} image, got {list(pp)}")
-    dist = cam.vector("distortion", None, default=())
+    dist = cam.vector("distortion", None, default=(), within=R.DISTORTION)
     if len(dist) not in (0, 4, 5):
         raise StudyError(path, "camera.distortion", f"OpenCV's (k1, k2, p1, p2[, k3]): 4 or 5 numbers, got {len(dist)}")
     intrinsics = Intrinsics(w, h, f, f, pp[0], pp[1], tuple(dist))
     if not rendering:
         return intrinsics
-    noise, blur = cam.float("noise_std", 1.0), cam.float("blur_px", 0.0)
-    for k, v in (("noise_std", noise), ("blur_px", blur)):
-        if v < 0:
-            raise StudyError(path, f"camera.{k}", f"must be >= 0, got {v}")
+    noise, blur = cam.float("noise_std", 1.0, within=R.NOISE_GREY), cam.float("blur_px", 0.0, within=R.BLUR_PX)
     return intrinsics, (noise, blur)

@@ -9,13 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _ranges as R
 from .._frozen import freeze_fields
 from .._toml import Reader
 from ..design import JOINTS, load_design
 from ..dynamics import build_head_model
 from ..errors import InputError, StudyError
 from .identify import IdentificationResult, fit_servo_model, lumped, simulate_logs
-from .model_file import load_servo_model
+from .model_file import PARAMETER_RANGES, load_servo_model
 from .parameters import ServoParameters
 from .servo_load import compute_servo_load
 from .synthetic_logs import check_log_settings, generate_logs
@@ -53,15 +54,19 @@ def load_identify_study(path: Path, doc: dict) -> IdentifyStudy:
     for k, v in {**scale, **value}.items():
         if k not in names:
             raise StudyError(path, f"truth.{'scale' if k in scale else 'value'}.{k}", f"not a servo parameter ({', '.join(sorted(names))})")
+        where = f"truth.{'scale' if k in scale else 'value'}.{k}"
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            raise StudyError(path, f"truth.{'scale' if k in scale else 'value'}.{k}", f"must be a number > 0, got {v!r}")
+            raise StudyError(path, where, f"must be a number > 0, got {v!r}")
+        within = R.SCALE_FACTOR if k in scale else PARAMETER_RANGES[k]
+        if float(v) not in within:
+            raise StudyError(path, where, within.reason(v))
     lg = Reader(path, r.table("logs"), "logs.", StudyError)
     lg.allow({"gains", "amplitudes_deg", "holdout_deg", "noise_counts", "seed"})
-    gains = lg.vector("gains", 3)
+    gains = lg.vector("gains", 3, within=R.GAIN)
     nominal = r.existing_file("nominal", "servo model file")
-    amps = tuple(math.radians(a) for a in lg.vector("amplitudes_deg", None))
-    hold = tuple(math.radians(a) for a in lg.vector("holdout_deg", None, default=()))
-    noise, seed = lg.float("noise_counts", 0.3), lg.int("seed", 0)
+    amps = tuple(math.radians(a) for a in lg.vector("amplitudes_deg", None, within=R.JOINT_ANGLE_DEG, max_len=100))
+    hold = tuple(math.radians(a) for a in lg.vector("holdout_deg", None, default=(), within=R.JOINT_ANGLE_DEG, max_len=100))
+    noise, seed = lg.float("noise_counts", 0.3, within=R.NOISE_COUNTS), lg.int("seed", 0, within=R.SEED)
     fields = {"gains": "logs.gains", "amplitudes": "logs.amplitudes_deg", "noise": "logs.noise_counts", "seed": "logs.seed"}
     try:
         check_log_settings(path, fields, gains, amps, noise, seed)
@@ -69,7 +74,7 @@ def load_identify_study(path: Path, doc: dict) -> IdentifyStudy:
             check_log_settings(path, {**fields, "amplitudes": "logs.holdout_deg"}, gains, hold, noise, seed)
     except InputError as e:
         raise StudyError(e.file, e.field, e.reason) from None
-    tolerance = r.float("tolerance", 0.05)
+    tolerance = r.float("tolerance", 0.05, within=R.RELATIVE_TOLERANCE)
     if not tolerance > 0:
         raise StudyError(path, "tolerance", f"the largest relative error accepted, > 0; got {tolerance}")
     design = r.existing_file("design", "design file")

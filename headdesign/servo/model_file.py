@@ -8,10 +8,24 @@ from __future__ import annotations
 from dataclasses import fields
 from pathlib import Path
 
+from .. import _ranges as R
 from .._io import relative_to_file, write_text
 from .._toml import Reader, open_versioned
 from ..errors import InputError
 from .parameters import RATINGS, FirmwareScale, ServoModel, ServoModelError, ServoParameters
+
+
+PARAMETER_RANGES = {
+    "supply_voltage_V": R.SUPPLY_V, "resistance_ohm": R.RESISTANCE_OHM, "torque_constant_Nm_A": R.TORQUE_CONSTANT_NM_A,
+    "gear_ratio": R.GEAR_RATIO, "gear_efficiency": R.GEAR_EFFICIENCY, "rotor_inertia_kgm2": R.ROTOR_INERTIA_KGM2,
+    "viscous_friction_Nms_rad": R.VISCOUS_NMS_RAD, "coulomb_friction_Nm": R.FRICTION_NM, "static_friction_Nm": R.FRICTION_NM,
+    "current_limit_A": R.CURRENT_A, "pwm_deadband": R.DEADBAND, "encoder_counts": R.ENCODER_COUNTS,
+    "sample_period_s": R.FIRMWARE_PERIOD_S, "latency_s": R.LATENCY_S,
+}
+"""The physical range of every ``[parameters]`` value (the README's servo-model table gives
+them beside the parameters); an identify study's ``truth.value`` is held to them too."""
+RATING_RANGES = {"rated_torque_Nm": R.TORQUE_NM, "continuous_torque_Nm": R.TORQUE_NM, "rated_speed_rad_s": R.SPEED_RAD_S}
+FIRMWARE_RANGES = {"kp_unit": R.GAIN_UNIT, "ki_unit": R.GAIN_UNIT, "kd_unit": R.GAIN_UNIT, "register_scale": R.REGISTER_SCALE}
 
 
 def load_servo_model(path: str | Path) -> ServoModel:
@@ -30,7 +44,9 @@ def load_servo_model(path: str | Path) -> ServoModel:
             raise ServoModelError(path, f"parameters.{n}", "must be { value = ..., source = \"...\" }")
         er = Reader(path, entry, f"parameters.{n}.", ServoModelError)
         er.allow({"value", "source", "std"})
-        values[n] = er.int("value") if n == "encoder_counts" else er.float("value")
+        values[n] = er.int("value", within=R.ENCODER_COUNTS) if n == "encoder_counts" else er.float("value", within=PARAMETER_RANGES[n])
+        if "std" in entry:  # a standard deviation in the parameter's unit
+            er.float("std", within=R.Range(0.0, PARAMETER_RANGES[n].hi, PARAMETER_RANGES[n].unit))
         src = er.str("source")
         if not src.strip():
             raise ServoModelError(path, f"parameters.{n}.source", "say where the value comes from")
@@ -43,10 +59,7 @@ def load_servo_model(path: str | Path) -> ServoModel:
     ft.allow({"kp_unit", "ki_unit", "kd_unit", "register_bits", "register_scale", "source"})
     scale = {}
     for n in ("kp_unit", "ki_unit", "kd_unit", "register_scale"):
-        v = ft.float(n, 100.0 if n == "register_scale" else Reader._REQUIRED)
-        if v <= 0:
-            raise ServoModelError(path, f"firmware.{n}", f"must be > 0, got {v}")
-        scale[n] = v
+        scale[n] = ft.float(n, 100.0 if n == "register_scale" else Reader._REQUIRED, within=FIRMWARE_RANGES[n])
     bits = ft.int("register_bits", 16)
     if bits not in (8, 16, 32):
         raise ServoModelError(path, "firmware.register_bits", f"gain registers are whole bytes: 8, 16 or 32 bits, got {bits}")
@@ -66,9 +79,7 @@ def load_servo_model(path: str | Path) -> ServoModel:
             raise ServoModelError(path, f"ratings.{n}", "must be { value = ..., source = \"...\" }")
         er = Reader(path, rt.t[n], f"ratings.{n}.", ServoModelError)
         er.allow({"value", "source"})
-        v = er.float("value")
-        if v <= 0:
-            raise ServoModelError(path, f"ratings.{n}.value", f"must be > 0, got {v}")
+        v = er.float("value", within=RATING_RANGES[n])
         src = er.str("source")
         if not src.strip():
             raise ServoModelError(path, f"ratings.{n}.source", "say where the value comes from")

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .._frozen import freeze_fields
+from .. import _ranges as R
 from .._toml import Reader, read_toml
 from ..design import load_design
 from ..dynamics import build_head_model
@@ -74,9 +75,11 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
     st = r.table("spec", default={})
     sr = Reader(path, st, "spec.", StudyError)
     sr.allow({"amplitude_deg", "band_deg", "duration_s", "hold_s", "min_phase_margin_deg", "min_gain_margin_db", "postures_deg"})
-    base = dict(amplitude_rad=math.radians(sr.float("amplitude_deg", 20.0)), band_rad=math.radians(sr.float("band_deg", 0.022)),
-                duration_s=sr.float("duration_s", 0.8), hold_s=sr.float("hold_s", 0.3),
-                min_phase_margin_deg=sr.float("min_phase_margin_deg", 45.0), min_gain_margin_db=sr.float("min_gain_margin_db", 6.0))
+    base = dict(amplitude_rad=math.radians(sr.float("amplitude_deg", 20.0, within=R.STEP_AMPLITUDE_DEG)),
+                band_rad=math.radians(sr.float("band_deg", 0.022, within=R.BAND_DEG)),
+                duration_s=sr.float("duration_s", 0.8, within=R.STEP_TIME_S), hold_s=sr.float("hold_s", 0.3, within=R.STEP_TIME_S),
+                min_phase_margin_deg=sr.float("min_phase_margin_deg", 45.0, within=R.PHASE_MARGIN_DEG),
+                min_gain_margin_db=sr.float("min_gain_margin_db", 6.0, within=R.GAIN_MARGIN_DB))
     for k in ("amplitude_rad", "band_rad", "duration_s", "hold_s"):
         if base[k] <= 0:
             raise StudyError(path, f"spec.{k.replace('_rad', '_deg')}", f"must be > 0, got {sr.t.get(k.replace('_rad', '_deg'))}")
@@ -86,7 +89,7 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
     Reader(path, pt, "spec.postures_deg.", StudyError).allow(set(JOINTS))
     spec = {}
     for j in JOINTS:
-        post = Reader(path, pt, "spec.postures_deg.", StudyError).vector(j, None, default=(0.0,))
+        post = Reader(path, pt, "spec.postures_deg.", StudyError).vector(j, None, default=(0.0,), within=R.JOINT_ANGLE_DEG, max_len=100)
         if not post:
             raise StudyError(path, f"spec.postures_deg.{j}", "give at least one start angle")
         spec[j] = StepSpec(**base, postures_rad=tuple(math.radians(a) for a in post))
@@ -96,14 +99,16 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
     for j, g in pg.items():
         gr = Reader(path, g, f"paper_gains.{j}.", StudyError)
         gr.allow({"Kp", "Ki", "Kd"})
-        printed[j] = (gr.float("Kp"), gr.float("Ki"), gr.float("Kd"))
+        printed[j] = (gr.float("Kp", within=R.GAIN), gr.float("Ki", within=R.GAIN), gr.float("Kd", within=R.GAIN))
     opt = Reader(path, r.table("optimizer", default={}), "optimizer.", StudyError)
     opt.allow({"seed", "maxiter", "popsize"})
     for k, lo in (("seed", 0), ("maxiter", 1), ("popsize", 1)):
         if k in opt.t and (not isinstance(opt.t[k], int) or isinstance(opt.t[k], bool) or opt.t[k] < lo):
             raise StudyError(path, f"optimizer.{k}", f"must be an integer >= {lo}, got {opt.t[k]!r}")
-    return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, printed,
-                    {"seed": opt.int("seed", 0), "maxiter": opt.int("maxiter", 25), "popsize": opt.int("popsize", 10)},
+    # differential evolution: popsize x 3 gains x (maxiter + 1) simulated steps per servo
+    optimizer = {"seed": opt.int("seed", 0, within=R.SEED), "maxiter": opt.int("maxiter", 25, within=R.Range(1, 1000)),
+                 "popsize": opt.int("popsize", 10, within=R.Range(1, 100))}
+    return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, printed, optimizer,
                     r.str("figure", default=f"{path.stem}.png"))
 
 

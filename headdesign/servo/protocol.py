@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._frozen import freeze_fields
+from .._ranges import RAW_COUNT_SCALE
 from .._toml import Reader, open_versioned
 from ..errors import HeadDesignError, InputError
 
@@ -542,9 +543,7 @@ def _register(path: Path, name: str, table) -> Register:
     unit = r.str("unit")
     if not unit.strip():
         raise r.err("unit", "say what one raw count is")
-    scale = r.float("scale")
-    if scale <= 0:
-        raise r.err("scale", f"must be > 0 (SI value of one raw count), got {scale}")
+    scale = r.float("scale", within=RAW_COUNT_SCALE)  # the SI value of one raw count
     return Register(name, address, size, area, access, signed, lo_, hi_, unit, scale, bit, r.str("note", ""))
 
 

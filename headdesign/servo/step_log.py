@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _ranges as R
 from .._csv import numeric_rows
 from .._io import atomic_path
 from ..errors import InputError
@@ -82,6 +83,13 @@ def log_text(log: StepLog) -> str:
 
 NUMERIC_META = ("kp", "ki", "kd", "load_inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad", "t_step_s")
 """Metadata lines whose value is a number (anything after it on the line is a remark)."""
+META_RANGES = {"kp": R.GAIN, "ki": R.GAIN, "kd": R.GAIN, "load_inertia_kgm2": R.LOAD_INERTIA_KGM2,
+               "gravity_amplitude_Nm": R.SIGNED_TORQUE_NM, "gravity_phase_rad": R.PHASE_RAD, "t_step_s": R.LOG_TIME_S}
+"""The physical range of each numeric metadata line."""
+COLUMN_RANGES = {"t_s": R.LOG_TIME_S, "command_deg": R.JOINT_ANGLE_DEG, "position_deg": R.JOINT_ANGLE_DEG,
+                 "command_rad": R.JOINT_ANGLE_RAD, "position_rad": R.JOINT_ANGLE_RAD, "current_A": R.SIGNED_CURRENT_A,
+                 "duty": R.DUTY}
+"""The physical range of each column (a current log's ``current_A`` included)."""
 
 
 def load_log(path: str | Path) -> StepLog:
@@ -118,7 +126,7 @@ def load_log(path: str | Path) -> StepLog:
     for h in header[3:]:
         if h not in ("current_A", "duty"):
             raise LogError(path, h, "unknown column; optional columns are current_A and duty")
-    data = numeric_rows(path, header, [next(csv.reader([r])) for r in rows[1:]], LogError)
+    data = numeric_rows(path, header, [next(csv.reader([r])) for r in rows[1:]], LogError, ranges=COLUMN_RANGES)
     if data.shape[0] < 20:
         raise LogError(path, "t_s", f"too few samples ({data.shape[0]}); a step log needs at least 20")
     t = data[:, 0]
@@ -142,11 +150,8 @@ def load_log(path: str | Path) -> StepLog:
                 raise LogError(path, k, f"must be a number, got {meta[k]!r}") from None
             if not math.isfinite(out_meta[k]):
                 raise LogError(path, k, f"must be finite, got {meta[k]}")
-    for k in ("kp", "ki", "kd"):
-        if out_meta[k] < 0:
-            raise LogError(path, k, f"gains must be >= 0, got {out_meta[k]}")
-    if out_meta["load_inertia_kgm2"] <= 0:
-        raise LogError(path, "load_inertia_kgm2", f"must be > 0, got {out_meta['load_inertia_kgm2']}")
+            if out_meta[k] not in META_RANGES[k]:
+                raise LogError(path, k, META_RANGES[k].reason(out_meta[k]))
     cur = data[:, header.index("current_A")] if "current_A" in header else None
     duty = data[:, header.index("duty")] if "duty" in header else None
     return StepLog(t, cmd, pos, cur, duty, out_meta, str(path))

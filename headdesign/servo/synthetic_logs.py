@@ -36,13 +36,19 @@ def check_log_settings(file, fields: dict, gains, amplitudes_rad, noise_counts: 
     """The one check of what synthetic logs are made from, for a study's ``[logs]`` table and
     ``headdesign servo logs`` alike: ``fields`` names each setting where it was given
     (``logs.gains`` or ``--gains``). Raises :class:`InputError`."""
-    if len(gains) != 3 or any(not (math.isfinite(g) and g >= 0) for g in gains):
-        raise InputError(file, fields["gains"], f"three gains Kp, Ki, Kd >= 0 (SI), got {list(gains)}")
+    from .. import _ranges as R
+
+    if len(gains) != 3 or any(g not in R.GAIN for g in gains):
+        raise InputError(file, fields["gains"], f"three gains Kp, Ki, Kd (SI), each {R.GAIN.text()}, got {list(gains)}")
     if not amplitudes_rad or any(not math.isfinite(a) or a == 0 for a in amplitudes_rad):
         raise InputError(file, fields["amplitudes"], "non-zero, finite steps (a step of 0 has no response to fit)")
-    if not (math.isfinite(noise_counts) and noise_counts >= 0):
-        raise InputError(file, fields["noise"], f"encoder jitter in counts, >= 0, got {noise_counts}")
-    if seed < 0:
-        raise InputError(file, fields["seed"], f"must be >= 0, got {seed}")
+    if len(amplitudes_rad) > 100 or any(a not in R.JOINT_ANGLE_RAD for a in amplitudes_rad):
+        raise InputError(file, fields["amplitudes"], f"at most 100 steps, each {R.JOINT_ANGLE_DEG.text()}")
+    if noise_counts not in R.NOISE_COUNTS:
+        raise InputError(file, fields["noise"], f"encoder jitter in counts: {R.NOISE_COUNTS.reason(noise_counts)}")
+    if seed not in R.SEED:
+        raise InputError(file, fields["seed"], R.SEED.reason(seed))
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 10 * (sample_period_s or 0.0)):
         raise InputError(file, fields["duration"], f"must be longer than 10 firmware samples, got {duration_s}")
+    if duration_s is not None and duration_s not in R.STEP_TIME_S:
+        raise InputError(file, fields["duration"], R.STEP_TIME_S.reason(duration_s))
