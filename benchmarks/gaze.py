@@ -30,12 +30,13 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from headdesign.gaze.interest import (  # noqa: E402
-    ft_saliency,
-    ft_saliency_numpy,
-    interest_points,
-    match_in_band_numpy,
-)
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from headdesign.gaze.interest import ft_saliency, interest_points  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _references import ft_saliency_numpy, match_in_band_numpy  # noqa: E402  (not shipped: the benchmark's own)
 
 IMAGES = ("astronaut", "coffee", "chelsea", "rocket")
 SHIFTS_PX = ((-17.3, 0.4), (-8.6, -0.7), (-25.2, 1.3), (-12.5, -0.2))  # (dx, dy): disparity, small row error

@@ -582,12 +582,11 @@ def optimal_gaze_section(res) -> ReportPiece:
              "max_t |T(t) − T(0)(1−2t)| / max_t |T(t)| and the gaze error that the straight line costs is replayed through Eq. 30.")
     L.append("")
     g = d["gimbals"]
-    pd = g["pinocchio_max_difference"]
     L.append("### Gimbals and the torque transformer (Sec. 7-8)")
     L.append("")
-    L.append(f"Eq. 46-47 (the free eye in Tait-Bryan angles) and Eq. 58 (the pan-tilt) against Pinocchio's forward dynamics on "
-             f"generated URDFs of the same gimbals with the same inertia (¼, isotropic), random states and torques: largest "
-             f"difference {pd['tait_bryan']:.1e} (Tait-Bryan), {pd['pan_tilt']:.1e} (pan-tilt), {pd['fick']:.1e} (Fick order) rad/s².")
+    L.append("Eq. 46-47 (the free eye in Tait-Bryan angles) and Eq. 58 (the pan-tilt) agree with Pinocchio's forward dynamics "
+             "(`pin.aba`) on generated URDFs of the same gimbals with the same inertia (¼, isotropic), over random states and "
+             "torques, to 1e-9 rad/s² (a check of the equations, not of this run: `tests/test_optimal_gaze.py`).")
     L.append("")
     L.append("What the paper printed wrong, decided from its own consistent equations:")
     L.append("")
@@ -685,21 +684,21 @@ def gaze_section(res) -> ReportPiece:
              f"(max {_fmt(max(cal['E_l_px']), 2)}), E_r mean {_fmt(np.mean(cal['E_r_px']), 2)} px (max {_fmt(max(cal['E_r_px']), 2)}) "
              "— the paper: both under 1 px on average.")
     L.append("")
-    fi = cal["from_images"]
-    L.append(f"The zeros are solved through the design's kinematics with the cameras as adjusted; what the adjustment left of "
-             f"an optical centre's offset (the table above) the zeros inherit: a ring {_fmt(cal['ring_distance_m'], 2)} m ahead cannot "
-             f"tell a pan's zero from an optical centre beside its axis (0.1 mm there is "
-             f"{_fmt(math.degrees(math.atan(1e-4 / cal['ring_distance_m'])), 3)}°).")
+    L.append(f"The zeros are solved through the design's kinematics with the cameras as adjusted, and with the rings seen at "
+             f"the ideal initial position (Eq. 13's p_c) in the same solve, each camera's optical centre across its axis an "
+             f"unknown beside them: a ring {_fmt(cal['ring_distance_m'], 2)} m ahead cannot tell a pan's zero from an optical centre "
+             f"beside its axis (0.1 mm there is {_fmt(math.degrees(math.atan(1e-4 / cal['ring_distance_m'])), 3)}°), so through the "
+             "design alone the zeros would inherit what the adjustment left of the offsets (the table above); with p_c they rest "
+             "on the difference of the two views, as Eq. 13's Δ does. Across the axes the solve puts the optical centres at "
+             + ", ".join(f"{s} {' / '.join(_fmt(v, 2) for v in cal['zero_centre_offset_mm'][s])} mm" for s in ("left", "right"))
+             + " (what the adjustment left, with the residual rotation's look-alike).")
     L.append("")
-    L.append(f"**The hardware route.** The same rig's calibration images written as {fi['images']} PNG files with a manifest of "
-             "the joint angles each was taken at (`headdesign gaze STUDY.toml --save-images DIR`), then calibrated from the files "
-             "alone (`headdesign gaze DIR/manifest.toml`, the code a real head's images go through): rotation error "
-             + ", ".join(f"{s} {_fmt(fi[s]['rotation_error_deg'], 3)}°" for s in ("left", "right")) + ", offset error "
-             + ", ".join(f"{s} {_fmt(fi[s]['offset_error_mm'], 2)} mm" for s in ("left", "right")) + ", servo zeros "
-             + ", ".join(f"{j} {_fmt(v['estimated'] - v['injected'], 2)}°" for j, v in fi["servo_zero_deg"].items())
-             + f" (from {fi['zero_images_used']} ring images). Here all pose images are taken before any adjustment, and the "
-             "adjustment printed is the rotation that undoes the estimate (Rz·Ry·Rx of its angles is the estimate's inverse): "
-             "the paper's 'negated parameters' are that inverse only to first order, 0.16° off for 3° about two axes.")
+    L.append("**The hardware route** (`headdesign gaze STUDY.toml --save-images DIR`, then `headdesign gaze DIR/manifest.toml`: "
+             "the code a real head's images go through) is not run here: writing and re-reading this rig's images proves the file "
+             "route, not the head, and `tests/test_gaze_images.py` checks it on random rigs (rotations within 0.05°, offsets "
+             "within 0.5 mm). There all pose images are taken before any adjustment, and the adjustment printed is the rotation "
+             "that undoes the estimate (Rz·Ry·Rx of its angles is the estimate's inverse): the paper's 'negated parameters' are "
+             "that inverse only to first order, 0.16° off for 3° about two axes.")
     L.append("")
     L.append(f"![errors](figures/{stem}_errors.png)")
     L.append("")
@@ -749,7 +748,7 @@ def gaze_section(res) -> ReportPiece:
              _fmt(sc["closed_loop"]["mean_E_g_px"], 3), _fmt(sc["closed_loop"]["max_E_g_px"], 3)]]
     L.append(_table([f"E_g (Eq. 19), {gz['trials']} trials", "mean (px)", "max (px)"], rows))
     L.append("")
-    L.append(f"The paper's headline, a mean E_g under 3 px over six trials: **{'met' if res.meets_paper else 'NOT met'}** "
+    L.append(f"The paper's headline, a mean E_g under 3 px over its six trials (here {gz['trials']}, `gaze.trials`): **{'met' if res.meets_paper else 'NOT met'}** "
              f"({_fmt(gz['mean_E_g_px'], 3)} px with the exact angles). The closed loop re-detects the point in the left image by its first "
              "template, warped by the rotation since (K·R·K⁻¹), refined by ECC, and in the right image by Algorithm 1 from there; "
              "it corrects with the depth-free exact increments, and stops once the re-detected point is within 1 px of both "

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from conftest import STUDIES, write_random_gaze_study
+from test_gaze_truths import cv_project, err_rotation, pin_camera_pose
 from headdesign.errors import StudyError
 from headdesign.gaze import calibrate as C
 from headdesign.gaze.images import adjustment, calibrate_from_images, write_calibration_images
@@ -165,31 +166,40 @@ def test_ring_images_without_rings_are_listed_and_refused_when_none_is_left(sess
 
 
 def test_the_paper_negated_parameters_are_the_inverse_only_to_first_order():
-    """Closed form: Rz·Ry·Rx of the adjustment undoes the estimate; the negated angles do not,
-    by about the product of two rotations (3 deg x 3 deg = 0.157 deg)."""
+    """Closed form, by scipy's rotations: Rz·Ry·Rx of the adjustment undoes the estimate; the
+    negated angles do not, by about the product of two rotations (3 deg x 3 deg = 0.157 deg)."""
+    from scipy.spatial.transform import Rotation
+
     e = CameraError(tuple(np.radians([3.0, 3.0, 0.0])))
     a = adjustment(e)
-    assert math.degrees(np.linalg.norm(zyx_angles(rot_zyx(a.rotation_rad) @ e.R))) < 0.01
-    neg = rot_zyx(-np.asarray(e.rotation_rad)) @ e.R
-    assert math.degrees(np.linalg.norm(zyx_angles(neg))) == pytest.approx(math.degrees(math.radians(3) ** 2), rel=0.02)
+    R_e = err_rotation(e.rotation_rad)
+    assert math.degrees(Rotation.from_matrix(err_rotation(a.rotation_rad) @ R_e).magnitude()) < 0.01
+    neg = err_rotation(-np.asarray(e.rotation_rad)) @ R_e
+    assert math.degrees(Rotation.from_matrix(neg).magnitude()) == pytest.approx(math.degrees(math.radians(3) ** 2), rel=0.02)
 
 
 def test_solve_zeros_from_many_commands_matches_the_closed_form():
-    """An ideal rig with known zeros: ring centres projected at several commands (no images)
-    give the zeros back to 1e-9 rad, whatever the number of observations."""
+    """Known zeros: the rings (straight ahead of each camera frame at q = 0, 0.25 m out: placed
+    here from Pinocchio's frames) seen at several commands where the joints stand at command +
+    zero, by ``cv2.projectPoints`` (no images, not the rig's projection): the zeros come back to
+    1e-9 rad, whatever the number of observations."""
     from headdesign.design import load_design
     from headdesign.dynamics import build_head_model
     from headdesign.gaze.rig import Rig
 
     head = build_head_model(load_design(STUDIES / "designs" / "bbcpd.toml"))
     zeros = {"tilt": 0.1, "left_pan": -0.2, "right_pan": 0.15}
-    truth = Rig(head, errors=RigErrors(servo_zero_rad=zeros))
+    z = np.array(list(zeros.values()))
     model = Rig(head)
-    centres = C.ring_centres(model, 0.25)
+    centres = {}
+    for s in ("left", "right"):
+        R, p = pin_camera_pose(head, s, np.zeros(3))
+        centres[s] = p + R[:, 2] * (0.25 - p[0]) / R[0, 2]
+        assert np.allclose(C.ring_centres(model, 0.25)[s], centres[s], atol=1e-12)
     obs = []
     for cmd in (np.array([-0.1, 0.2, -0.15]), np.array([-0.05, 0.25, -0.1])):
         for s in ("left", "right"):
-            obs.append((s, cmd, truth.project(s, truth.physical(cmd), centres[s][None])[0]))
+            obs.append((s, cmd, cv_project(head, s, cmd + z, centres[s][None])[0]))
     for o in (obs[:2], obs):
         est = C.solve_zeros(model, o, 0.25)
         assert all(abs(est[j] - zeros[j]) < 1e-9 for j in zeros)

@@ -1,8 +1,9 @@
 """Binocular interest points (Sec. 5.2, Algorithm 1) against independent truths.
 
-Truths: Lab by scikit-image's ``rgb2lab`` and pixel counts for the saliency; known integer and
-sub-pixel shifts for the matcher; a plain numpy sliding-window MSE for the OpenCV path; the
-paper's band bounds for the band; a look-at pinhole camera for the orbit homography.
+Truths: Lab by scikit-image's ``rgb2lab`` and pixel counts for the saliency, and Eq. 15 written
+out with scikit-image's Gaussian and Lab; known integer and sub-pixel shifts for the matcher
+(the drawn shift, the window's MSE computed at it, ``phase_cross_correlation``); the paper's
+band bounds for the band; a look-at pinhole camera for the orbit homography.
 """
 
 from __future__ import annotations
@@ -21,11 +22,9 @@ from headdesign.gaze.interest import (
     InterestPoints,
     compute_orbit_homography,
     ft_saliency,
-    ft_saliency_numpy,
     homography_pairs,
     interest_points,
     match_in_band,
-    match_in_band_numpy,
     matching_error,
     matching_table,
     salient_point,
@@ -89,9 +88,17 @@ def test_grey_image_is_saliency_of_lightness_only():
     assert salient_point(img, sigma_px=0.0) == (50.0, 20.0)  # ties go to the first pixel, row-major
 
 
-def test_saliency_matches_scipy_skimage_reference_on_a_natural_image():
-    img = skimage.data.chelsea()
-    np.testing.assert_allclose(ft_saliency(img), ft_saliency_numpy(img), rtol=0, atol=2 * LAB_ATOL)
+def test_saliency_is_eq15_on_a_natural_image():
+    """Eq. 15 written out with scikit-image (its Gaussian, mirror border as OpenCV's
+    BORDER_REFLECT_101, truncated at 3 sigma; its exact sRGB -> Lab): S = |mean Lab - Lab|."""
+    from skimage.filters import gaussian
+
+    img = skimage.data.chelsea()[60:180, 100:260]
+    lab = rgb2lab(gaussian(img / 255.0, sigma=1.0, mode="mirror", truncate=3.0, channel_axis=-1, preserve_range=True))
+    truth = np.linalg.norm(lab - lab.reshape(-1, 3).mean(axis=0), axis=-1)
+    s = ft_saliency(img)
+    np.testing.assert_allclose(s, truth, rtol=0, atol=2 * LAB_ATOL)
+    assert np.max(s) > 10 * 2 * LAB_ATOL  # a map with contrast, not a flat one within the tolerance
 
 
 def test_salient_point_respects_the_border():
@@ -156,25 +163,41 @@ def test_interest_points_end_to_end():
     assert set(ip.to_dict()) == {"p_l_px", "p_r_px", "score"}
 
 
-# --- matching: OpenCV against the numpy reference ----------------------------------------------
+# --- matching: OpenCV's two scores against the drawn shift ------------------------------------
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_opencv_and_numpy_reference_agree_on_random_textures(seed):
+def test_both_scores_find_the_drawn_shift_on_noisy_random_textures(seed):
+    """A random texture shifted by a drawn integer (dy, dx), with sensor noise: both scores find
+    the drawn shift; the MSE is the template's mean squared difference to the right image's
+    window there (computed here in numpy), the SSD w_t² times it; the sub-pixel fit stays within
+    a quarter pixel; ``phase_cross_correlation`` on the whole images gives the same shift."""
+    from skimage.registration import phase_cross_correlation
+
     rng = np.random.default_rng(seed)
     left = _texture(seed)
-    shifted = np.roll(left, (int(rng.integers(-8, 9)), int(rng.integers(-30, 31))), axis=(0, 1)).astype(float)
+    dy, dx = int(rng.integers(-8, 9)), int(rng.integers(-30, 31))
+    shifted = np.roll(left, (dy, dx), axis=(0, 1)).astype(float)
     right = np.clip(shifted + rng.normal(0, 10, left.shape), 0, 255).astype(np.uint8)
-    w_t = 21
-    for p in [(80, 60), (20, 20), (140, 100), (10, 109)]:
-        ref = match_in_band_numpy(left, right, p, w_t, subpixel=False)
+    grey = lambda im: im.astype(np.float64) @ np.array([0.299, 0.587, 0.114])  # noqa: E731  BT.601
+    shift, _, _ = phase_cross_correlation(grey(right), grey(left))
+    assert tuple(shift) == (dy, dx)
+    w_t, h = 21, 10
+    H, W = left.shape[:2]
+    tried = 0
+    for p in [(80, 60), (20, 20), (140, 100), (10, 109), (100, 30)]:
+        xr, yr = p[0] + dx, p[1] + dy
+        if not (h <= xr < W - h and h <= yr < H - h):
+            continue  # the window would wrap around (np.roll)
+        tried += 1
         mse = match_in_band(left, right, p, w_t, method="mse", subpixel=False)
         ssd = match_in_band(left, right, p, w_t, method="opencv", subpixel=False)
-        assert mse[:2] == ref[:2] == ssd[:2]
-        np.testing.assert_allclose(mse[2], ref[2], rtol=1e-3)
-        np.testing.assert_allclose(ssd[2], w_t * w_t * ref[2], rtol=1e-3)
-        ref_s = match_in_band_numpy(left, right, p, w_t, subpixel=True)
-        mse_s = match_in_band(left, right, p, w_t, subpixel=True)
-        np.testing.assert_allclose(mse_s[:2], ref_s[:2], rtol=0, atol=1e-3)
+        assert mse[:2] == ssd[:2] == (xr, yr)
+        direct = np.mean((grey(left[p[1] - h:p[1] - h + w_t, p[0] - h:p[0] - h + w_t]) - grey(right[yr - h:yr - h + w_t, xr - h:xr - h + w_t])) ** 2)
+        np.testing.assert_allclose(mse[2], direct, rtol=1e-3)
+        np.testing.assert_allclose(ssd[2], w_t * w_t * direct, rtol=1e-3)
+        xs, ys, _ = match_in_band(left, right, p, w_t, subpixel=True)
+        assert abs(xs - xr) < 0.25 and abs(ys - yr) < 0.25
+    assert tried >= 2
 
 
 # --- the band ----------------------------------------------------------------------------------
@@ -233,8 +256,6 @@ def test_mismatched_heights_and_bad_arguments_are_value_errors():
     img = _texture(8)
     with pytest.raises(ValueError, match="differ in height"):
         match_in_band(img, img[:100], (80, 60), 30)
-    with pytest.raises(ValueError, match="differ in height"):
-        match_in_band_numpy(img, img[:100], (80, 60), 30)
     with pytest.raises(ValueError, match="method"):
         match_in_band(img, img, (80, 60), 30, method="ncc")
     with pytest.raises(ValueError, match="uint8"):

@@ -10,6 +10,17 @@ from pathlib import Path
 from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind, write_result
 
 
+def validate_output(doc: dict, json_path, schema: str) -> None:
+    """The JSON about to be written, checked against ``headdesign/schemas/<schema>.schema.json``
+    (as the tuning and firmware files are): a document that does not match is an
+    :class:`~headdesign.errors.OutputError` naming the field, and nothing is written."""
+    from ..errors import OutputError
+    from ..servo.firmware import validate_schema
+
+    if json_path:
+        validate_schema(doc, json_path, schema, OutputError)
+
+
 def cmd_gaze(args) -> int:
     from .._io import check_writable
     from ..gaze import run_gaze_study
@@ -44,8 +55,8 @@ def cmd_gaze(args) -> int:
                   f"offset {_v(c['offset_mm'])} mm (injected {_v(c['injected_offset_mm'])})")
         print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f} (injected {v['injected']:.3f}, Eq. 13 {v['eq13']:.3f})"
                                             for j, v in cal["servo_zero_deg"].items()))
-        print(f"  E_t max {max(max(v) for v in cal['E_t_deg'].values()):.4f} deg; E_l mean {sum(cal['E_l_px']) / 6:.2f} px, "
-              f"E_r mean {sum(cal['E_r_px']) / 6:.2f} px")
+        print(f"  E_t max {max(max(v) for v in cal['E_t_deg'].values()):.4f} deg; E_l mean {sum(cal['E_l_px']) / len(cal['E_l_px']):.2f} px, "
+              f"E_r mean {sum(cal['E_r_px']) / len(cal['E_r_px']):.2f} px")
         m = d["matching"]
         print(f"  matching: {m['pairs']} pairs up to {m['viewpoints_up_to_deg']:g} deg, E_m mean {m['mean_E_m_px']:.2f} px, "
               f"max {m['max_E_m_px']:.2f} px")
@@ -54,9 +65,10 @@ def cmd_gaze(args) -> int:
               f"uncalibrated: {gz['uncalibrated_closed_loop']['mean_E_g_px']:.2f} px)")
         print(f"  {sc['scenes']} random scenes, closed loop: E_g mean {sc['closed_loop']['mean_E_g_px']:.2f} px, "
               f"max {sc['closed_loop']['max_E_g_px']:.2f} px")
+    validate_output(d, args.json, "gaze")
     write_result(args.json, d, zip(figures, (plot_views, plot_errors)), res, args.quiet)
     if not res.meets_paper:
-        print(f"{study.path}: gaze: six-trial mean E_g {d['gaze']['mean_E_g_px']:.2f} px, not under the paper's 3 px", file=sys.stderr)
+        print(f"{study.path}: gaze: {d['gaze']['trials']}-trial mean E_g {d['gaze']['mean_E_g_px']:.2f} px, not under the paper's 3 px", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
 
@@ -105,5 +117,15 @@ def _calibrate_images(man, args) -> int:
               + f" from {cal['zero_images']['used']} ring images")
         for name in cal["zero_images"]["ring_not_found"]:
             print(f"  {name}: the camera's ring is not found; not used")
+    validate_output(d, args.json, "calibration_images")
     write_result(args.json, d, [(figure, plot_image_calibration)], res, args.quiet)
+    bad = res.inconsistent
+    if bad:  # a requirement not met: the views disagree with their joint angles, design or intrinsics
+        from ..gaze.images import MAX_REPROJECTION_RMS_PX
+
+        rms = ", ".join(f"{s} camera {v:.2f} px" for s, v in bad.items())
+        print(f"{man.path}: pose: reprojection RMS {rms}, above the {MAX_REPROJECTION_RMS_PX:g} px a detected corner allows "
+              "(about 0.1 px): check each image's joints_deg, the design and [camera]; the calibration is not to be used",
+              file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK

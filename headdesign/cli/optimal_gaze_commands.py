@@ -37,6 +37,9 @@ def cmd_optimal_gaze(args) -> int:
         ind = s["independent"]
         if ind["T0_difference"] > AGREEMENT or ind["cost_difference"] > AGREEMENT:
             bad.append(name)
+    from .gaze_commands import validate_output
+
+    validate_output(d, args.json, "optimal_gaze")
     write_result(args.json, d, zip(figures, (plot_shifts, plot_error_map, plot_torsion)), res, args.quiet)
     if bad:
         print(f"{study.path}: optimal gaze: the BVP and the independent transcription disagree by more than {AGREEMENT:g} "

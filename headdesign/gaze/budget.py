@@ -89,7 +89,7 @@ def run_sample(job: BudgetJob, seed: int) -> dict:
     from . import cooperative as G
     from .rig import Rig
     from .servo_drive import ServoDrive
-    from .study import random_scene
+    from .study import eye_point, random_scene
 
     rng = np.random.default_rng(seed)
     head = _head(job.design_file)
@@ -111,7 +111,7 @@ def run_sample(job: BudgetJob, seed: int) -> dict:
 
     errs, px = [], []
     for k in range(job.trials):
-        planes = random_scene(rng, (0.8, 3.0), seed + k)
+        planes = random_scene(rng, eye_point(model), (0.8, 3.0), seed + k)
         drv = drive_for(rig).at(np.zeros(3))
         try:
             r = G.gaze(rig, model, drv, planes, method="exact", closed_loop=True, render_kw=kw)
@@ -143,7 +143,8 @@ def _calibrated(job, truth, drive_for, kw):
     d = drive_for(truth)
     cal, rig = C.calibrate_camera_poses(truth, C.from_initial_position(d), render_kw=kw)
     d = drive_for(rig)
-    z = C.calibrate_servo_zeros(rig, C.from_zero(d), job.calibration_distance_m, render_kw=kw)
+    initial = C.from_initial_position(d)(np.zeros(3))  # p_c: the head put at q = 0 as in Sec. 4.1
+    z = C.calibrate_servo_zeros(rig, C.from_zero(d), job.calibration_distance_m, render_kw=kw, initial_q=initial)
     return rig.rezeroed(z.estimated_rad)
 
 

@@ -26,7 +26,13 @@ at the unknown zeros z; the rings' design positions must project where the rings
 four equations (both cameras, x and y), three unknowns (the tilt is shared), by
 :func:`scipy.optimize.least_squares` through the rig's own forward kinematics. When a ring is
 outside the field of view at zero (Fig. 8), the servos turn by known steps n (pan), m (tilt)
-until it is found, and the known steps go into the same equations (the paper's n + γ).
+until it is found, and the known steps go into the same equations (the paper's n + γ). A ring
+0.25 m ahead cannot tell a pan's zero from an optical centre beside its axis (0.1 mm of offset
+looks like 0.023°), and what the pose calibration left of each offset is not known; so the
+rings seen at the ideal initial position (Eq. 13's p_c, joints known to be 0) go into the same
+solve, with each camera's optical centre across its axis (x, y) as unknowns beside the zeros:
+the zeros then rest on the difference of the two views, as Eq. 13's Δ does, whatever the offsets
+(and the cameras' residual rotations, which the same two unknowns absorb) left.
 
 **E_t (Eq. 17).** As printed, ``|(φi0 − φj0) − (φi1 − φj1)|`` with φ the angle of a corner's ray
 to the optical axis is not zero for a camera that turns about its optical centre (two corners
@@ -472,28 +478,35 @@ class ZeroCalibration:
     """The n, m of Fig. 8 that brought the rings into view."""
     p_c: dict
     p_0: dict
+    centre_offset_m: dict = field(default_factory=dict)
+    """{side: (x, y)}: the optical centre across its axis that the joint solve found (what the
+    pose adjustment left, with the residual rotation's look-alike), m."""
 
 
 SEARCH_STEPS_DEG = (0, 10, -10, 20, -20, 30, -30, 40, -40)
 
 
-def calibrate_servo_zeros(rig: Rig, drive, distance_m: float, render_kw=None) -> ZeroCalibration:
+def calibrate_servo_zeros(rig: Rig, drive, distance_m: float, render_kw=None, initial_q=None) -> ZeroCalibration:
     """Sec. 4.2 (see the module docstring). ``drive`` maps a command to the joints' physical
     angles (zeros and static error included); the rig's cameras are already adjusted (it
-    renders the images; the solve knows only its design)."""
+    renders the images; the solve knows only its design). ``initial_q``: the physical joints
+    at which the head stands when it is put at its ideal initial position by other means (the
+    Sec. 4.1 drive's; default exactly 0), where p_c is seen; the solve takes them as 0."""
     kw = render_kw or {}
     rings = ring_planes(rig, distance_m)
 
     def look(side, q):
         return find_ring(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw), side)
 
-    p_c = {s: look(s, np.zeros(3)) for s in SIDES}  # the ideal initial position: q = 0
+    q_c = np.zeros(3) if initial_q is None else np.asarray(initial_q, float)
+    p_c = {s: look(s, q_c) for s in SIDES}  # the ideal initial position: q = 0
     if any(v is None for v in p_c.values()):
         raise CalibrationError("a calibration ring is not seen at the initial position")
     steps, p_0 = zero_search(look, drive)
     model = rig.with_errors(RigErrors())  # the design, its cameras as adjusted: what the solve knows
-    est = solve_zeros(model, [(s, steps, p_0[s]) for s in SIDES], distance_m)
-    return ZeroCalibration(est, eq13_zeros(model, steps, p_c, p_0), {j: float(steps[i]) for i, j in enumerate(JOINTS)}, p_c, p_0)
+    est, centre = solve_zeros(model, [(s, steps, p_0[s]) for s in SIDES], distance_m, initial=p_c, with_offsets=True)
+    return ZeroCalibration(est, eq13_zeros(model, steps, p_c, p_0), {j: float(steps[i]) for i, j in enumerate(JOINTS)}, p_c, p_0,
+                           centre)
 
 
 def zero_search(look, drive, steps_deg=SEARCH_STEPS_DEG):
@@ -520,36 +533,60 @@ def zero_search(look, drive, steps_deg=SEARCH_STEPS_DEG):
     raise CalibrationError(f"the rings are not found within ±{max(steps_deg)} deg of the servos' zeros")
 
 
-def solve_zeros(model: Rig, observations, distance_m: float) -> dict:
+def solve_zeros(model: Rig, observations, distance_m: float, initial: dict | None = None, with_offsets: bool = False):
     """The servos' zero offsets (rad) from where the rings are seen: ``observations``
     ``[(side, command, ring centre px)]``, commands from the servos' zero (rad). At a command
     the joints stand at command + zero; the rings' design positions must project where they
     are seen — two equations per observation, three unknowns (the tilt is shared), through
-    the model's forward kinematics."""
+    the model's forward kinematics.
+
+    ``initial`` ({side: ring centre px}, Eq. 13's p_c): where each ring is seen at the ideal
+    initial position (joints 0). Then each camera's optical centre across its axis (x, y of its
+    upright frame, m) is solved with the zeros — two more equations and two more unknowns per
+    camera — so that what the pose calibration left of the offsets (unknown: its error) does not
+    pass into the zeros. With ``with_offsets``: (zeros, {side: (x, y)}) ."""
     from scipy.optimize import least_squares
 
     centres = ring_centres(model, distance_m)
     if {s for s, _, _ in observations} != set(SIDES):
         raise CalibrationError("the servo zeros need each camera's ring seen at least once")
+    base = {s: model.errors.camera(s) for s in SIDES}
+    n_off = 4 if initial is not None else 0
 
-    def residual(z):
-        return np.concatenate([model.project(s, np.asarray(cmd) + z, centres[s][None])[0] - np.asarray(p) for s, cmd, p in observations])
+    def rig_for(x):
+        if not n_off:
+            return model
+        cams = {s: replace(base[s], offset_m=tuple(base[s].o + np.array([x[3 + 2 * i], x[4 + 2 * i], 0.0])))
+                for i, s in enumerate(SIDES)}
+        return model.with_errors(replace(model.errors, left=cams["left"], right=cams["right"]))
 
-    sol = least_squares(residual, np.zeros(3), x_scale=0.1)
+    def residual(x):
+        m = rig_for(x)
+        out = [m.project(s, np.asarray(cmd) + x[:3], centres[s][None])[0] - np.asarray(p) for s, cmd, p in observations]
+        if n_off:
+            out += [m.project(s, np.zeros(3), centres[s][None])[0] - np.asarray(initial[s]) for s in SIDES]
+        return np.concatenate(out)
+
+    sol = least_squares(residual, np.zeros(3 + n_off), x_scale=np.r_[[0.1] * 3, [1e-3] * n_off])
     if not np.all(np.isfinite(sol.fun)):
         raise CalibrationError("a ring seen where the design puts it behind the camera")
-    return {j: float(sol.x[i]) for i, j in enumerate(JOINTS)}
+    zeros = {j: float(sol.x[i]) for i, j in enumerate(JOINTS)}
+    if not with_offsets:
+        return zeros
+    return zeros, {s: (tuple(float(v) for v in sol.x[3 + 2 * i:5 + 2 * i]) if n_off else (0.0, 0.0)) for i, s in enumerate(SIDES)}
 
 
 def eq13_zeros(model: Rig, steps, p_c: dict, p_0: dict) -> dict:
     """The paper's Eq. 13 (the small-angle form) from the ring centres at the initial
     position (``p_c``) and at the search steps from the zeros (``p_0``), for comparison. Signs by
-    Sec. 4.2's convention: positive pan turns left, positive tilt up; a joint turned by γ (left,
-    up) moves the ring by f·tan γ (right, down): zero = atan(Δ/f) − step, the paper's n + γ."""
+    Sec. 4.2's convention (positive pan turns left, positive tilt up; a joint turned by γ (left,
+    up) moves the ring by f·tan γ (right, down): zero = atan(Δ/f) − step, the paper's n + γ),
+    times each joint's drive direction from the model (:attr:`Rig.joint_signs`)."""
     f = model.intrinsics.fx_px
+    sg = dict(zip(JOINTS, model.joint_signs))
     dl, dr = p_0["left"] - p_c["left"], p_0["right"] - p_c["right"]
-    return {"left_pan": math.atan(dl[0] / f) - steps[1], "right_pan": math.atan(dr[0] / f) - steps[2],
-            "tilt": math.atan((dl[1] + dr[1]) / 2 / f) - steps[0]}
+    return {"left_pan": sg["left_pan"] * math.atan(dl[0] / f) - steps[1], "right_pan": sg["right_pan"] * math.atan(dr[0] / f) - steps[2],
+            "tilt": sg["tilt"] * math.atan((dl[1] + dr[1]) / 2 / f) - steps[0]}
 
 
 ZEROING_GROUPS_DEG = (3, 5, 6, 15, 10, 13)

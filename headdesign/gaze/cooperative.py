@@ -8,8 +8,9 @@ optical centre is on both axes sees a point of pixel offset (Δx, Δy) on the pr
 after ``tilt −= arctan(Δy/f)`` and ``pan −= arctan(Δx/√(f² + Δy²))``: Eq. 16's tilt is exact,
 its pan is not (it overshoots by the factor √(f² + Δy²)/f in tangent), and neither holds from a
 posture that is not the initial one or for optical centres off the axes. Signs: positive pan
-turns a camera to the left, positive tilt looks up (the design's drive directions are the
-servos' business, :mod:`headdesign.servo.firmware`).
+turns a camera to the left, positive tilt looks up on this package's designs; a design whose
+drive turns a joint the other way has the opposite sign, read from the model's kinematics
+(:attr:`~headdesign.gaze.rig.Rig.joint_signs`, as the optimal-gaze motions read them).
 
 **Exact.** The interest point is triangulated from the two views (:func:`cv2.triangulatePoints`
 with the cameras the controller believes in: the design's frames, after calibration), and the
@@ -41,21 +42,23 @@ from . import scene as S
 from .rig import SIDES, Rig
 
 
-def eq16(p_l, p_r, intrinsics) -> np.ndarray:
-    """The paper's Eq. 16 as joint increments (tilt, left_pan, right_pan), rad, with the signs
-    of this package (see the module docstring)."""
+def eq16(p_l, p_r, intrinsics, signs=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """The paper's Eq. 16 as joint increments (tilt, left_pan, right_pan), rad. ``signs``: the
+    joints' drive directions (:attr:`Rig.joint_signs`, read from the model; +1: a positive tilt
+    looks up, a positive pan turns left, the convention of this package's designs)."""
     f, c = intrinsics.fx_px, intrinsics.principal_point
     dl, dr = np.asarray(p_l) - c, np.asarray(p_r) - c
-    return np.array([-math.atan((dl[1] + dr[1]) / (2 * f)), -math.atan(dl[0] / f), -math.atan(dr[0] / f)])
+    return np.asarray(signs, float) * np.array([-math.atan((dl[1] + dr[1]) / (2 * f)), -math.atan(dl[0] / f), -math.atan(dr[0] / f)])
 
 
-def exact_far(p_l, p_r, intrinsics) -> np.ndarray:
+def exact_far(p_l, p_r, intrinsics, signs=(1.0, 1.0, 1.0)) -> np.ndarray:
     """The exact increments from the initial position for optical centres on the axes and a
-    far point (the closed form above); the tilt is the mean of the two cameras'."""
+    far point (the closed form above); the tilt is the mean of the two cameras'. ``signs`` as
+    :func:`eq16`."""
     f, c = intrinsics.fx_px, intrinsics.principal_point
     dl, dr = np.asarray(p_l) - c, np.asarray(p_r) - c
     tilt = -(math.atan(dl[1] / f) + math.atan(dr[1] / f)) / 2
-    return np.array([tilt, -math.atan(dl[0] / math.hypot(f, dl[1])), -math.atan(dr[0] / math.hypot(f, dr[1]))])
+    return np.asarray(signs, float) * np.array([tilt, -math.atan(dl[0] / math.hypot(f, dl[1])), -math.atan(dr[0] / math.hypot(f, dr[1]))])
 
 
 def triangulate(model: Rig, joints, p_l, p_r) -> np.ndarray:
@@ -144,14 +147,15 @@ def gaze(truth: Rig, model: Rig, drive, planes, method: str = "exact", depth: bo
     template, t_at, start_cmd = img["left"], p_l, cmd.copy()
     seen_l, seen_r = p_l, p_r
     c = model.intrinsics.principal_point
+    signs = model.joint_signs  # the drive directions, from the model (a flipped drive turns the other way)
     for it in range(max_iterations if closed_loop else 1):
         believed = cmd  # the controller knows its commands, not the zeros' or the servos' errors
         if method == "eq16":
-            new = cmd + eq16(seen_l, seen_r, model.intrinsics)
+            new = cmd + eq16(seen_l, seen_r, model.intrinsics, signs)
         elif it > 0:
             # a visual servo: the increments that null the re-detected offsets, model-free
             # (the depth-free closed form), so that the model's errors do not enter
-            new = cmd + exact_far(seen_l, seen_r, model.intrinsics)
+            new = cmd + exact_far(seen_l, seen_r, model.intrinsics, signs)
         else:
             Rm, pm = model.camera_pose("left", believed)
             X = pm + 10.0 * (Rm @ model.intrinsics.rays(np.atleast_2d(seen_l))[0])  # far along the left ray

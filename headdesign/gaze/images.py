@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from .._frozen import freeze_fields
+from .._ranges import BOARD_SQUARE_MM, CALIBRATION_DISTANCE_M, COMMAND_DEG, Range
 from .._toml import Reader
 from ..errors import StudyError
 from .calibrate import (Board, CalibrationError, eq13_zeros, find_corners, find_ring, pose_from_views, ring_centres,
@@ -65,6 +66,14 @@ from .camera import Intrinsics
 from .rig import ADJUST_OFFSET_STEP_M, ADJUST_ROTATION_STEP_RAD, JOINTS, SIDES, CameraError, Rig, RigErrors, zyx_angles
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+MAX_REPROJECTION_RMS_PX = 1.0
+"""The corners' reprojection RMS a calibration from images accepts. A detected corner is good to
+about 0.1 px (0.11 px RMS on the virtual rig's images with its sensor noise), and a lens
+calibrated by ``cv2.calibrateCamera`` leaves a few tenths; 1 px is ten times the detection's
+noise and, at the paper's f = 532 px, an angle of 0.11 deg (five counts of the 14-bit encoder).
+Above it the images disagree with their joint angles, the design or the intrinsics (a wrong
+``joints_deg``, a board moved between images) by more than the calibration resolves, and its
+result is not to be used."""
 
 
 @dataclass(frozen=True)
@@ -127,13 +136,18 @@ def _shots(path, r: Reader, key: str, intrinsics: Intrinsics) -> tuple:
         cam = er.str("camera")
         if cam not in SIDES:
             raise er.err("camera", f"one of {', '.join(SIDES)}, got {cam!r}")
-        jr = Reader(path, er.table("joints_deg", default={}), f"{key}[{k}].joints_deg.", StudyError)
+        # Required: an image without its joint angles would be read as taken at q = 0. The
+        # joints that move this camera (the tilt and its own pan) are required in it; the
+        # other pan, which does not move it, is 0 when not named.
+        if "joints_deg" not in er.t:
+            raise er.err("joints_deg", "missing: the joint command the image was taken at, e.g. "
+                                       f"joints_deg = {{ tilt = 0.0, {cam}_pan = 0.0 }} (deg)")
+        jr = Reader(path, er.table("joints_deg"), f"{key}[{k}].joints_deg.", StudyError)
         jr.allow(set(JOINTS))
         q = []
         for j in JOINTS:
-            v = jr.float(j, 0.0)
-            if abs(v) > 90:
-                raise jr.err(j, f"a joint command within ±90 deg, got {v:g}")
+            moves_it = j == "tilt" or j == f"{cam}_pan"
+            v = jr.float(j, Reader._REQUIRED if moves_it else 0.0, within=COMMAND_DEG)
             q.append(math.radians(v))
         out.append(Shot(cam, path.parent / er.str("image"), tuple(q), f"{key}[{k}].image"))
     return tuple(out)
@@ -155,17 +169,12 @@ def load_image_manifest(path: Path, doc: dict) -> ImageManifest:
     intrinsics = read_camera(path, r.table("camera", default={}))
     b = Reader(path, r.table("board", default={}), "board.", StudyError)
     b.allow({"rows", "cols", "square_mm"})
-    rows, cols, square = b.int("rows", 8), b.int("cols", 11), b.float("square_mm", 15.0)
-    for k, v in (("rows", rows), ("cols", cols)):
-        if not 3 <= v <= 40:
-            raise b.err(k, f"3..40 squares, got {v}")
-    if not square > 0:
-        raise b.err("square_mm", f"must be > 0, got {square:g}")
+    squares = Range(3, 40, "squares")  # OpenCV finds no inner corners of fewer; 40 fill 640 px at 16 px a square
+    rows, cols = b.int("rows", 8, within=squares), b.int("cols", 11, within=squares)
+    square = b.float("square_mm", 15.0, within=BOARD_SQUARE_MM)
     rg = Reader(path, r.table("rings", default={}), "rings.", StudyError)
     rg.allow({"distance_m"})
-    dist = rg.float("distance_m", None)
-    if dist is not None and not 0.05 <= dist <= 5:
-        raise rg.err("distance_m", f"0.05..5 m, got {dist:g}")
+    dist = rg.float("distance_m", None, within=CALIBRATION_DISTANCE_M)
     pose, zero = _shots(path, r, "pose", intrinsics), _shots(path, r, "zero", intrinsics)
     for side in SIDES:
         mine = [s for s in pose if s.camera == side]
@@ -191,6 +200,13 @@ class ImageCalibrationResult:
     calibration: dict
     views: dict = field(default_factory=dict)
     """Images for the figure, with what was found in them: name -> (RGB, points (N, 2))."""
+
+    @property
+    def inconsistent(self) -> dict:
+        """``{camera: RMS px}`` of the cameras whose corners' reprojection RMS is above
+        :data:`MAX_REPROJECTION_RMS_PX`: a requirement the calibration does not meet."""
+        return {s: self.calibration[s]["reprojection_rms_px"] for s in SIDES
+                if self.calibration[s]["reprojection_rms_px"] > MAX_REPROJECTION_RMS_PX}
 
     def to_dict(self) -> dict:
         return {"schema_version": 1, "kind": "calibration_images", "title": self.manifest.title, "design": self.design,
@@ -382,22 +398,43 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
 
 
 def _manifest_text(study, manifest: Path, design_name, board, adjusted, pose, zero) -> str:
+    """The manifest of :func:`write_calibration_images`, written by tomlkit (a title or a path
+    with quotes or backslashes is escaped as TOML wants, never pasted into a string)."""
+    import tomlkit
+
     from .._io import relative_to_file
 
     e = study.errors
-    lines = ["# Calibration images rendered by headdesign from the virtual rig of", f"# {study.path.name} ({design_name}), built with:"]
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment("Calibration images rendered by headdesign from the virtual rig of"))
+    doc.add(tomlkit.comment(f"{study.path.name} ({design_name}), built with:".replace("\n", " ").replace("\r", " ")))
     for s in SIDES:
-        lines.append(f"#   {s} camera: rotation {list(e[f'{s}_camera_rotation_deg'])} deg, offset {list(e[f'{s}_camera_offset_mm'])} mm")
-    lines.append("#   servo zeros " + ", ".join(f"{j} {v:g}" for j, v in e["servo_zero_deg"].items()) + " deg")
-    lines += ["# Run: headdesign gaze manifest.toml --json calibration.json", "schema_version = 1", 'kind = "calibration_images"',
-              f'title = "rendered from {study.path.name}"', f'design = "{relative_to_file(study.design, manifest)}"',
-              "images_upright = true", f"adjusted_before_zero = {'true' if adjusted else 'false'}", "", "[camera]"]
+        doc.add(tomlkit.comment(f"  {s} camera: rotation {list(e[f'{s}_camera_rotation_deg'])} deg, offset {list(e[f'{s}_camera_offset_mm'])} mm"))
+    doc.add(tomlkit.comment("  servo zeros " + ", ".join(f"{j} {v:g}" for j, v in e["servo_zero_deg"].items()) + " deg"))
+    doc.add(tomlkit.comment("Run: headdesign gaze manifest.toml --json calibration.json"))
+    doc["schema_version"] = 1
+    doc["kind"] = "calibration_images"
+    doc["title"] = f"rendered from {study.path.name}"
+    doc["design"] = str(relative_to_file(study.design, manifest))
+    doc["images_upright"] = True
+    doc["adjusted_before_zero"] = bool(adjusted)
     K = study.intrinsics
-    lines += [f"width_px = {K.width_px}", f"height_px = {K.height_px}", f"focal_px = {K.fx_px!r}",
-              f"principal_px = [{K.cx_px!r}, {K.cy_px!r}]", f"distortion = [{', '.join(repr(float(d)) for d in K.distortion)}]", "",
-              "[board]", f"rows = {board.rows}", f"cols = {board.cols}", f"square_mm = {board.square_m * 1e3!r}"]
+    cam = tomlkit.table()
+    cam["width_px"], cam["height_px"], cam["focal_px"] = int(K.width_px), int(K.height_px), float(K.fx_px)
+    cam["principal_px"] = [float(K.cx_px), float(K.cy_px)]
+    cam["distortion"] = [float(d) for d in K.distortion]
+    doc["camera"] = cam
+    b = tomlkit.table()
+    b["rows"], b["cols"], b["square_mm"] = int(board.rows), int(board.cols), float(board.square_m * 1e3)
+    doc["board"] = b
     for key, entries in (("pose", pose), ("zero", zero)):
+        shots = tomlkit.aot()
         for side, name, cmd in entries:
-            j = ", ".join(f"{n} = {math.degrees(v)!r}" for n, v in zip(JOINTS, cmd))
-            lines += ["", f"[[{key}]]", f'camera = "{side}"', f'image = "{name}"', f"joints_deg = {{ {j} }}"]
-    return "\n".join(lines) + "\n"
+            t = tomlkit.table()
+            t["camera"], t["image"] = side, str(name)
+            joints = tomlkit.inline_table()
+            joints.update({n: float(math.degrees(v)) for n, v in zip(JOINTS, cmd)})
+            t["joints_deg"] = joints
+            shots.append(t)
+        doc[key] = shots
+    return tomlkit.dumps(doc)

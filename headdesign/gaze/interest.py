@@ -29,9 +29,9 @@ Template matching is done on grey float32 images (ITU-R BT.601 luma,
 ``0.299 R + 0.587 G + 0.114 B`` on 0..255 grey levels): one channel is a third of the work, and
 the paper's scenes are matched for position, not colour. MSE scores are in (grey level)^2.
 
-``match_in_band_numpy`` and ``ft_saliency_numpy`` are plain numpy/scipy/scikit-image
-implementations of the same steps. They are references for the tests and the benchmark
-(``benchmarks/gaze.py``), not for use in a loop: the OpenCV path is the one to call.
+Plain numpy/scipy/scikit-image references of the same steps (``ft_saliency_numpy``,
+``match_in_band_numpy``) live with the tests, ``tests/_references.py``, where the tests and the
+benchmark (``benchmarks/gaze.py``) take them: the OpenCV path is the one the package calls.
 """
 
 from __future__ import annotations
@@ -53,7 +53,8 @@ MATCH_TOLERANCE_PX = 3.0
 which allows for errors in the dataset's homographies."""
 
 DEFAULT_IMAGES = ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry", "hubble_deep_field")
-"""Colour images shipped with scikit-image (``skimage.data``, no download) used for Table 3."""
+"""Colour images shipped with scikit-image (``skimage.data``, no download) used for Table 3: names
+of :data:`headdesign.gaze.scene.NATURAL_IMAGES`, the one list of the package's images."""
 
 DEFAULT_VIEWPOINTS_DEG = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0, 60.0)
 """Viewpoint changes of :func:`homography_pairs`, in deg."""
@@ -127,36 +128,6 @@ def ft_saliency(image, sigma_px: float = DEFAULT_SIGMA_PX) -> np.ndarray:
     cv2.multiply(buf, buf, dst=buf)
     s2 = cv2.transform(buf, _SUM_CHANNELS)  # dL^2 + da^2 + db^2, one channel
     return cv2.sqrt(s2, dst=s2)
-
-
-def ft_saliency_numpy(image, sigma_px: float = DEFAULT_SIGMA_PX) -> np.ndarray:
-    """:func:`ft_saliency` with scipy and scikit-image: the reference for tests and benchmark.
-
-    ``scipy.ndimage.gaussian_filter`` (mode ``"mirror"``, OpenCV's ``BORDER_REFLECT_101``, the
-    same ``ceil(3 sigma)`` radius) then ``skimage.color.rgb2lab`` (D65, 2 deg observer), in
-    float64. Agrees with :func:`ft_saliency` to the accuracy of OpenCV's float Lab
-    (a few tenths of a Lab unit).
-
-    Args:
-        image: ``H x W x 3`` uint8 RGB, or ``H x W`` uint8 grey.
-        sigma_px: Standard deviation of the smoothing Gaussian, in px; 0 for no smoothing.
-
-    Returns:
-        ``H x W`` float32 saliency, in Lab units.
-    """
-    from scipy.ndimage import gaussian_filter
-    from skimage.color import rgb2lab
-
-    a = _check_image(image, "image")
-    s = _check_sigma(sigma_px)
-    rgb = a.astype(np.float64) / 255.0
-    if rgb.ndim == 2:
-        rgb = np.repeat(rgb[:, :, None], 3, axis=2)
-    if s > 0.0:
-        rgb = gaussian_filter(rgb, sigma=(s, s, 0.0), mode="mirror", radius=(math.ceil(3.0 * s), math.ceil(3.0 * s), 0))
-    lab = rgb2lab(rgb)
-    d = lab - lab.reshape(-1, 3).mean(axis=0)
-    return np.sqrt(np.sum(d * d, axis=2)).astype(np.float32)
 
 
 def _argmax_inside(saliency: np.ndarray, border_px: int) -> tuple[float, float]:
@@ -244,11 +215,6 @@ def _search_geometry(left_shape, right_shape, p_l, w_t, band) -> _Search:
 def _grey(image) -> np.ndarray:
     f = image.astype(np.float32)
     return cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) if f.ndim == 3 else f
-
-
-def _grey_numpy(image) -> np.ndarray:
-    f = image.astype(np.float64)
-    return f @ np.asarray(_GREY_WEIGHTS) if f.ndim == 3 else f
 
 
 def _parabola_offset(c_minus: float, c_0: float, c_plus: float) -> float:
@@ -391,34 +357,6 @@ def match_in_band(left, right, p_l, w_t: int, method: str = "mse", subpixel: boo
     return _locate(cost, search, subpixel)
 
 
-def match_in_band_numpy(left, right, p_l, w_t: int, subpixel: bool = True,
-                        band: float | None = 2.0) -> tuple[float, float, float]:
-    """:func:`match_in_band` (``method="mse"``) as a plain numpy sliding window: the reference.
-
-    Every window of the band (``numpy.lib.stride_tricks.sliding_window_view``) is differenced
-    with the template and its squared differences averaged, in float64, one row of windows at a
-    time. Same search, grey conversion, centre convention and sub-pixel fit as
-    :func:`match_in_band`; about a hundred times slower. For tests and the benchmark.
-
-    Returns:
-        ``(x, y, mse)`` as :func:`match_in_band`.
-    """
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    left = _check_image(left, "left")
-    right = _check_image(right, "right")
-    search = _search_geometry(left.shape, right.shape, p_l, w_t, band)
-    w_t = int(w_t)
-    tmpl = _grey_numpy(left[search.y0:search.y0 + w_t, search.x0:search.x0 + w_t])
-    strip = _grey_numpy(right[search.ys_min:search.ys_max + w_t])
-    windows = sliding_window_view(strip, (w_t, w_t))  # (rows, cols, w_t, w_t), a view
-    cost = np.empty(windows.shape[:2])
-    for i in range(windows.shape[0]):
-        diff = windows[i] - tmpl
-        cost[i] = np.mean(diff * diff, axis=(1, 2))
-    return _locate(cost, search, subpixel)
-
-
 # --- Algorithm 1 -------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -548,15 +486,9 @@ def compute_orbit_homography(viewpoint_deg: float, focal_px: float = 600.0, size
 
 
 def _load_texture(name: str, size: tuple[int, int]) -> np.ndarray:
-    import skimage.data
+    from .scene import natural_image
 
-    try:
-        img = getattr(skimage.data, name)()
-    except AttributeError as e:
-        raise ValueError(f"{name!r} is not an image of skimage.data") from e
-    if img.ndim != 3 or img.shape[2] not in (3, 4):
-        raise ValueError(f"skimage.data.{name} is not a colour image (shape {img.shape})")
-    img = np.ascontiguousarray(img[:, :, :3]).astype(np.uint8)
+    img = natural_image(name)  # the one loader of the names of scene.NATURAL_IMAGES; ValueError for another
     w, h = size
     scale = max(w / img.shape[1], h / img.shape[0])
     if scale != 1.0:

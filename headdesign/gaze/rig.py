@@ -125,6 +125,19 @@ class Rig:
         flip = np.diag([-1.0, -1.0, 1.0])  # Rz(pi)
         self._upright = {s: (flip if self._data.oMf[f].rotation[2, 1] > 0 else np.eye(3)) for s, f in self._frame.items()}
 
+    @property
+    def joint_signs(self) -> np.ndarray:
+        """(tilt, left_pan, right_pan): +1 where a positive angle raises the gaze (tilt) or turns
+        the camera left (pans), −1 where the design's drive turns it the other way — read from
+        the model's kinematics (:func:`headdesign.dynamics.gaze_shift.joint_signs`, what the
+        optimal-gaze motions use), never assumed."""
+        if "_signs" not in self.__dict__:
+            from ..dynamics.gaze_shift import joint_signs
+
+            signs = joint_signs(self.head)
+            self._signs = np.array([signs[j] for j in JOINTS])
+        return self._signs.copy()
+
     def upside_down(self, side: str) -> bool:
         """The camera is mounted upside down (its image is delivered rotated by 180 deg)."""
         return bool(self._upright[side][0, 0] < 0)

@@ -102,20 +102,30 @@ def ring_texture(outer_px: int = 120, ring_frac: float = 0.25) -> np.ndarray:
     return np.dstack([img] * 3)
 
 
+NATURAL_IMAGES = ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry", "motorcycle_left", "motorcycle_right",
+                  "hubble_deep_field")
+"""Every natural image the package uses (scikit-image's shipped colour images, no download): the
+one list that :func:`natural_image` loads, the gaze study's ``[matching] images`` are checked
+against, and the matching table (:mod:`headdesign.gaze.interest`) and the gaze scenes draw from."""
+
+SCENE_IMAGES = NATURAL_IMAGES[:6]
+"""The textures of the gaze study's random scenes, in turn."""
+
+
 def natural_image(name: str) -> np.ndarray:
-    """An RGB image shipped with scikit-image (``astronaut``, ``coffee``, ``chelsea``, ``rocket``,
-    ``immunohistochemistry``, ``motorcycle_left``, ``motorcycle_right``)."""
+    """An RGB uint8 image of :data:`NATURAL_IMAGES` (``motorcycle_left``/``_right``: the two
+    views of scikit-image's stereo pair); ValueError for any other name."""
     import skimage.data as data
 
+    if name not in NATURAL_IMAGES:
+        raise ValueError(f"{name!r}: not one of the natural images shipped with scikit-image ({', '.join(NATURAL_IMAGES)})")
     if name.startswith("motorcycle_"):
         left, right, _ = data.stereo_motorcycle()
         img = left if name.endswith("left") else right
     else:
-        if name not in ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry"):
-            raise ValueError(f"{name!r}: not one of the natural images shipped with scikit-image")
         img = getattr(data, name)()
     img = np.asarray(img)
-    return np.dstack([img] * 3) if img.ndim == 2 else img[..., :3].astype(np.uint8)
+    return np.dstack([img] * 3) if img.ndim == 2 else np.ascontiguousarray(img[..., :3]).astype(np.uint8)
 
 
 def render(planes, intrinsics: Intrinsics, R_cw: np.ndarray, t_cw: np.ndarray, background: int = 128, supersample: int = 2,

@@ -32,16 +32,17 @@ from pathlib import Path
 import numpy as np
 
 from .._frozen import freeze_fields
+from .. import _ranges as R
 from .._toml import Reader
 from ..errors import StudyError
 from .camera import Intrinsics, read_camera
 from .rig import JOINTS, SIDES, RigErrors
+from .scene import NATURAL_IMAGES, SCENE_IMAGES
 
 SMALL_VIEWPOINT_DEG = 20.0
 """The matching error's mean and maximum are over pairs up to this viewpoint change (the
 paper's Table 3 left out its fifth group, where matching broke down); all pairs are listed."""
 
-NATURAL_IMAGES = ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry", "motorcycle_left")
 
 
 @dataclass(frozen=True)
@@ -88,25 +89,16 @@ def read_errors(path, table: dict, prefix: str = "errors.") -> tuple[dict, int]:
     r.allow(keys)
     out = {}
     for s in SIDES:
-        rot = r.vector(f"{s}_camera_rotation_deg", 3, default=(0.0, 0.0, 0.0))
-        if any(abs(a) > 15 for a in rot):
-            raise StudyError(path, f"{prefix}{s}_camera_rotation_deg",
-                             f"at most 15 deg per axis (the calibration board must stay in view), got {list(rot)}")
-        off = r.vector(f"{s}_camera_offset_mm", 3, default=(0.0, 0.0, 0.0))
-        if any(abs(x) > 50 for x in off):
-            raise StudyError(path, f"{prefix}{s}_camera_offset_mm", f"an optical centre within 50 mm of its frame per axis, got {list(off)}")
+        # per axis: at most 15 deg (the calibration board must stay in view), 50 mm (the module's reach)
+        rot = r.vector(f"{s}_camera_rotation_deg", 3, default=(0.0, 0.0, 0.0), within=R.CAMERA_ROTATION_DEG)
+        off = r.vector(f"{s}_camera_offset_mm", 3, default=(0.0, 0.0, 0.0), within=R.CAMERA_OFFSET_MM)
         out[f"{s}_camera_rotation_deg"], out[f"{s}_camera_offset_mm"] = list(rot), list(off)
     z = r.table("servo_zero_deg", default={})
     zr = Reader(path, z, f"{prefix}servo_zero_deg.", StudyError)
     zr.allow(set(JOINTS))
-    zeros = {j: zr.float(j, 0.0) for j in JOINTS}
-    for j, v in zeros.items():
-        if abs(v) > 40:
-            raise StudyError(path, f"{prefix}servo_zero_deg.{j}", f"the zero search of Fig. 8 covers ±40 deg, got {v:g}")
+    zeros = {j: zr.float(j, 0.0, within=R.SERVO_ZERO_DEG) for j in JOINTS}  # the zero search of Fig. 8 covers ±40 deg
     out["servo_zero_deg"] = zeros
-    seed = r.int("seed", 0)
-    if seed < 0:
-        raise StudyError(path, f"{prefix}seed", f"must be >= 0, got {seed}")
+    seed = r.int("seed", 0, within=R.SEED)
     return out, seed
 
 
@@ -120,16 +112,16 @@ def load_gaze_study(path: Path, doc: dict) -> GazeStudy:
     w, h = intrinsics.size
     cal = Reader(path, r.table("calibration", default={}), "calibration.", StudyError)
     cal.allow({"board_square_mm", "board_distance_m", "e_t_square_mm", "e_t_distance_m"})
-    nums = {k: cal.float(k, d) for k, d in (("board_square_mm", 15.0), ("board_distance_m", 0.25), ("e_t_square_mm", 20.0), ("e_t_distance_m", 0.5))}
-    for k, v in nums.items():
-        if not v > 0:
-            raise StudyError(path, f"calibration.{k}", f"must be > 0, got {v}")
+    nums = {k: cal.float(k, d, within=rng) for k, d, rng in (
+        ("board_square_mm", 15.0, R.BOARD_SQUARE_MM), ("board_distance_m", 0.25, R.CALIBRATION_DISTANCE_M),
+        ("e_t_square_mm", 20.0, R.BOARD_SQUARE_MM), ("e_t_distance_m", 0.5, R.CALIBRATION_DISTANCE_M))}
     m = Reader(path, r.table("matching", default={}), "matching.", StudyError)
     m.allow({"template_px", "viewpoints_deg", "images"})
-    vps = m.vector("viewpoints_deg", None, default=(0, 5, 10, 15, 20, 25, 30, 40))
-    if not vps or any(not 0 <= v < 80 for v in vps):
+    vps = m.vector("viewpoints_deg", None, default=(0, 5, 10, 15, 20, 25, 30, 40), within=R.Range(0.0, 80.0, "deg", hi_open=True),
+                   max_len=100)
+    if not vps:
         raise StudyError(path, "matching.viewpoints_deg", f"viewpoint changes of 0..80 deg, got {list(vps)}")
-    images = m.t.get("images", list(NATURAL_IMAGES[:5]))
+    images = m.t.get("images", list(SCENE_IMAGES[:5]))
     if not isinstance(images, list) or not images or any(i not in NATURAL_IMAGES for i in images):
         raise StudyError(path, "matching.images", f"a list of scikit-image's shipped images ({', '.join(NATURAL_IMAGES)}), got {images!r}")
     g = Reader(path, r.table("gaze", default={}), "gaze.", StudyError)
@@ -138,9 +130,9 @@ def load_gaze_study(path: Path, doc: dict) -> GazeStudy:
     for k, v in (("trials", trials), ("scenes", scenes), ("max_iterations", iters)):
         if not 1 <= v <= 10000:
             raise StudyError(path, f"gaze.{k}", f"1..10000, got {v}")
-    depth = g.vector("depth_m", 2, default=(0.8, 3.0))
-    if not 0.3 <= depth[0] <= depth[1]:
-        raise StudyError(path, "gaze.depth_m", f"[near, far] with 0.3 m <= near <= far, got {list(depth)}")
+    depth = g.vector("depth_m", 2, default=(0.8, 3.0), within=R.GAZE_DEPTH_M)
+    if not depth[0] <= depth[1]:
+        raise StudyError(path, "gaze.depth_m", f"[near, far] with near <= far, got {list(depth)}")
     templates = {}
     for rr, key, default in ((m, "template_px", 60), (g, "template_px", 30)):
         t = rr.int(key, default)
@@ -180,12 +172,19 @@ class GazeStudyResult:
 
     @property
     def meets_paper(self) -> bool:
-        """The paper's headline: six trials, mean E_g < 3 px (Sec. 6.2.4)."""
+        """The paper's headline: mean E_g < 3 px over the trials (six in Sec. 6.2.4; ``gaze.trials``)."""
         return self.gaze["mean_E_g_px"] < 3.0
 
 
-def random_scene(rng, depth_m=(0.8, 3.0), k: int = 0) -> list:
-    """A natural image on one plane that fills both views, at a random depth, offset and slant.
+def eye_point(rig) -> np.ndarray:
+    """Midway between the two cameras' optical frames at the initial position (base frame, m):
+    where a design's scenes are centred — its cameras' own height, not the BBCPD's."""
+    return (rig.frame_pose("left", np.zeros(3))[1] + rig.frame_pose("right", np.zeros(3))[1]) / 2
+
+
+def random_scene(rng, eye, depth_m=(0.8, 3.0), k: int = 0) -> list:
+    """A natural image on one plane that fills both views, at a random depth ahead of ``eye``
+    (:func:`eye_point` of the design), offset and slant.
 
     One plane, not an object before a wall: the interest point's 3D point (the truth E_g is
     measured against) is then the point under its pixel. On an occluding edge it is not — a
@@ -195,8 +194,8 @@ def random_scene(rng, depth_m=(0.8, 3.0), k: int = 0) -> list:
     from . import scene as S
 
     d = rng.uniform(*depth_m)
-    name = NATURAL_IMAGES[k % len(NATURAL_IMAGES)]
-    centre = np.array([d, rng.uniform(-0.1, 0.1) * d, 0.318 + rng.uniform(-0.08, 0.08) * d])
+    name = SCENE_IMAGES[k % len(SCENE_IMAGES)]
+    centre = np.asarray(eye, float) + np.array([d, rng.uniform(-0.1, 0.1) * d, rng.uniform(-0.08, 0.08) * d])
     yaw = rng.uniform(-0.3, 0.3)
     facing = (-math.cos(yaw), -math.sin(yaw), 0.0)
     return [S.facing_plane(S.natural_image(name), centre, 2.6 * d, facing=facing, name=name)]
@@ -231,6 +230,7 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     truth = Rig(head, study.intrinsics, study.rig_errors)
     model = Rig(head, study.intrinsics)
     dist = design.layout.calibration_distance_m
+    eye = eye_point(model)  # the scenes ahead of this design's cameras
     t = {}
 
     say("calibrating the camera poses (Sec. 4.1)")
@@ -248,7 +248,8 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     say("calibrating the servo zeros (Sec. 4.2)")
     t0 = time.perf_counter()
     drive_a = ServoDrive(rig_a, study.gains)
-    zc = C.calibrate_servo_zeros(rig_a, C.from_zero(drive_a), dist, render_kw=kw)
+    initial = C.from_initial_position(ServoDrive(rig_a, study.gains))(np.zeros(3))  # p_c: the head put at q = 0 as in Sec. 4.1
+    zc = C.calibrate_servo_zeros(rig_a, C.from_zero(drive_a), dist, render_kw=kw, initial_q=initial)
     rig_c = rig_a.rezeroed(zc.estimated_rad)
     drive_c = ServoDrive(rig_c, study.gains)
     zeroing = C.rotating_zeroing(rig_c, lambda a, b: drive_c.move(a, b), dist, zc.p_c, render_kw=kw)
@@ -265,17 +266,13 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     calib["servo_zero_deg"] = {j: {"estimated": math.degrees(zc.estimated_rad[j]), "injected": math.degrees(inj.servo_zero_rad[j]),
                                    "eq13": math.degrees(zc.eq13_rad[j])} for j in JOINTS}
     calib["zero_search_steps_deg"] = {k: math.degrees(v) for k, v in zc.steps_rad.items()}
+    calib["zero_centre_offset_mm"] = {side: [v * 1e3 for v in xy] for side, xy in zc.centre_offset_m.items()}
     calib["E_t_deg"] = {s: list(np.degrees(e_t[s])) for s in SIDES}
     calib["E_t_before_adjustment_deg"] = {s: list(np.degrees(e_t_before[s])) for s in SIDES}
     calib["E_t_groups_deg"] = [list(g) for g in C.E_T_GROUPS_DEG]
     calib["E_l_px"], calib["E_r_px"] = zeroing["left"], zeroing["right"]
     calib["zeroing_groups_deg"] = list(C.ZEROING_GROUPS_DEG)
     calib["ring_distance_m"] = dist
-
-    say("the hardware route: the same calibration from image files and a manifest")
-    t0 = time.perf_counter()
-    calib["from_images"] = _from_images(study)
-    t["from_images_s"] = time.perf_counter() - t0
 
     say("template matching under viewpoint change (Sec. 6.2.3)")
     t0 = time.perf_counter()
@@ -294,13 +291,12 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     t0 = time.perf_counter()
     trials = []
     for k in range(study.trials):
-        planes = random_scene(rng, study.depth_m, k)
+        planes = random_scene(rng, eye, study.depth_m, k)
         row = {}
         for name, method, loop in (("eq16", "eq16", False), ("exact", "exact", False), ("closed_loop", "exact", True)):
             drv = ServoDrive(rig_c, study.gains).at(np.zeros(3))
-            r = G.gaze(rig_c, model, drv, planes, method=method, closed_loop=loop, w_t=study.gaze_template_px,
-                       max_iterations=study.max_iterations, render_kw=kw, keep_images=(k == 0 and loop))
-            row[name] = r
+            row[name] = _trial(study, k, lambda: G.gaze(rig_c, model, drv, planes, method=method, closed_loop=loop, w_t=study.gaze_template_px,
+                                                        max_iterations=study.max_iterations, render_kw=kw, keep_images=(k == 0 and loop)))
         trials.append(row)
     gz = {"trials": study.trials, "method": "exact (triangulated, one move): the paper's procedure with Eq. 16 replaced by its exact form"}
     for name in ("eq16", "exact", "closed_loop"):
@@ -314,10 +310,10 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     rng_u = np.random.default_rng(study.seed + 1)
     un = []
     for k in range(study.trials):
-        planes = random_scene(rng_u, study.depth_m, k)
+        planes = random_scene(rng_u, eye, study.depth_m, k)
         drv = ServoDrive(truth, study.gains).at(np.zeros(3))
-        un.append(G.gaze(truth, model, drv, planes, method="exact", closed_loop=True, w_t=study.gaze_template_px,
-                         max_iterations=study.max_iterations, render_kw=kw).E_g_px[-1])
+        un.append(_trial(study, k, lambda: G.gaze(truth, model, drv, planes, method="exact", closed_loop=True, w_t=study.gaze_template_px,
+                                                  max_iterations=study.max_iterations, render_kw=kw)).E_g_px[-1])
     gz["uncalibrated_closed_loop"] = {"E_g_px": un, "mean_E_g_px": float(np.mean(un)), "max_E_g_px": float(np.max(un))}
     t["trials_s"] = time.perf_counter() - t0
 
@@ -325,7 +321,7 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     sc = []
     rng_s = np.random.default_rng(study.seed + 2)
     for k in range(study.scenes):
-        planes = random_scene(rng_s, study.depth_m, k)
+        planes = random_scene(rng_s, eye, study.depth_m, k)
         drv = ServoDrive(rig_c, study.gains).at(np.zeros(3))
         try:
             r = G.gaze(rig_c, model, drv, planes, method="exact", closed_loop=True, w_t=study.gaze_template_px,
@@ -334,11 +330,7 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
             say(f"  scene {k}: skipped: {e}")
             continue
         sc.append((r.E_g_px[0], r.E_g_px[-1], r.iterations))
-    sc = np.array(sc)
-    scenes = {"scenes": int(len(sc)), "one_shot": {"mean_E_g_px": float(sc[:, 0].mean()), "max_E_g_px": float(sc[:, 0].max())},
-              "closed_loop": {"mean_E_g_px": float(sc[:, 1].mean()), "max_E_g_px": float(sc[:, 1].max()),
-                              "mean_iterations": float(sc[:, 2].mean())},
-              "E_g_px": list(sc[:, 1])}
+    scenes = summarise_scenes(study, sc)
     t["scenes_s"] = time.perf_counter() - t0
 
     out = GazeStudyResult(study, design.name, calib, matching, gz, scenes, t, trials=trials, matching_table=table, e_t_rad=e_t)
@@ -346,35 +338,35 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     return out
 
 
-def _from_images(study: GazeStudy) -> dict:
-    """The rig's calibration images written as PNG files with their manifest (what a real
-    session captures, :func:`~headdesign.gaze.images.write_calibration_images`), calibrated
-    from the files alone, against what was injected."""
-    import tempfile
+def summarise_scenes(study: GazeStudy, rows) -> dict:
+    """The random scenes' JSON from ``rows`` ``[(one-shot E_g, closed-loop E_g, iterations)]``
+    of the scenes not skipped. None left (every scene's interest point without a match) is bad
+    input, a :class:`StudyError` naming ``gaze.scenes``: the study's template, sensor and depths
+    leave nothing to measure — no gaze error was measured, so none can fail the paper's bound."""
+    if not len(rows):
+        raise StudyError(study.path, "gaze.scenes", f"every one of the {study.scenes} random scenes was skipped (no interest point "
+                                                    f"whose template matches in both views): no gaze error measured; check "
+                                                    f"gaze.template_px, gaze.depth_m and [camera] noise_std, blur_px")
+    sc = np.asarray(rows, float)
+    return {"scenes": int(len(sc)), "skipped": int(study.scenes - len(sc)),
+            "one_shot": {"mean_E_g_px": float(sc[:, 0].mean()), "max_E_g_px": float(sc[:, 0].max())},
+            "closed_loop": {"mean_E_g_px": float(sc[:, 1].mean()), "max_E_g_px": float(sc[:, 1].max()),
+                            "mean_iterations": float(sc[:, 2].mean())},
+            "E_g_px": [float(v) for v in sc[:, 1]]}
 
-    from .._toml import read_toml
-    from .images import calibrate_from_images, load_image_manifest, write_calibration_images
-    from .rig import rot_zyx, zyx_angles
 
-    inj = study.rig_errors
-    with tempfile.TemporaryDirectory(prefix="headdesign-images-") as tmp:
-        folder = Path(tmp)
-        files = write_calibration_images(study, folder)
-        for name, data in files.items():
-            (folder / name).parent.mkdir(parents=True, exist_ok=True)
-            (folder / name).write_bytes(data)
-        man = load_image_manifest(folder / "manifest.toml", read_toml(folder / "manifest.toml", StudyError))
-        cal = calibrate_from_images(man).calibration
-    out = {"images": len(files) - 1, "zero_images_used": cal["zero_images"]["used"]}
-    for s in SIDES:
-        c, e = cal[s], inj.camera(s)
-        d = rot_zyx(np.radians(c["rotation_deg"])).T @ e.R
-        out[s] = {"rotation_deg": c["rotation_deg"], "offset_mm": c["offset_mm"], "reprojection_rms_px": c["reprojection_rms_px"],
-                  "rotation_error_deg": float(np.degrees(np.linalg.norm(zyx_angles(d)))),
-                  "offset_error_mm": float(np.linalg.norm(np.asarray(c["offset_mm"]) - e.o * 1e3))}
-    out["servo_zero_deg"] = {j: {"estimated": v["estimated"], "injected": math.degrees(inj.servo_zero_rad[j])}
-                             for j, v in cal["servo_zero_deg"].items()}
-    return out
+def _trial(study: GazeStudy, k: int, fn):
+    """One of the study's trials; a trial whose interest point has no match is bad input naming
+    ``gaze.trials`` (the paper's trials are not skipped: their count is the headline's)."""
+    from .calibrate import CalibrationError
+
+    try:
+        return fn()
+    except (StudyError, CalibrationError):
+        raise
+    except ValueError as e:
+        raise StudyError(study.path, "gaze.trials", f"trial {k + 1} of {study.trials}: {e}; check gaze.template_px, "
+                                                    f"gaze.depth_m and [camera] noise_std, blur_px") from None
 
 
 def _views(out: GazeStudyResult, rig_a, rig_c, board, dist, kw, trials) -> None:
@@ -460,8 +452,9 @@ def plot_errors(res: GazeStudyResult):
     for name, col in (("eq16", "C3"), ("exact", "C0")):
         for v in gz[name]["E_g_px"]:
             ax[2].axvline(v, color=col, lw=1, alpha=0.7)
-    ax[2].plot([], [], color="C3", label="six trials, Eq. 16")
-    ax[2].plot([], [], color="C0", label="six trials, exact")
+    n = gz["trials"]
+    ax[2].plot([], [], color="C3", label=f"{n} trials, Eq. 16")
+    ax[2].plot([], [], color="C0", label=f"{n} trials, exact")
     ax[2].axvline(3.0, color="k", ls=":", label="paper: 3 px")
     ax[2].set_xlabel("E_g (px)")
     ax[2].set_title("gaze error, Eq. 19")

@@ -45,12 +45,6 @@ def tb_quaternion(phi) -> np.ndarray:
     return qmul(qmul(_axis_q(1, p1), _axis_q(0, p2)), _axis_q(2, p3))
 
 
-def tb_quaternion_expanded(phi) -> np.ndarray:
-    """The same, written out as Eq. 43 is meant (the garbled factors restored)."""
-    c1, s1, c2, s2, c3, s3 = (f(a / 2) for a in phi for f in (np.cos, np.sin))
-    return np.array([c1 * c2 * c3 + s1 * s2 * s3, c1 * s2 * c3 + s1 * c2 * s3, s1 * c2 * c3 - c1 * s2 * s3, c1 * c2 * s3 - s1 * s2 * c3])
-
-
 def M_TB(phi) -> np.ndarray:
     """Eq. 49: the joint axes in the inertial frame (ω = M_TB φ̇)."""
     p1, p2, _ = phi
@@ -110,22 +104,6 @@ def dphi3_listing(phi1, phi2, d1, d2):
 
 
 # --------------------------------------------------------------------------------------------
-def gimbal_urdf(order: str = "tait_bryan", inertia: float = 0.25) -> str:
-    """A URDF of the gimbal (joints in the order of the composition, massless links between
-    them, the body an isotropic inertia at the centre): ``tait_bryan`` (y, x, z: Eq. 43),
-    ``pan_tilt`` (y, x: Eq. 53, the paper's and the BBCPD's order) or ``fick`` (x, y)."""
-    axes = {"tait_bryan": ("0 1 0", "1 0 0", "0 0 1"), "pan_tilt": ("0 1 0", "1 0 0"), "fick": ("1 0 0", "0 1 0")}[order]
-    tiny = 0.0  # links between the joints: no inertia (the composite body ahead of each joint is the eye)
-    links = [f'<link name="l{k}"><inertial><mass value="{tiny}"/><inertia ixx="{tiny}" iyy="{tiny}" izz="{tiny}" ixy="0" ixz="0" iyz="0"/>'
-             f'</inertial></link>' for k in range(len(axes))]
-    links.append(f'<link name="eye"><inertial><mass value="1"/><inertia ixx="{inertia}" iyy="{inertia}" izz="{inertia}" ixy="0" '
-                 f'ixz="0" iyz="0"/></inertial></link>')
-    joints = [f'<joint name="q{k + 1}" type="revolute"><parent link="l{k}"/><child link="{"eye" if k == len(axes) - 1 else f"l{k + 1}"}"/>'
-              f'<axis xyz="{a}"/><limit lower="-3.1" upper="3.1" effort="100" velocity="100"/></joint>' for k, a in enumerate(axes)]
-    return f'<?xml version="1.0"?><robot name="gimbal_{order}">' + "".join(links) + "".join(joints) + "</robot>"
-
-
-# --------------------------------------------------------------------------------------------
 def false_torsion_rad(order: str, g) -> float:
     """The roll a roll-free gimbal's camera has about its gaze ``g``, against Listing's law's
     orientation for the same gaze (signed, rad): the angle of ``R_Listingᵀ R_gimbal``, a
@@ -172,26 +150,6 @@ def gimbal_for_gaze(order: str, g) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
-def pinocchio_difference(samples: int = 20, seed: int = 0) -> dict:
-    """The largest difference of Eq. 46-47 (Tait-Bryan) and Eq. 58 (pan-tilt, Fick order
-    alike) from Pinocchio's forward dynamics (``pin.aba``) on the generated URDFs of the same
-    gimbals with the same inertia, over random states and torques (rad/s²)."""
-    import pinocchio as pin
-
-    rng = np.random.default_rng(seed)
-    out = {}
-    for order, n, f in (("tait_bryan", 3, tb_acceleration), ("pan_tilt", 2, lambda q, v, t: fick_acceleration(t)),
-                        ("fick", 2, lambda q, v, t: fick_acceleration(t))):
-        model = pin.buildModelFromXML(gimbal_urdf(order))
-        data = model.createData()
-        worst = 0.0
-        for _ in range(samples):
-            q, v, tau = rng.uniform(-1.2, 1.2, n), rng.uniform(-2, 2, n), rng.uniform(-1, 1, n)
-            worst = max(worst, float(np.max(np.abs(pin.aba(model, data, q, v, tau) - f(q, v, tau)))))
-        out[order] = worst
-    return out
-
-
 def free_eye_replay(shift, eye: str) -> dict:
     """Example 6's claim, measured: one eye alone, free on SO(3) (inertia ¼: ``¼ ω̇ = T``),
     driven by its part of the LBIN optimal torque from the same start at rest. Returns the

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .._frozen import freeze_fields
+from .._ranges import EYE_SEPARATIONS, TILE_SEPARATIONS
 from .._toml import Reader
 from ..errors import StudyError
 
@@ -57,14 +58,31 @@ class OptimalGazeStudy:
         freeze_fields(self)
 
 
+MIN_AXIS_DISTANCE = 0.1
+"""A fixation point's least distance from the line through the eyes, in eye separations: 13 mm
+for the BBCPD's 128 mm baseline, nearer than any lens focuses (6 mm for human eyes, whose near
+point is 10 cm). Nearer, the gazes turn towards each other by over 157 deg and the BVP's mesh
+grows without bound (minutes, then no convergence)."""
+
+
+def _near_axis(P) -> str | None:
+    r = math.hypot(P[0], P[2])
+    if r < MIN_AXIS_DISTANCE:
+        return f"{r:.3g} eye separations from the line through the eyes; at least {MIN_AXIS_DISTANCE:g} (a point a lens can focus on)"
+    return None
+
+
 def _point(path, r: Reader, key: str, what: str):
     from .lbin import PaperChart
 
-    v = r.vector(key, 3)
+    v = r.vector(key, 3, within=EYE_SEPARATIONS)
     try:
         PaperChart().from_point(v)
     except ValueError as e:
         raise r.err(key, f"{what}: {e}") from None
+    near = _near_axis(v)
+    if near:
+        raise r.err(key, f"{what}: {near}")
     return v
 
 
@@ -87,11 +105,11 @@ def load_optimal_gaze_study(path: Path, doc: dict) -> OptimalGazeStudy:
     lt = Reader(path, r.table("lut"), "lut.", StudyError)
     lt.allow({"C", "lower", "upper", "edge", "refine", "error_map"})
     C = _point(path, lt, "C", "the table's initial fixation")
-    lower, upper = lt.vector("lower", 3), lt.vector("upper", 3)
+    lower, upper = lt.vector("lower", 3, within=EYE_SEPARATIONS), lt.vector("upper", 3, within=EYE_SEPARATIONS)
     if not all(a < b for a, b in zip(lower, upper)):
         raise lt.err("upper", f"above lower on every axis, got lower {list(lower)}, upper {list(upper)}")
-    edge = lt.float("edge")
-    refine = lt.vector("refine", None, default=())
+    edge = lt.float("edge", within=TILE_SEPARATIONS)
+    refine = lt.vector("refine", None, default=(), within=TILE_SEPARATIONS, max_len=20)
     for k, e in (("edge", edge), *((f"refine[{i}]", e) for i, e in enumerate(refine))):
         if not e > 0:
             raise lt.err(k, f"a tile size > 0, got {e:g}")
@@ -107,6 +125,8 @@ def load_optimal_gaze_study(path: Path, doc: dict) -> OptimalGazeStudy:
             PaperChart().from_point(corner)
         except ValueError as e:
             raise lt.err("lower", f"the working volume's corner {list(corner)}: {e}") from None
+        if _near_axis(corner):
+            raise lt.err("lower", f"the working volume's corner {list(corner)}: {_near_axis(corner)}")
     n = lt.int("error_map", 4)
     if not 1 <= n <= 20:
         raise lt.err("error_map", f"1..20 samples per axis, got {n}")
@@ -159,13 +179,22 @@ def run_optimal_gaze_study(study: OptimalGazeStudy, progress=None, workers: int 
         return _run(study, progress, workers)
     except _Unsolved as e:
         raise StudyError(study.path, e.field, e.reason) from None
-    except ValueError as e:  # a table corner's or an error-map point's BVP (solve_shift's only ValueError)
+    except ValueError as e:  # a table corner's or an error-map point's BVP (a named shift's names itself: _named)
         raise StudyError(study.path, "lut", str(e)) from None
 
 
 class _Unsolved(Exception):
     def __init__(self, field: str, reason: str):
         self.field, self.reason = field, reason
+
+
+def _named(name: str, fn, *args, **kw):
+    """``fn(*args, **kw)`` for the named shift ``name``: its failure (its BVP, its transcription,
+    its replays) names ``shifts.<name>``, not the table."""
+    try:
+        return fn(*args, **kw)
+    except ValueError as e:
+        raise _Unsolved(f"shifts.{name}", str(e)) from None
 
 
 def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
@@ -184,15 +213,13 @@ def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
     for name, (C, D) in study.shifts.items():
         say(f"optimal gaze shift {name}: {list(C)} -> {list(D)}")
         t0 = time.perf_counter()
-        try:
-            s = solve(C, D)
-        except ValueError as e:
-            raise _Unsolved(f"shifts.{name}", str(e)) from None
+        s = _named(name, solve, C, D)
         bvp_s.append(time.perf_counter() - t0)
-        tr = transcribe(C, D, degree=study.degree)
+        tr = _named(name, transcribe, C, D, degree=study.degree)
         sols[name] = s
         out[name] = {"C": list(C), "D": list(D), "T0": s.T0.tolist(), "T1": s.T1.tolist(), "cost": s.cost,
-                     "linearity_error": s.linearity_error(), "linear_gaze_error_deg": math.degrees(linear_replay_error_rad(C, s.T0, D)),
+                     "linearity_error": s.linearity_error(),
+                     "linear_gaze_error_deg": math.degrees(_named(name, linear_replay_error_rad, C, s.T0, D)),
                      "bvp_nodes": s.nodes,
                      "independent": {"method": "direct transcription, plane chart", "cost": tr.cost,
                                      "T0_difference": float(np.max(np.abs(tr.T0 - s.T0))),
@@ -203,7 +230,7 @@ def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
     for name, (C, D) in study.shifts.items():
         if np.allclose(C, table.C) and table.contains(D):
             corners, mu, T = table.lookup(D)
-            sol, q = linear_replay(C, T)
+            sol, q = _named(name, linear_replay, C, T)
             out[name].update({"pyramid": corners.tolist(), "weights": mu.tolist(), "lut_T0": T.tolist(),
                               "lut_gaze_error_deg": math.degrees(gaze_error_rad(q, D))})
             res.replays[name], res.lookups[name] = sol, T
@@ -235,15 +262,14 @@ def _run(study: OptimalGazeStudy, progress, workers) -> OptimalGazeResult:
         res.error_map[e] = err
         convergence.append({"edge": e, "cells": t_e.cells, "max_gaze_error_deg": float(np.degrees(err.max())),
                             "mean_gaze_error_deg": float(np.degrees(err.mean())), "max_T0_error_rel": float(rel.max())})
-    say("gimbals: Eq. 46-47 and 58 against Pinocchio, false torsion, Example 6's free eyes")
-    from .gimbal import free_eye_replay, pinocchio_difference, torsion_map
+    say("gimbals: false torsion, Example 6's free eyes")
+    from .gimbal import free_eye_replay, torsion_map
 
     maps = {o: torsion_map(o, TORSION_RANGE_DEG) for o in ("fick", "helmholtz")}
     res.torsion = maps
-    res.gimbals = {"pinocchio_max_difference": pinocchio_difference(),
-                   "false_torsion_range_deg": TORSION_RANGE_DEG,
+    res.gimbals = {"false_torsion_range_deg": TORSION_RANGE_DEG,
                    "false_torsion_max_deg": {o: float(np.abs(m[2]).max()) for o, m in maps.items()},
-                   "free_eyes": {name: {e: free_eye_replay(sols[name], e) for e in ("left", "right")} for name in sols}}
+                   "free_eyes": {name: {e: _named(name, free_eye_replay, sols[name], e) for e in ("left", "right")} for name in sols}}
     bvp = float(np.median(bvp_s))  # the named shifts, solved at the study's tolerance
     res.lut = {"C": list(study.lut_C), "lower": list(study.lower), "upper": table.upper.tolist(), "edge": study.edge,
                "cells": table.cells, "corners": int(np.prod(table.T0.shape[:3])),
