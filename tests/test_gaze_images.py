@@ -61,10 +61,15 @@ def _check_recovered(cal: dict, err: RigErrors) -> None:
         assert math.degrees(np.linalg.norm(zyx_angles(d))) < 0.05, (s, cal[s]["rotation_deg"], np.degrees(inj.rotation_rad))
         assert np.linalg.norm(est.o - inj.o) < 0.5e-3, (s, cal[s]["offset_mm"], inj.o * 1e3)
         assert cal[s]["reprojection_rms_px"] < 0.5
+    # With the rings seen at the initial position ([[initial]], Eq. 13's p_c) the zero solve
+    # takes each optical centre across its axis as unknowns: within 0.05 deg whatever the
+    # offsets' estimate left. Without them the zeros take the estimated offsets as exact: 0.05 deg
+    # plus what a 0.5 mm offset error subtends at the rings (0.25 m).
+    with_initial = cal["zero_solve_centre_mm"] is not None
+    assert with_initial == (cal["zero_images"]["initial"] == 2)
+    bound = 0.05 if with_initial else 0.05 + math.degrees(math.atan(0.5e-3 / 0.25))
     for j, v in cal["servo_zero_deg"].items():
-        # within 0.05 deg plus what a 0.5 mm offset error subtends at the rings (0.25 m): see
-        # test_gaze.py::test_calibration_recovers_injected_errors_on_random_rigs
-        assert abs(v["estimated"] - math.degrees(err.servo_zero_rad[j])) < 0.05 + math.degrees(math.atan(0.5e-3 / 0.25)), j
+        assert abs(v["estimated"] - math.degrees(err.servo_zero_rad[j])) < bound, (j, with_initial)
 
 
 def test_calibration_from_image_files_recovers_the_injected_errors(session):
@@ -87,6 +92,43 @@ def test_calibration_from_image_files_recovers_the_injected_errors(session):
         R = rot_zyx(np.radians(c["adjustment"]["rotation_deg"])) @ rot_zyx(np.radians(c["rotation_deg"]))
         assert math.degrees(np.linalg.norm(zyx_angles(R))) < 0.01
         assert np.allclose(c["adjustment"]["offset_mm"], -np.asarray(c["offset_mm"]), atol=0.006)
+
+
+def test_a_manifest_without_initial_ring_images_still_calibrates_and_says_so(session, tmp_path):
+    """[[initial]] is optional: without it the zero solve takes the estimated offsets as exact
+    (the looser bound), the JSON's zero_solve_centre_mm is null and the CLI says so."""
+    import re
+
+    manifest, err = session
+    stripped = manifest.parent / "no_initial.toml"
+    text = manifest.read_text()
+    assert text.count("[[initial]]") == 2
+    stripped.write_text(re.sub(r'\[\[initial\]\]\ncamera = "\w+"\nimage = "[^"]+"\n\n?', "", text))
+    out = tmp_path / "cal.json"
+    r = subprocess.run([HEADDESIGN, "gaze", str(stripped), "--json", str(out), "--no-figures"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)
+    stripped.unlink()
+    assert r.returncode == 0, r.stderr
+    assert "no [[initial]] ring images" in r.stdout
+    cal = json.loads(out.read_text())["calibration"]
+    assert cal["zero_solve_centre_mm"] is None and cal["zero_images"]["initial"] == 0
+    _check_recovered(cal, err)
+
+
+def test_a_second_initial_image_of_one_camera_is_refused(session, tmp_path):
+    from headdesign._toml import read_toml
+    from headdesign.gaze.images import load_image_manifest
+
+    manifest, _ = session
+    text = manifest.read_text().replace('image = "initial/right.png"', 'image = "initial/left.png"', 1).replace(
+        '[[initial]]\ncamera = "right"', '[[initial]]\ncamera = "left"', 1)
+    bad = manifest.parent / "two_left.toml"
+    bad.write_text(text)
+    try:
+        with pytest.raises(StudyError, match=r"initial\[1\]\.camera"):
+            load_image_manifest(bad, read_toml(bad))
+    finally:
+        bad.unlink()
 
 
 def test_images_delivered_upside_down_are_turned_upright(session, tmp_path):

@@ -114,7 +114,9 @@ def _calibrate_images(man, args) -> int:
                   f"({c['views']} views, reprojection RMS {c['reprojection_rms_px']:.2f} px); adjust its pose module by "
                   f"{_v(c['adjustment']['rotation_deg'])} deg, {_v(c['adjustment']['offset_mm'])} mm")
         print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f}" for j, v in cal["servo_zero_deg"].items())
-              + f" from {cal['zero_images']['used']} ring images")
+              + f" from {cal['zero_images']['used']} ring images"
+              + (f" and {cal['zero_images']['initial']} at the initial position (each optical centre across its axis solved too)"
+                 if cal["zero_solve_centre_mm"] else "; no [[initial]] ring images: the zeros take the estimated offsets as exact"))
         for name in cal["zero_images"]["ring_not_found"]:
             print(f"  {name}: the camera's ring is not found; not used")
     validate_output(d, args.json, "calibration_images")

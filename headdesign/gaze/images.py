@@ -25,6 +25,14 @@ The manifest::
     image = "pose/left_00.png"         # relative to this file
     joints_deg = { tilt = 0.0, left_pan = 0.0 }   # joints not named: 0
 
+    # Sec. 4.2, optional but recommended: the rings seen with the head at its ideal initial
+    # position (Eq. 13's p_c; no joints: they are 0 by definition). With one per camera the
+    # zero solve takes each camera's optical centre across its axis as unknowns too, so that
+    # what the pose calibration left of the offsets does not pass into the zeros.
+    [[initial]]
+    camera = "left"
+    image = "initial/left.png"
+
     # Sec. 4.2: commands from the servos' zero (the n, m of Fig. 8) at which the rings were
     # looked for; an image in which the camera's own ring is not found is listed, not used.
     [[zero]]
@@ -38,7 +46,8 @@ camera's size. A checkerboard that is not found in a pose image is bad input, na
 The estimates are :mod:`headdesign.gaze.calibrate`'s, from the same functions the virtual rig
 uses: the rotation from the q = 0 view (Eq. 4-6), the offset from every view by the exact form
 of Eq. 7-12 and the joint refinement, and the zeros by the exact solve of Sec. 4.2 through the
-design's kinematics (every image in which a ring is seen adds two equations). One difference
+design's kinematics (every image in which a ring is seen adds two equations; with the
+``[[initial]]`` images, jointly with each optical centre across its axis). One difference
 from the virtual procedure: the pose images are all taken before any adjustment, so the
 rotation the q = 0 view finds is the refinement's starting point rather than a turn of the
 modules between the two sets of images.
@@ -99,6 +108,8 @@ class ImageManifest:
     adjusted_before_zero: bool
     pose: tuple
     zero: tuple
+    initial: tuple = ()
+    """Ring images at the ideal initial position (joints 0), at most one per camera."""
 
     def __post_init__(self):
         freeze_fields(self)
@@ -125,17 +136,22 @@ def read_image(manifest_path, shot: Shot, intrinsics: Intrinsics, upside_down: b
     return np.ascontiguousarray(rgb[::-1, ::-1]) if upside_down else rgb
 
 
-def _shots(path, r: Reader, key: str, intrinsics: Intrinsics) -> tuple:
+def _shots(path, r: Reader, key: str, intrinsics: Intrinsics, joints: bool = True) -> tuple:
+    """The ``[[key]]`` images; ``joints``: each names its ``joints_deg`` (required), else none
+    may (taken at the initial position, joints 0 by definition)."""
     entries = r.t.get(key, [])
     if not isinstance(entries, list) or any(not isinstance(e, dict) for e in entries):
         raise StudyError(path, key, f"an array of tables ([[{key}]]), got {type(entries).__name__}")
     out = []
     for k, e in enumerate(entries):
         er = Reader(path, e, f"{key}[{k}].", StudyError)
-        er.allow({"camera", "image", "joints_deg"})
+        er.allow({"camera", "image", "joints_deg"} if joints else {"camera", "image"})
         cam = er.str("camera")
         if cam not in SIDES:
             raise er.err("camera", f"one of {', '.join(SIDES)}, got {cam!r}")
+        if not joints:
+            out.append(Shot(cam, path.parent / er.str("image"), (0.0, 0.0, 0.0), f"{key}[{k}].image"))
+            continue
         # Required: an image without its joint angles would be read as taken at q = 0. The
         # joints that move this camera (the tilt and its own pan) are required in it; the
         # other pan, which does not move it, is 0 when not named.
@@ -158,7 +174,7 @@ def load_image_manifest(path: Path, doc: dict) -> ImageManifest:
     from .camera import read_camera
 
     r = Reader(path, doc, "", StudyError)
-    r.allow({"schema_version", "kind", "title", "design", "images_upright", "adjusted_before_zero", "camera", "board", "rings", "pose", "zero"})
+    r.allow({"schema_version", "kind", "title", "design", "images_upright", "adjusted_before_zero", "camera", "board", "rings", "pose", "zero", "initial"})
     design = r.existing_file("design", "design file", "the manifest")
     flags = {}
     for k in ("images_upright", "adjusted_before_zero"):
@@ -176,6 +192,10 @@ def load_image_manifest(path: Path, doc: dict) -> ImageManifest:
     rg.allow({"distance_m"})
     dist = rg.float("distance_m", None, within=CALIBRATION_DISTANCE_M)
     pose, zero = _shots(path, r, "pose", intrinsics), _shots(path, r, "zero", intrinsics)
+    initial = _shots(path, r, "initial", intrinsics, joints=False)
+    for k, shot in enumerate(initial):
+        if any(o.camera == shot.camera for o in initial[:k]):
+            raise StudyError(path, f"initial[{k}].camera", f"a second {shot.camera}-camera image at the initial position: give one per camera")
     for side in SIDES:
         mine = [s for s in pose if s.camera == side]
         if not any(not any(s.command) for s in mine):
@@ -183,8 +203,8 @@ def load_image_manifest(path: Path, doc: dict) -> ImageManifest:
         if not any(s.camera == side for s in zero):
             raise StudyError(path, "zero", f"no {side}-camera image of the rings (Sec. 4.2)")
     m = ImageManifest(path, r.str("title", default=path.stem), design, intrinsics, Board(rows, cols, square * 1e-3),
-                      dist, flags["images_upright"], flags["adjusted_before_zero"], pose, zero)
-    for shot in pose + zero:  # every image readable, of the camera's size: before any work
+                      dist, flags["images_upright"], flags["adjusted_before_zero"], pose, zero, initial)
+    for shot in pose + zero + initial:  # every image readable, of the camera's size: before any work
         read_image(path, shot, intrinsics)
     return m
 
@@ -296,18 +316,27 @@ def calibrate_from_images(man: ImageManifest, progress=None) -> ImageCalibration
         obs.append((shot.camera, np.asarray(shot.command), p))
         by_cmd.setdefault(shot.command, {})[shot.camera] = p
         res.views.setdefault(f"rings_{shot.camera}", (img, p[None]))  # the first image of each camera's ring
+    p_c = {}
+    for shot in man.initial:  # Eq. 13's p_c: the rings at the ideal initial position
+        p = find_ring(image(shot), shot.camera)
+        if p is None:
+            raise StudyError(man.path, shot.field, f"{shot.image.name}: the {shot.camera} camera's ring is not found in its "
+                                                   "image at the initial position")
+        p_c[shot.camera] = p
+    initial = p_c if set(p_c) == set(SIDES) else None
     try:
-        zeros = solve_zeros(mz, obs, dist)
+        zeros, centre = solve_zeros(mz, obs, dist, initial=initial, with_offsets=True)
     except CalibrationError as e:
         raise StudyError(man.path, "zero", f"{e} (not found in: {', '.join(missed) or 'none'})") from None
     both = next(((c, seen) for c, seen in by_cmd.items() if len(seen) == 2), None)
     eq13 = None
-    if both:  # Eq. 13 against where the design (as calibrated) puts the rings at q = 0
+    if both:  # Eq. 13 against p_c as seen, else where the design (as calibrated) puts the rings at q = 0
         centres = ring_centres(mz, dist)
-        p_c = {s: mz.project(s, np.zeros(3), centres[s][None])[0] for s in SIDES}
-        eq13 = eq13_zeros(mz, np.asarray(both[0]), p_c, both[1])
+        pc = initial or {s: mz.project(s, np.zeros(3), centres[s][None])[0] for s in SIDES}
+        eq13 = eq13_zeros(mz, np.asarray(both[0]), pc, both[1])
     cal["servo_zero_deg"] = {j: {"estimated": math.degrees(zeros[j]), "eq13": None if eq13 is None else math.degrees(eq13[j])} for j in JOINTS}
-    cal["zero_images"] = {"used": len(obs), "ring_not_found": missed}
+    cal["zero_images"] = {"used": len(obs), "ring_not_found": missed, "initial": len(p_c)}
+    cal["zero_solve_centre_mm"] = None if initial is None else {s: [1e3 * v for v in centre[s]] for s in SIDES}
     cal["adjusted_before_zero"] = man.adjusted_before_zero
     cal["ring_distance_m"] = dist
     for s in SIDES:
@@ -356,7 +385,7 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
     model = Rig(head, study.intrinsics)
     board = C.Board(square_m=study.board_square_m, distance_m=study.board_distance_m)
     dist = design.layout.calibration_distance_m
-    files, pose, zero = {}, [], []
+    files, pose, zero, initial = {}, [], [], []
 
     def png(img) -> bytes:
         ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
@@ -386,6 +415,11 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
         return C.find_ring(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw), side)
 
     steps, _ = C.zero_search(look, drive)
+    at_initial = move(np.zeros(3))  # Eq. 13's p_c: the head put at its ideal initial position, as for the pose images
+    for side in SIDES:
+        name = f"initial/{side}.png"
+        files[name] = png(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, at_initial), **kw))
+        initial.append((side, name, None))
     for k, d in enumerate((np.zeros(3), np.radians([3.0, 3.0, 3.0]), np.radians([-3.0, -3.0, -3.0]))):
         cmd = steps + d
         q = drive(cmd)
@@ -393,11 +427,12 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
             name = f"zero/{side}_{k:02d}.png"
             files[name] = png(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw))
             zero.append((side, name, cmd))
-    files["manifest.toml"] = _manifest_text(study, Path(folder) / "manifest.toml", design.name, board, adjusted, pose, zero).encode()
+    files["manifest.toml"] = _manifest_text(study, Path(folder) / "manifest.toml", design.name, board, adjusted, pose, zero,
+                                            initial).encode()
     return files
 
 
-def _manifest_text(study, manifest: Path, design_name, board, adjusted, pose, zero) -> str:
+def _manifest_text(study, manifest: Path, design_name, board, adjusted, pose, zero, initial=()) -> str:
     """The manifest of :func:`write_calibration_images`, written by tomlkit (a title or a path
     with quotes or backslashes is escaped as TOML wants, never pasted into a string)."""
     import tomlkit
@@ -427,11 +462,14 @@ def _manifest_text(study, manifest: Path, design_name, board, adjusted, pose, ze
     b = tomlkit.table()
     b["rows"], b["cols"], b["square_mm"] = int(board.rows), int(board.cols), float(board.square_m * 1e3)
     doc["board"] = b
-    for key, entries in (("pose", pose), ("zero", zero)):
+    for key, entries in (("pose", pose), ("initial", initial), ("zero", zero)):
         shots = tomlkit.aot()
         for side, name, cmd in entries:
             t = tomlkit.table()
             t["camera"], t["image"] = side, str(name)
+            if cmd is None:  # at the initial position: no joints
+                shots.append(t)
+                continue
             joints = tomlkit.inline_table()
             joints.update({n: float(math.degrees(v)) for n, v in zip(JOINTS, cmd)})
             t["joints_deg"] = joints
