@@ -79,3 +79,41 @@ def test_export_cli(tuning, root, tmp_path, capsys):
     assert not bad.exists()
     assert main(["export", str(tuning), "--design", str(root / "studies/designs/bbcpd.toml"), "--port", "/dev/nope"]) == 2
     assert "cannot open" in capsys.readouterr().err
+
+
+def test_the_json_schemas_hold_the_gains_and_limits_to_the_inputs_ranges(tmp_path):
+    """A tuning file is foreign input too: a finite but absurd gain (1e300) or load is refused by
+    its one validator, naming the field, with the same bounds as a study's (headdesign._ranges);
+    so is a firmware file's."""
+    import json
+    import math
+
+    from headdesign import _ranges as R
+    from headdesign.servo.firmware import ExportError, load_schema, load_tuning
+
+    tuning, firmware = load_schema("tuning"), load_schema("firmware")
+    assert tuning["$defs"]["gain"]["maximum"] == R.GAIN.hi
+    spec = tuning["$defs"]["servo"]["properties"]["spec"]["properties"]
+    assert spec["band_rad"]["maximum"] == pytest.approx(math.radians(R.BAND_DEG.hi))
+    assert spec["amplitude_rad"]["maximum"] == pytest.approx(math.radians(R.STEP_AMPLITUDE_DEG.hi))
+    assert spec["duration_s"]["maximum"] == R.STEP_TIME_S.hi
+    servo = firmware["properties"]["servos"]["items"]["properties"]
+    assert servo["max_speed_rad_s"]["maximum"] == R.SPEED_RAD_S.hi
+    assert servo["torque_limit_Nm"]["maximum"] == R.TORQUE_NM.hi
+    assert servo["max_acceleration_rad_s2"]["maximum"] == pytest.approx(math.radians(R.ACCEL_DEG_S2.hi))
+
+    from conftest import STUDIES
+
+    good = json.loads((STUDIES / "gains" / "bbcpd_tuning.json").read_text())
+    for path, value in ((("servos", "tilt", "Kp"), 1e300), (("servos", "tilt", "firmware", "Kd"), 1e300),
+                        (("servos", "left_pan", "load", "inertia_kgm2"), 1e12)):
+        doc = json.loads(json.dumps(good))
+        node = doc
+        for k in path[:-1]:
+            node = node[k]
+        node[path[-1]] = value
+        f = tmp_path / "t.json"
+        f.write_text(json.dumps(doc))
+        with pytest.raises(ExportError) as e:
+            load_tuning(f)
+        assert e.value.field == ".".join(path), (e.value.field, path)

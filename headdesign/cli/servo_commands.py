@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._ranges import SAMPLE_STEP_S, SEED, STEP_AMPLITUDE_DEG, STEP_TIME_S, Range
 from ..errors import InputError
 from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind
 
@@ -330,8 +331,8 @@ def _faults(given: dict | None, seed: int):
             if not 0.0 <= v <= 1.0:
                 raise InputError(None, "--faults", f"{k}: a probability per request, 0..1, got {v:g}")
         elif k == "late_s":
-            if not (v > 0 and math.isfinite(v)):
-                raise InputError(None, "--faults", f"late_s: the delay of a late reply, > 0 s, got {v:g}")
+            if v not in LATE_S:
+                raise InputError(None, "--faults", f"late_s: the delay of a late reply, {LATE_S.text()} (later is lost), got {v:g}")
         else:
             raise InputError(None, "--faults", f"{k}: unknown fault; expected {', '.join(FAULT_PROBABILITIES)} or late_s")
         out[k] = v
@@ -357,9 +358,16 @@ def _truth(model, given: dict | None):
         raise InputError(None, "--truth-scale", f"the scaled model is not physical: {e.field}: {e.reason}") from None
 
 
-def _non_negative(value: float, flag: str) -> None:
-    if not (value >= 0 and math.isfinite(value)):
-        raise InputError(None, flag, f"must be a finite number >= 0, got {value:g}")
+def _within(value: float, rng, flag: str, zero_ok: bool = False) -> None:
+    """A flag's number in its physical range (``zero_ok``: 0 too, the flag's "off")."""
+    if not (zero_ok and value == 0) and value not in rng:
+        raise InputError(None, flag, rng.reason(value) + (" (or 0: off)" if zero_ok else ""))
+
+
+LATE_S = Range(1e-3, 10.0, "s")
+"""A late reply's delay: a millisecond (past a 1 Mbaud reply's own time) to 10 s (later is a lost one)."""
+EMULATE_S = Range(1e-3, 86400.0, "s")
+"""How long the emulator serves: up to a day (0: until Ctrl-C)."""
 
 
 def cmd_servo_emulate(args) -> int:
@@ -369,10 +377,9 @@ def cmd_servo_emulate(args) -> int:
 
     if not args.pty:
         raise InputError(None, "--pty", "the emulator serves on a pseudo-terminal only: give --pty")
-    _non_negative(args.duration_s, "--duration-s")
-    _non_negative(args.virtual_dt_s, "--virtual-dt-s")
-    if args.seed < 0:
-        raise InputError(None, "--seed", f"must be >= 0, got {args.seed}")
+    _within(args.duration_s, EMULATE_S, "--duration-s", zero_ok=True)
+    _within(args.virtual_dt_s, SAMPLE_STEP_S, "--virtual-dt-s", zero_ok=True)
+    _within(args.seed, SEED, "--seed")
     faults = _faults(args.faults, args.seed)
     ids = check_ids(args.ids, JOINTS)
     model = _truth(load_servo_model(args.model), args.truth_scale)
@@ -408,9 +415,9 @@ def cmd_servo_record(args) -> int:
         raise InputError(None, "--id", f"bus IDs are 0..253 (254 is broadcast), got {args.id}")
     if not (math.isfinite(args.step) and args.step != 0):
         raise InputError(None, "--step", f"a finite, non-zero step in deg, got {args.step:g}")
-    if not (args.duration_s > 0 and math.isfinite(args.duration_s)):
-        raise InputError(None, "--duration-s", f"must be > 0 s, got {args.duration_s:g}")
-    _non_negative(args.virtual_dt_s, "--virtual-dt-s")
+    _within(abs(args.step), STEP_AMPLITUDE_DEG, "--step")
+    _within(args.duration_s, STEP_TIME_S, "--duration-s")
+    _within(args.virtual_dt_s, SAMPLE_STEP_S, "--virtual-dt-s", zero_ok=True)
     check_writable(args.output)
     model = load_servo_model(args.model)
     if args.register_map:
