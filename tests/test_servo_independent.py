@@ -193,3 +193,50 @@ def test_linear_loop_equals_python_control_from_the_parameters(servo, J, gains):
     resp = ct.forced_response(closed, np.arange(len(cmd)) * p.sample_period_s, cmd)
     np.testing.assert_allclose(sim.position_rad[:, 0], np.asarray(resp.outputs).ravel(), rtol=0, atol=1e-6 * amp,  # quantum of a 2**40 encoder: 6e-12 rad
                                err_msg="the simulated linear loop differs from python-control's closed loop")
+
+
+_MARGINS_IN_A_SUBPROCESS = """
+import json, sys
+from headdesign.servo import ServoLoad, load_servo_model
+from headdesign.servo.simulate import Gains
+from headdesign.servo.tune import compute_margins
+m = load_servo_model(sys.argv[1])
+out = [compute_margins(m, ServoLoad("tilt", J), Gains(*g))["phase_deg"] for J, g in json.loads(sys.argv[2])]
+print(json.dumps(out))
+"""
+
+
+def test_margins_do_not_depend_on_the_machines_blas_kernel(servo):
+    """The tuner's optimizer follows the phase margin into its optimum, so the margin must be
+    the same on every machine: computed in a process whose OpenBLAS runs another kernel
+    (Haswell's, not this processor's own), every margin is the same to round-off. Before the
+    fixed grid, python-control's grid from the loop's poles moved it by up to 0.007 deg and the
+    tuned left_pan Kp from 73.7 to 83.2. The truth of the value itself: the crossover found by
+    brentq on the loop's exact response (python-control's TF evaluated at e^{jωT})."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    import control as ct
+    from scipy.optimize import brentq
+
+    from headdesign.servo.tune import build_loop_tf
+
+    cases = [(0.0224, (60.0, 80.0, 1.5)), (6e-4, (5.0, 20.0, 0.05)), (0.06, (200.0, 300.0, 3.0)), (0.0224, (73.66, 0.2554, 0.4142)),
+             (0.02, (44.4, 11.8, 0.797)), (0.001, (12.0, 3.0, 0.2))]
+    here = [compute_margins(servo, ServoLoad("tilt", J), Gains(*g))["phase_deg"] for J, g in cases]
+    env = dict(os.environ, OPENBLAS_CORETYPE="Haswell")
+    r = subprocess.run([sys.executable, "-c", _MARGINS_IN_A_SUBPROCESS, str(servo.path), json.dumps(cases)], env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_allclose(json.loads(r.stdout), here, rtol=1e-12, atol=1e-10)
+    Ts = servo.parameters.sample_period_s
+    for (J, g), pm in zip(cases, here):
+        L = build_loop_tf(servo.parameters, ServoLoad("tilt", J), Gains(*g))
+        mag = lambda w: abs(complex(L(np.exp(1j * w * Ts)))) - 1.0  # noqa: E731
+        w = np.logspace(-3, math.log10(0.999 * math.pi / Ts), 20000)
+        m = np.array([mag(x) for x in w])
+        crossings = [brentq(mag, w[i], w[i + 1], xtol=1e-12) for i in np.flatnonzero(np.diff(np.sign(m)))]
+        exact = [np.remainder(np.degrees(np.angle(complex(L(np.exp(1j * wc * Ts))))), 360.0) - 180.0 for wc in crossings]
+        assert pm == pytest.approx(min(exact, key=abs), abs=1e-3), (J, g)

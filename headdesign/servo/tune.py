@@ -63,19 +63,37 @@ def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpe
     return worst
 
 
+MARGIN_GRID_POINTS = 1000
+"""Frequencies of the loop's response for its margins, log-spaced from 1e-3 rad/s to Nyquist."""
+
+
+def margin_frequencies_rad_s(sample_period_s: float) -> np.ndarray:
+    """The fixed grid the margins are found on (see :func:`compute_margins`)."""
+    return np.logspace(-3.0, math.log10(math.pi / sample_period_s), MARGIN_GRID_POINTS)[:-1]
+
+
 def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains, plant_dtf=None) -> dict:
-    """Phase and gain margins of the linearised discrete loop (python-control)."""
+    """Phase and gain margins of the linearised discrete loop (python-control).
+
+    Found by python-control's frequency-response method on a fixed grid
+    (:func:`margin_frequencies_rad_s`), not on the grid python-control would derive from the
+    loop's poles: these loops are of high order, so python-control leaves its polynomial method
+    for the frequency response anyway, and the poles it would take the grid from come from an
+    eigenvalue solve whose last digits depend on the BLAS kernel of the machine. Through the
+    grid's spline those digits moved the phase margin by up to 0.007 deg, enough to send the
+    tuner's optimizer to another optimum on another processor (left_pan Kp 73.7 with
+    OpenBLAS's Haswell kernel, 83.2 with SkylakeX). On a fixed grid the response is evaluated by
+    polynomials alone and the margins are the same on every machine."""
     import control as ct
 
     L = build_loop_tf(model.parameters, load, gains, plant_dtf)
     with warnings.catch_warnings():
-        # Expected on these loops, and harmless: a high-order discrete loop makes
-        # python-control switch to its frequency-response method, and the two integrators
-        # (z = 1) divide by zero where it evaluates the loop at zero frequency. Nothing else is hidden.
-        warnings.filterwarnings("ignore", message="stability_margins: Falling back to 'frd' method", category=UserWarning)
+        # Expected on these loops, and harmless: the two integrators (z = 1) divide by zero
+        # where python-control evaluates the loop near zero frequency. Nothing else is hidden.
         warnings.filterwarnings("ignore", message="(divide by zero|invalid value) encountered", category=RuntimeWarning,
                                 module=r"control\.")
-        gm, pm, _, wpc, wgc, _ = ct.stability_margins(L)
+        frd = ct.frd(L, margin_frequencies_rad_s(model.parameters.sample_period_s), smooth=True)
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(frd)
     cl = ct.feedback(L, 1)
     stable = bool(np.all(np.abs(cl.poles()) < 1.0))
     gm_db = 20 * math.log10(gm) if gm is not None and np.isfinite(gm) and gm > 0 else math.inf
