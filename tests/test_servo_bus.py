@@ -228,7 +228,7 @@ def test_record_cli_and_unknown_id(root, tmp_path, rmap, servo_model, capsys):
 def test_export_to_a_bus_with_a_missing_id_writes_nothing(root, tmp_path, rmap, servo_model, capsys):
     from headdesign.cli import main
 
-    tuning = {"schema_version": 1, "design": "bbcpd", "servos": {j: {"Kp": 40.0, "Ki": 5.0, "Kd": 0.5, "firmware": {"Kp": 70.0, "Ki": 8.7, "Kd": 0.87},
+    tuning = {"schema_version": 1, "design": "bbcpd", "servos": {j: {"Kp": 40.0, "Ki": 5.0, "Kd": 0.5, "firmware": servo_model.firmware.to_firmware(40.0, 5.0, 0.5),
                                                  "servo_model": servo_model.path, "load": {"inertia_kgm2": 0.02}}
                                              for j in ("left_pan", "tilt", "right_pan")}}
     tf = tmp_path / "t.json"

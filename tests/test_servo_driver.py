@@ -231,9 +231,9 @@ def test_a_signal_during_the_import_or_before_the_bus_is_one_line_and_130(tmp_pa
     assert not out.exists()
 
 
-def _in_doubt_journal(tmp_path, doc, ids=(1, 2, 3)):
+def _in_doubt_journal(tmp_path, doc, ids=(1, 2, 3), port="pty"):
     j = Journal(tmp_path / "bus.journal.json")
-    j.begin(doc, "pty")
+    j.begin(doc, port)
     for sid in ids:
         j.mark(sid, "writing")
     return j.path
@@ -246,7 +246,6 @@ def test_servo_recover_heeds_a_signal_between_servos(rig, tmp_path, capsys, sig)
     names them, exit 130 (it swallowed the signal and said 0)."""
     model, rmap, doc, new = rig
     servos = make_servos(model, rmap)
-    journal = _in_doubt_journal(tmp_path, doc)
     em = _Scripted(servos)
     sent = []
 
@@ -257,6 +256,7 @@ def test_servo_recover_heeds_a_signal_between_servos(rig, tmp_path, capsys, sig)
 
     em.script = signal_at_first_write
     with PtyServer(em) as srv:
+        journal = _in_doubt_journal(tmp_path, doc, port=srv.path)
         rc = _main("servo", "recover", "--port", srv.path, "--journal", journal, "-q")
         err = capsys.readouterr().err
         assert sent and rc == 130, err
@@ -316,15 +316,19 @@ def test_a_bad_journal_is_one_line_naming_it_and_the_field_and_is_kept(rig, tmp_
     """Missing fields, a register not in the map, a raw value out of range or not an integer, a
     baud rate the map does not have, a map that is not there: exit 2, one line naming the
     journal and the field, the journal as it was, no servo touched."""
+    _bad_journal(rig, tmp_path, capsys, spoil, field, command)
+
+
+def _bad_journal(rig, tmp_path, capsys, spoil, field, command) -> str:
     model, rmap, doc, new = rig
-    journal = _in_doubt_journal(tmp_path, doc, ids=(1,))
-    d = json.loads(journal.read_text())
-    spoil(d)
-    journal.write_text(json.dumps(d))
-    before = journal.read_bytes()
     servos = make_servos(model, rmap)
     image = [bytes(s.memory) + bytes(s.eeprom) for s in servos]
     with PtyServer(Emulator(servos)) as srv:
+        journal = _in_doubt_journal(tmp_path, doc, ids=(1,), port=srv.path)
+        d = json.loads(journal.read_text())
+        spoil(d)
+        journal.write_text(json.dumps(d))
+        before = journal.read_bytes()
         argv = (["servo", "recover", "--port", srv.path] if command == "recover"
                 else ["export", TUNING, "--design", DESIGN, "--port", srv.path])
         rc = _main(*argv, "--journal", journal)
@@ -334,3 +338,68 @@ def test_a_bad_journal_is_one_line_naming_it_and_the_field_and_is_kept(rig, tmp_
     assert "--port" not in err
     assert journal.read_bytes() == before
     assert [bytes(s.memory) + bytes(s.eeprom) for s in servos] == image
+    return err
+
+
+@pytest.mark.parametrize("command", ["recover", "export"])
+@pytest.mark.parametrize("spoil, field, says", [
+    (lambda d: d["servos"][0]["registers"].update(min_angle_limit=10923, max_angle_limit=5461),
+     "servos.0.registers.min_angle_limit", "above max_angle_limit"),
+    (lambda d: d["servos"][0].update(registers={"p_gain": 1}), "servos.0.registers.id", "every register an export writes"),
+    (lambda d: d["servos"][0]["registers"].pop("torque_limit"), "servos.0.registers.torque_limit", "missing"),
+    (lambda d: d.update(port="/dev/ttyUSB7"), "port", "/dev/ttyUSB7"),
+    (lambda d: d["servos"][1].update(joint=d["servos"][0]["joint"]), "servos.1.joint", "also servos.0"),
+    (lambda d: d["servos"][0].update(joint="neck"), "servos.0.joint", "not a servo of the head"),
+    (lambda d: d["servos"][0]["registers"].update(id=7), "servos.0.registers.id", "not the servo's ID 1"),
+    (lambda d: d["servos"][0]["registers"].update(baud_rate=3), "servos.0.registers.baud_rate", "1000000"),
+    (lambda d: d["servos"][1]["registers"].update(p_gain=12856.0), "servos.1.registers.p_gain", "must be an integer, got 12856.0"),
+])
+def test_a_tampered_journal_is_refused_before_any_servo_is_written(rig, tmp_path, capsys, spoil, field, says, command):
+    """Outside testing: from a journal left by a SIGKILLed export, swapped angle limits, the
+    registers cut down to ``{"p_gain": 1}`` (written alone and called configured), the journal
+    of another port, two servos of one joint, ``registers.id`` not the servo's, a raw value
+    that is a float were all taken. Each is exit 2, one line naming the journal and the field,
+    the journal kept, no servo written."""
+    err = _bad_journal(rig, tmp_path, capsys, spoil, field, command)
+    assert says in err, err
+
+
+def test_a_failed_ram_restore_is_in_doubt_and_kept_for_recover(rig, tmp_path, capsys):
+    """Outside testing: the line dies in servo 1's RAM phase, after its first register packet
+    (its RAM holds part of the new configuration) and for every request of its RAM restore:
+    "unchanged", exit 1, the journal deleted — but the servo ran with part-new values until a
+    power cycle. Now it is ``in-doubt``, kept in the journal (``writing``), and ``servo
+    recover`` completes it: after a power cycle the SDK reads the whole configuration."""
+    from headdesign.servo.bus import neighbour_runs
+
+    model, rmap, doc, new = rig
+    servos = make_servos(model, rmap)
+    old = eeprom_of(servos[0], rmap, new[1])
+    first = neighbour_runs(rmap, new[1])[0]
+    first_addr = rmap.registers[first[0]].address
+    em = _Scripted(servos)
+    state = {"armed": False}
+
+    def line_dies_after_first_block(em, pkt):
+        if not state["armed"] and _is_write(pkt, 1, first_addr):
+            state["armed"] = True  # this packet is applied; the next 4 (its neighbour) + 10 x 4 (the restore's locks) are lost
+            for k in range(4 + 10 * 4):
+                em.place(em.requests + 2 + k, "lost")
+
+    em.script = line_dies_after_first_block
+    journal = tmp_path / "bus.journal.json"
+    with PtyServer(em) as srv:
+        rc = _main("export", TUNING, "--design", DESIGN, "--port", srv.path, "--journal", journal)
+        out, err = capsys.readouterr()
+        assert state["armed"] and rc == 1, err
+        part_new = {n: servos[0].peek(n) for n in first}
+        assert any(part_new[n] != old[n] for n in first) and all(part_new[n] == new[1][n] for n in first)  # RAM part new
+        assert eeprom_of(servos[0], rmap, new[1]) == old  # the EEPROM never unlocked
+        line = next(x for x in out.splitlines() if x.startswith("servo 1 (left_pan):"))
+        assert line.startswith("servo 1 (left_pan): in-doubt") and "RAM restore failed" in line and "servo recover" in line, out
+        assert journal.exists() and _doubt(journal) == [1], out
+        assert _main("servo", "recover", "--port", srv.path, "--journal", journal) == 0
+        assert not journal.exists()
+        for s in servos:
+            s.power_cycle()
+        assert saved_by_sdk(srv.path, rmap, new[1]) == new

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -117,3 +118,57 @@ def test_the_json_schemas_hold_the_gains_and_limits_to_the_inputs_ranges(tmp_pat
         with pytest.raises(ExportError) as e:
             load_tuning(f)
         assert e.value.field == ".".join(path), (e.value.field, path)
+
+
+def _copy_servos(root, tmp_path, old=None, new=None):
+    """studies/servos in a folder of its own, the register map with one edit."""
+    import shutil
+
+    d = tmp_path / "servos"
+    shutil.copytree(root / "studies/servos", d)
+    if old is not None:
+        m = d / "registers_sms_sts.toml"
+        text = m.read_text()
+        assert old in text
+        m.write_text(text.replace(old, new, 1))
+    return d
+
+
+def test_a_read_only_gain_register_is_not_written(root, tmp_path, bbcpd):
+    """Outside testing: a map whose ``registers.p_gain.access`` is ``"r"`` was taken and the
+    export wrote p_gain anyway; the build refuses, naming the map and the field."""
+    from headdesign.servo import load_tuning
+
+    block = '[registers.p_gain]\naddress = 96\nsize = 2\narea = "eeprom"\naccess = "rw"'
+    d = _copy_servos(root, tmp_path, block, block.replace('"rw"', '"r"'))
+    tf = root / "studies/gains/bbcpd_tuning.json"
+    t = load_tuning(tf)
+    for s in t["servos"].values():
+        s["servo_model"] = str(d / "ht_s_4315.toml")
+    with pytest.raises(ExportError) as info:
+        build_firmware_config(t, bbcpd, tf)
+    assert info.value.field == "registers.p_gain.access" and Path(info.value.file).name == "registers_sms_sts.toml"
+
+
+@pytest.mark.parametrize("gain, value", [("Kp", 5.0), ("Ki", 1.0), ("Kd", 0.9)])
+def test_firmware_gains_that_contradict_the_si_gains_are_refused(root, bbcpd, gain, value):
+    """Outside testing: the tuning's ``firmware`` gains were copied unchecked, so a firmware
+    file's ``gains_firmware`` could contradict its registers (firmware Kp 5 beside a p_gain
+    register of 12856). The firmware gains must be the SI gains in the model's firmware
+    units, to the register's rounding; the shipped tuning passes."""
+    from headdesign.servo import load_tuning
+
+    tf = root / "studies/gains/bbcpd_tuning.json"
+    doc = build_firmware_config(load_tuning(tf), bbcpd, tf)  # the shipped tuning passes
+    for s in doc["servos"]:
+        assert round(s["gains_firmware"]["Kp"] * 100) == s["registers"]["p_gain"]
+        assert round(s["gains_firmware"]["Ki"] * 100) == s["registers"]["i_gain"]
+        assert round(s["gains_firmware"]["Kd"] * 100) == s["registers"]["d_gain"]
+    t = load_tuning(tf)
+    t["servos"]["tilt"]["firmware"][gain] = value
+    with pytest.raises(ExportError) as info:
+        build_firmware_config(t, bbcpd, tf)
+    assert info.value.field == f"servos.tilt.firmware.{gain}"
+    t = load_tuning(tf)  # within half a register count: the same register, taken
+    t["servos"]["tilt"]["firmware"]["Kp"] += 0.004
+    build_firmware_config(t, bbcpd, tf)

@@ -266,7 +266,7 @@ def write_to_port(doc, port, quiet, outputs=None, journal_path=None) -> int:
     from ..servo import Journal, default_journal, load_register_map, recover, write_firmware
 
     rmap = load_register_map(doc["bus"]["register_map"])
-    journal = Journal(journal_path or default_journal(port))
+    journal = Journal(journal_path or default_journal(port), port)
     journal.load()  # checked whole before the bus is touched
     _check_journal_matches(journal, doc)
     with _bus(port, rmap, doc["bus"]["baud_rate"]) as bus:
@@ -298,7 +298,7 @@ def cmd_servo_recover(args) -> int:
     input names the journal and the field; a failed recovery keeps it)."""
     from ..servo import Journal, default_journal, recover
 
-    journal = Journal(args.journal or default_journal(args.port))
+    journal = Journal(args.journal or default_journal(args.port), args.port)
     doc = journal.load()
     if doc is None or not journal.in_doubt():
         if doc is not None:  # killed after its last servo ended whole: nothing to do but remove it

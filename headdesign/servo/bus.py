@@ -10,7 +10,8 @@ values, write them to RAM with the EEPROM locked, read every register back and c
 then save the EEPROM-area registers (markers in RAM first, so that the read-back after the save
 can tell the saved values from the RAM phase's: :func:`_save_eeprom`). A failure
 before the save restores the RAM snapshot (the EEPROM was never unlocked: the servo is
-``unchanged``); a failure during the save completes it (saving the RAM snapshot would write
+``unchanged``; if that restore fails, RAM may hold part of the new values: ``in-doubt``, kept in
+the journal); a failure during the save completes it (saving the RAM snapshot would write
 values the servo may never have saved), and the outcome says which servo and register failed.
 Nothing is written when any value is out of range.
 """
@@ -347,14 +348,18 @@ class Outcome:
     servo_id: int
     joint: str
     status: str
-    """``configured`` (verified, locked), ``unchanged`` (rolled back: its EEPROM as it was),
-    ``failed-rollback``, ``not-written`` (interrupted before it), ``in-doubt`` (a servo whose
-    EEPROM an earlier, interrupted save may have left part old, part new, and this
-    transaction did not end ``configured``: it stays in the journal)."""
+    """``configured`` (verified, locked), ``unchanged`` (rolled back, verified: its RAM and
+    EEPROM as they were), ``failed-rollback``, ``not-written`` (interrupted before it),
+    ``in-doubt`` (a servo whose EEPROM an earlier, interrupted save may have left part old,
+    part new, and this transaction did not end ``configured``; or one whose RAM restore failed
+    before the save, so that its RAM may hold part of the new configuration: it stays in the
+    journal)."""
     error: str | None = None
     written: tuple[str, ...] = ()
 
 
+RAM_DOUBT_NOTE = ("its RAM may hold part of the new configuration (the EEPROM was never unlocked: a power cycle brings "
+                  "back what it had); kept in the journal: run headdesign servo recover")
 IN_DOUBT_NOTE = "still in doubt: its EEPROM may be part old, part new from the interrupted save; run headdesign servo recover"
 
 
@@ -401,8 +406,11 @@ def write_configuration(bus: Bus, servo_cfg: dict) -> Outcome:
             return Outcome(sid, joint, "configured", f"completed after: {e}", tuple(names))
         try:
             _restore(bus, sid, snapshot, names, eeprom=False)
-        except BusError as e2:  # the EEPROM was never unlocked: a power cycle brings the old values back
-            return Outcome(sid, joint, "unchanged", f"{e}; RAM restore failed ({e2}): power-cycle the servo")
+        except BusError as e2:
+            # The EEPROM was never unlocked, but RAM holds part of the new configuration and the
+            # servo runs with it until a power cycle: not verified unchanged — in doubt, kept in
+            # the journal (``writing``) for ``servo recover``.
+            return Outcome(sid, joint, "in-doubt", f"{e}; RAM restore failed ({e2}): {RAM_DOUBT_NOTE}")
         return Outcome(sid, joint, "unchanged", str(e))
 
 

@@ -13,6 +13,7 @@ calibration of Sec. 4.2 sets ``zero_offset_rad``); a servo mounted reversed
 from __future__ import annotations
 
 import json
+import math
 from importlib import resources
 from pathlib import Path
 
@@ -20,12 +21,19 @@ from .._io import read_json, relative_to_file
 from ..design import build_assembly
 from ..errors import InputError
 from .model_file import load_servo_model
+from .bus import READ_ONLY_IN_CONFIG
 from .protocol import load_register_map
 
 FORMAT = "headdesign-firmware"
 SCHEMA_VERSION = 1
 DEFAULT_IDS = {"left_pan": 1, "tilt": 2, "right_pan": 3}
 """Bus IDs by joint: left, upper, right, the order the paper names the servos (Sec. 6.2.2)."""
+EXPORT_REGISTERS = ("id", "baud_rate", "p_gain", "i_gain", "d_gain", "min_angle_limit", "max_angle_limit", "position_offset",
+                    "max_torque", "torque_limit")
+"""The registers of every servo's configuration, the complete set an export writes (``id`` and
+``baud_rate`` checked, not written: ``bus.READ_ONLY_IN_CONFIG``). A journal holds exactly these
+(:func:`~headdesign.servo.journal.check_journal`)."""
+GAIN_REGISTERS = {"Kp": "p_gain", "Ki": "i_gain", "Kd": "d_gain"}
 
 
 class ExportError(InputError):
@@ -100,6 +108,21 @@ def count_to_joint(count: int, params, direction: int = 1, offset_rad: float = 0
     return direction * (count - encoder_center(params)) * params.resolution_rad - offset_rad
 
 
+def _check_firmware_gains(fw: dict, t: dict, model, rmap, registers: dict, tuning_file, field: str) -> None:
+    """The tuning's ``firmware`` gains are its SI gains in the model's firmware units, to the
+    gain register's rounding (half a register count): the firmware file carries both, and
+    its registers are the SI gains'."""
+    units = {"Kp": model.firmware.kp_unit, "Ki": model.firmware.ki_unit, "Kd": model.firmware.kd_unit}
+    for k, name in GAIN_REGISTERS.items():
+        reg = rmap.registers[name]
+        count = units[k] / reg.scale  # register counts per firmware unit
+        si_fw = float(t[k]) / units[k]
+        if not math.isfinite(fw[k]) or abs(fw[k] - si_fw) * count > 0.5 + 1e-9:
+            raise ExportError(tuning_file, f"{field}.firmware.{k}",
+                              f"{fw[k]!r} is not the SI {k} {float(t[k])!r} in the {model.model} model's firmware units "
+                              f"({si_fw:.6g}, register {registers[name]})")
+
+
 def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | None = None, baud_rate: int = 1_000_000,
                           zero_offsets_rad: dict | None = None) -> dict:
     """The firmware configuration of every servo of ``design`` from a tuning result.
@@ -151,7 +174,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
         lo_raw, hi_raw = min(lo_raw, hi_raw), max(lo_raw, hi_raw)
         load_J = t.get("load", {}).get("inertia_kgm2")
         accel = p.max_torque_Nm / (float(load_J) + p.armature_kgm2) if load_J else None
-        values = {
+        values = {  # exactly EXPORT_REGISTERS
             "id": ids[joint],
             "baud_rate": baud_rate,
             # gain registers count in SI (duty/rad ... per count, see the map)
@@ -164,11 +187,15 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
             "max_torque": p.max_torque_Nm / p.stall_torque_Nm,
             "torque_limit": p.max_torque_Nm / p.stall_torque_Nm,
         }
+        assert tuple(values) == EXPORT_REGISTERS
         registers = {}
         for name, v in values.items():
             reg = rmap.registers.get(name)
             if reg is None:
                 raise ExportError(rmap.path, f"registers.{name}", f"the {rmap.family} map has no {name} register, which the export needs")
+            if not reg.writable and name not in READ_ONLY_IN_CONFIG:
+                raise ExportError(rmap.path, f"registers.{name}.access",
+                                  f"{reg.access!r}: read-only in the map, but the export writes {name}")
             try:
                 raw = int(v) if name in ("id", "min_angle_limit", "max_angle_limit") else (
                     rmap.encode_baud(v) if name == "baud_rate" else reg.to_raw(v))
@@ -177,6 +204,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
             except ValueError as e:
                 raise ExportError(tuning_file, f"{field}.{name}", str(e)) from None
             registers[name] = raw
+        _check_firmware_gains(fw, t, model, rmap, registers, tuning_file, field)
         out.append({
             "joint": joint,
             "id": ids[joint],

@@ -48,17 +48,30 @@ def default_journal(port: str) -> Path:
     return base / f"bus-{re.sub(r'[^A-Za-z0-9._-]+', '_', port).strip('_') or 'port'}.journal.json"
 
 
-def check_journal(doc, path) -> tuple[dict, "RegisterMap"]:
+def _same_port(a: str, b: str) -> bool:
+    """Two names of one port: the same string, or paths to the same device."""
+    return a == b or (os.path.exists(a) and os.path.exists(b) and os.path.realpath(a) == os.path.realpath(b))
+
+
+def check_journal(doc, path, port: str | None = None) -> tuple[dict, "RegisterMap"]:
     """The one validator of a journal (a foreign file: another version, a hand edit, a disk
     error may have made it): the whole document against ``headdesign/schemas/journal.schema.json``,
-    then what a schema cannot say — the register map it names loads, its baud rate is one of
-    the map's, no two servos share an ID, every register is in the map and every raw value
-    within the register's range. Returns (document, register map); a :class:`JournalError`
-    names the journal and the field."""
-    from .firmware import validate_schema
+    then what a schema cannot say — it is the journal of ``port`` (when given: a journal of one
+    bus is never written to another), the register map it names loads, its baud rate is one of
+    the map's, no two servos share an ID or a joint (each one of the head's), every servo has
+    exactly the registers an export writes (``firmware.EXPORT_REGISTERS``: a configuration cut
+    short would be written, and called configured, in part), each raw value an integer within
+    its register's range, ``registers.id`` the servo's ID, ``registers.baud_rate`` the journal's
+    baud rate, the angle limits in order. Returns (document, register map); a
+    :class:`JournalError` names the journal and the field."""
+    from .bus import READ_ONLY_IN_CONFIG
+    from .firmware import DEFAULT_IDS, EXPORT_REGISTERS, validate_schema
     from .protocol import load_register_map
 
     validate_schema(doc, path, "journal", JournalError)
+    if port is not None and not _same_port(doc["port"], port):
+        raise JournalError(path, "port", f"the journal of {doc['port']!r}, not of {port!r}: "
+                                         "a bus's journal is completed on that bus only")
     where = Path(doc["register_map"])
     if not where.is_file():
         raise JournalError(path, "register_map", f"{where}: file not found")
@@ -69,28 +82,52 @@ def check_journal(doc, path) -> tuple[dict, "RegisterMap"]:
     if rmap.baud_rates and doc["baud_rate"] not in rmap.baud_rates:
         raise JournalError(path, "baud_rate", f"{doc['baud_rate']} bit/s is not a rate of the {rmap.family} map "
                                               f"({', '.join(str(b) for b in sorted(rmap.baud_rates))})")
-    seen = {}
+    seen, joints = {}, {}
     for k, s in enumerate(doc["servos"]):
         if s["id"] in seen:
             raise JournalError(path, f"servos.{k}.id", f"{s['id']} is also servos.{seen[s['id']]}'s")
         seen[s["id"]] = k
-        for name, raw in s["registers"].items():
+        if s["joint"] not in DEFAULT_IDS:
+            raise JournalError(path, f"servos.{k}.joint", f"{s['joint']!r} is not a servo of the head ({', '.join(DEFAULT_IDS)})")
+        if s["joint"] in joints:
+            raise JournalError(path, f"servos.{k}.joint", f"{s['joint']} is also servos.{joints[s['joint']]}'s")
+        joints[s["joint"]] = k
+        regs = s["registers"]
+        for name, raw in regs.items():
             field = f"servos.{k}.registers.{name}"
             reg = rmap.registers.get(name)
-            if reg is None:
-                raise JournalError(path, field, f"not in the register map {where}")
-            if isinstance(raw, bool) or not isinstance(raw, int) or not reg.min <= raw <= reg.max:
+            if reg is None or name not in EXPORT_REGISTERS:
+                raise JournalError(path, field, f"not a register an export writes ({', '.join(EXPORT_REGISTERS)})"
+                                   if reg is not None else f"not in the register map {where}")
+            if isinstance(raw, bool) or not isinstance(raw, int):
+                raise JournalError(path, field, f"a raw value must be an integer, got {raw!r}")
+            if not reg.min <= raw <= reg.max:
                 raise JournalError(path, field, f"raw value {raw!r} outside {reg.min}..{reg.max}")
-            if not reg.writable:
+            if not reg.writable and name not in READ_ONLY_IN_CONFIG:
                 raise JournalError(path, field, "a read-only register")
+        missing = [n for n in EXPORT_REGISTERS if n not in regs]
+        if missing:
+            raise JournalError(path, f"servos.{k}.registers.{missing[0]}",
+                               f"missing: a journal holds every register an export writes ({', '.join(EXPORT_REGISTERS)})")
+        if regs["id"] != s["id"]:
+            raise JournalError(path, f"servos.{k}.registers.id", f"{regs['id']} is not the servo's ID {s['id']} (servos.{k}.id)")
+        if rmap.baud_rates and regs["baud_rate"] != rmap.baud_rates.get(doc["baud_rate"]):
+            raise JournalError(path, f"servos.{k}.registers.baud_rate",
+                               f"{regs['baud_rate']} is not the register value of the journal's {doc['baud_rate']} bit/s "
+                               f"({rmap.baud_rates.get(doc['baud_rate'])})")
+        if regs["min_angle_limit"] > regs["max_angle_limit"]:
+            raise JournalError(path, f"servos.{k}.registers.min_angle_limit",
+                               f"{regs['min_angle_limit']} is above max_angle_limit {regs['max_angle_limit']}")
     return doc, rmap
 
 
 class Journal:
     """The journal file of one bus."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, port: str | None = None):
         self.path = Path(path)
+        self.port = port
+        """The port this journal is loaded for: a journal of another port is refused."""
         self.doc: dict | None = None
         self.rmap = None
         """The register map the loaded journal names."""
@@ -100,7 +137,7 @@ class Journal:
         used (:func:`check_journal`); its register map is :attr:`rmap`."""
         if not self.path.exists():
             return None
-        self.doc, self.rmap = check_journal(read_json(self.path, JournalError), self.path)
+        self.doc, self.rmap = check_journal(read_json(self.path, JournalError), self.path, self.port)
         return self.doc
 
     def begin(self, firmware: dict, port: str) -> None:
