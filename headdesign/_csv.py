@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
 from .errors import InputError
+
+
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+"""A decimal number (``12``, ``-0.5``, ``1e-3``), or a non-finite word (refused as such): never
+Python's other notations (``1_0``, full-width digits), which a spreadsheet never writes."""
 
 
 def numeric_rows(path, header: list[str], rows: list[list[str]], cls: type[InputError] = InputError,
@@ -22,6 +28,8 @@ def numeric_rows(path, header: list[str], rows: list[list[str]], cls: type[Input
             raise cls(path, "line", f"sample {n + 1}: {len(r)} values for the {len(header)} columns of the header")
         for k, x in enumerate(r):
             try:
+                if not _NUMBER.fullmatch(x.strip()):
+                    raise ValueError
                 data[n, k] = float(x)
             except ValueError:
                 raise cls(path, header[k], f"sample {n + 1}: not a number: {x!r}") from None

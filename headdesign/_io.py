@@ -13,6 +13,8 @@ import json
 import math
 import os
 import secrets
+import sys
+import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -29,6 +31,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     other threads). Any ``OSError`` becomes an :class:`OutputError` naming ``path``.
     """
     path = Path(path)
+    _check_not_input(path)
     tmp_path = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -91,6 +94,22 @@ def relative_to_file(target: str | Path, file: str | Path) -> str:
     return Path(os.path.relpath(Path(target).resolve(), Path(file).resolve().parent)).as_posix()
 
 
+_INPUTS: dict[Path, str] = {}
+"""The files this command reads (resolved: as given), registered by the CLI: no output replaces one."""
+
+
+def guard_inputs(inputs: dict[Path, str]) -> None:
+    """Register the files the running command reads (``{resolved path: path as given}``): every
+    output (:func:`check_writable`, :class:`Outputs`, :func:`atomic_path`) refuses to replace one."""
+    _INPUTS.clear()
+    _INPUTS.update(inputs)
+
+
+def _check_not_input(path: Path) -> None:
+    if _INPUTS and path.resolve() in _INPUTS:
+        raise OutputError(path, "", "is an input of this command (it would be replaced); write elsewhere")
+
+
 def check_writable(*paths: str | Path | None) -> None:
     """Raise :class:`OutputError` if one of ``paths`` (None: not asked for) cannot be written,
     without creating anything: it must not be a folder, and its nearest existing ancestor must
@@ -101,6 +120,7 @@ def check_writable(*paths: str | Path | None) -> None:
 
 
 def _check_writable(path: Path) -> None:
+    _check_not_input(path)
     if path.is_dir():
         raise OutputError(path, "", "cannot write: is a folder")
     parent = path.parent
@@ -209,7 +229,7 @@ def read_json(path: str | Path, cls: type[InputError] = InputError):
         raise ValueError(f"{name} is not a JSON number")
 
     try:
-        return json.loads(path.read_text(encoding="utf-8"), parse_constant=refuse)
+        return json.loads(path.read_text(encoding="utf-8-sig"), parse_constant=refuse)  # a byte-order mark is no JSON
     except FileNotFoundError:
         raise cls(path, "", "file not found") from None
     except IsADirectoryError:
@@ -220,3 +240,26 @@ def read_json(path: str | Path, cls: type[InputError] = InputError):
         raise cls(path, "", f"not JSON: {e}") from None
     except OSError as e:
         raise cls(path, "", f"cannot read: {e.strerror or e}") from None
+
+
+@contextmanager
+def captured_stderr():
+    """Collect what C and C++ libraries (urdfdom, libpng under OpenCV) and Python write on file
+    descriptor 2 while the block runs; yields a function returning it. Nothing reaches the
+    terminal: a bad input is one line, the library's own words at most inside it."""
+    sys.stderr.flush()
+    saved, saved_py = os.dup(2), sys.stderr
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        sys.stderr = open(os.dup(tmp.fileno()), "w", encoding="utf-8", errors="replace", closefd=True)  # noqa: SIM115
+        text: list[str] = []
+        try:
+            yield lambda: "".join(text)
+        finally:
+            sys.stderr.flush()
+            sys.stderr.close()
+            sys.stderr = saved_py
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text.append(tmp.read().decode("utf-8", "replace"))

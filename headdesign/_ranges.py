@@ -56,9 +56,18 @@ class Range:
 
 
 def _num(v) -> str:
+    """``v`` as short as it reads, but never rounded: ``%g`` when that gives ``v`` back, else
+    the shortest text that does (``1000001``, not ``1e+06``, which would look in range)."""
     if isinstance(v, int) and not isinstance(v, bool):
         return str(v)
-    return f"{v:g}"
+    g = f"{v:g}"
+    try:
+        if float(g) == v:
+            return g
+    except (TypeError, ValueError):
+        return g
+    f = float(v)
+    return str(int(f)) if f.is_integer() and abs(f) < 1e16 else repr(f)
 
 
 DEG = math.pi / 180
@@ -166,8 +175,11 @@ REGISTER_SCALE = Range(1e-3, 1e6, "")
 RAW_COUNT_SCALE = Range(1e-9, 1e6, "SI")
 """The SI value of one raw count of a register: a 32-bit position's 1.5e-9 rad to 1e6."""
 GAIN = Range(0.0, 1e6, "SI")
-"""A PID gain in SI (duty/rad, duty/(rad·s), duty·s/rad) or firmware units: 1e6 duty/rad
+"""A PID gain in SI (duty/rad, duty/(rad·s), duty·s/rad): 1e6 duty/rad
 saturates the duty at 1 µrad, finer than a 22-bit encoder's count."""
+FIRMWARE_GAIN = Range(0.0, 1e6, "firmware units")
+"""A PID gain in the firmware's units (a PID study's ``paper_gains``, as the paper prints
+them): the same six decades as ``GAIN``."""
 LOAD_INERTIA_KGM2 = Range(1e-9, 1e3, "kg·m^2")
 """A servo's load: a bare output horn's 1e-9 kg·m² to 100 kg at 3 m."""
 PHASE_RAD = Range(-2 * math.pi, 2 * math.pi, "rad")

@@ -12,8 +12,8 @@ from .errors import DesignError, InputError
 
 def read_toml(path: Path, cls: type[InputError] = DesignError) -> dict:
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
+        with open(path, "rb") as f:  # a UTF-8 byte-order mark (an editor's) is no statement
+            return tomllib.loads(f.read().decode("utf-8-sig"))
     except FileNotFoundError:
         raise cls(path, "", "file not found") from None
     except IsADirectoryError:

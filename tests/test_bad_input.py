@@ -53,7 +53,8 @@ def _log(rows=None, header=None):
 
 def _tuning(**servo_edits):
     """A tuning JSON as ``headdesign tune --json`` writes it (the fields export reads)."""
-    s = {"Kp": 20.0, "Ki": 5.0, "Kd": 0.05, "units": "SI", "firmware": {"Kp": 34.9, "Ki": 8.7, "Kd": 0.087},
+    unit = 0.5729577951308232  # ht_s_4315.toml's firmware gain unit: the firmware gains are the SI gains in it
+    s = {"Kp": 20.0, "Ki": 5.0, "Kd": 0.05, "units": "SI", "firmware": {"Kp": 20.0 / unit, "Ki": 5.0 / unit, "Kd": 0.05 / unit},
          "servo_model": "studies/servos/ht_s_4315.toml", "load": {"inertia_kgm2": 0.001}, "meets_spec": True}
     doc = {"schema_version": 1, "design": "bbcpd", "assembly": "center_symmetric", "meets_spec": True,
            "servos": {j: dict(s) for j in ("left_pan", "tilt", "right_pan")}}
@@ -423,6 +424,40 @@ CASES = [
     C("export-baud", f"export t.json --design {D} -o fw.json --baud 12345", "--baud", edits={"t.json": _tuning()}),
     C("export-port-missing", f"export t.json --design {D} -o fw.json --port /dev/nonexistent-port", "--port", edits={"t.json": _tuning()}),
     C("export-no-output", f"export t.json --design {D}", "-o", edits={"t.json": _tuning()}),
+    # ------------------------------------------------------------------ an output onto the command's own input
+    C("io-export-o-is-its-tuning", f"export t.json --design {D} -o t.json", "command line", "-o", "is an input of this command",
+      edits={"t.json": _tuning()}),
+    C("io-export-o-is-its-design", f"export t.json --design {D} -o {D}", "command line", "-o", "is an input of this command",
+      edits={"t.json": _tuning()}),
+    C("io-torque-json-is-its-csv", f"torque --design {D} --profile csv --csv p.csv --json p.csv", "command line", "--json",
+      "is an input of this command", edits={"p.csv": "t_s,tilt_deg\n0,0\n0.1,10\n0.2,20\n0.3,30\n0.4,40\n"}),
+    C("io-identify-o-is-its-nominal", f"servo identify l.csv --nominal {SM} -o {SM}", "command line", "-o", "is an input of this command",
+      edits={"l.csv": _log()}),
+    C("io-identify-json-is-its-log", f"servo identify l.csv --nominal {SM} --json l.csv", "--json", "is an input of this command",
+      edits={"l.csv": _log()}),
+    C("io-torque-figure-dir-onto-its-csv", "torque --design studies/designs/bbcpd.toml --profile csv --csv studies/designs/bbcpd_torque.png "
+      "--figure-dir studies/designs", "bbcpd_torque.png", "is an input of this command",
+      edits={"studies/designs/bbcpd_torque.png": "t_s,tilt_deg\n0,0\n0.1,10\n0.2,20\n0.3,30\n0.4,40\n"}),
+    # ------------------------------------------------------------------ profile CSVs and step logs: strict syntax
+    C("torque-csv-joint-twice", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "tilt_deg", "tilt_rad", "twice",
+      edits={"p.csv": "t_s,tilt_deg,tilt_rad\n0,0,0\n0.1,45,0\n0.2,90,0\n"}),
+    C("torque-csv-underscore-number", f"torque --design {D} --profile csv --csv p.csv", "p.csv", "tilt_deg", "sample 2", "1_0",
+      edits={"p.csv": "t_s,tilt_deg\n0,0\n0.1,1_0\n0.2,20\n"}),
+    C("torque-csv-bom-then-bad-time", f"torque --design {D} --profile csv --csv p.csv", "p.csv: t_s:", "increase",
+      edits={"p.csv": "\ufefft_s,tilt_deg\n0,0\n1,10\n0.5,20\n2,30\n3,40\n".encode("utf-8")}),
+    C("log-meta-twice", f"servo identify l.csv --nominal {SM}", "l.csv", "kp", "twice", edits={"l.csv": _log(header="# kp = 40.0\n# kp = 400.0")}),
+    C("log-meta-unknown", f"servo identify l.csv --nominal {SM}", "l.csv", "foo", "unknown", edits={"l.csv": _log(header="# kp = 40.0\n# foo = 1")}),
+    C("log-kp-just-beyond", f"servo identify l.csv --nominal {SM}", "l.csv", "kp", "got 1000001", edits={"l.csv": _log(header="# kp = 1000001")}),
+    C("log-bom-then-bad-cell", f"servo identify l.csv --nominal {SM}", "l.csv", "position_deg", "sample 2",
+      edits={"l.csv": ("\ufeff" + _log(rows="0,0,0\n0.001,5,x\n0.002,5,5\n")).encode("utf-8")}),
+    # ------------------------------------------------------------------ flags have their field's range, and name themselves
+    C("gaze-scenes-flag-huge", f"gaze {GZ} --json g.json --scenes 10001", "--scenes", "10000"),
+    C("torque-trapezoid-accel-too-slow", f"torque --design {D} --profile trapezoid --accel-deg-s2 0.01 --start-deg -720 --end-deg 720",
+      "--accel-deg-s2", "600 s"),
+    # ------------------------------------------------------------------ optimal gaze: the tiles fit the box; a shift the methods agree on
+    C("og-lut-edge-beyond-the-box", f"optimal-gaze {OG} --json o.json", "optimal_gaze.toml", "lut.edge", "fit",
+      edits={OG: ("edge = 2.0", "edge = 100.0")}),
+    images_case("images-truncated-png", "manifest.toml", "zero[0].image", "not an image", files={"cal/zl.png": _png()[:300]}),
     # ------------------------------------------------------------------ envelope files
     C("envelope-samples-huge", f"envelope {ENV}", "envelope.toml", "tolerances.samples", "memory", edits={ENV: ("samples = 1000", "samples = 1000000000")}),
     C("envelope-samples-negative", f"envelope {ENV}", "envelope.toml", "tolerances.samples", edits={ENV: ("samples = 1000", "samples = -1")}),
@@ -455,6 +490,16 @@ CASES = [
     C("emulate-truth-negative", f"servo emulate --pty --model {SM} --design {D} --truth-scale resistance_ohm=-1", "--truth-scale", "resistance_ohm"),
     C("emulate-fault-unknown", f"servo emulate --pty --model {SM} --design {D} --faults bogus=0.1", "--faults", "bogus"),
     C("emulate-fault-probability", f"servo emulate --pty --model {SM} --design {D} --faults drop=2", "--faults", "drop"),
+    C("emulate-fault-twice", f"servo emulate --pty --model {SM} --design {D} --duration-s 0.5 --faults drop=0.1,drop=0.2",
+      "--faults", "drop", "twice"),
+    C("torque-lock-twice", f"torque --design {D} --lock left_pan=1,left_pan=2", "--lock", "left_pan", "twice"),
+    C("export-firmware-gain-contradicts-si", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt.firmware.Kp",
+      edits={"t.json": _tuning(firmware={"Kp": 5.0, "Ki": 5.0 / 0.5729577951308232, "Kd": 0.05 / 0.5729577951308232})}),
+    C("export-firmware-gain-huge", f"export t.json --design {D} -o fw.json", "t.json", "servos.tilt.firmware.Kp",
+      edits={"t.json": _tuning(firmware={"Kp": 1e308, "Ki": 5.0 / 0.5729577951308232, "Kd": 0.05 / 0.5729577951308232})}),
+    C("export-map-gain-read-only", f"export studies/gains/bbcpd_tuning.json --design {D} -o fw.json", "registers_sms_sts.toml",
+      "registers.p_gain.access", edits={RM: ('[registers.p_gain]\naddress = 96\nsize = 2\narea = "eeprom"\naccess = "rw"',
+                                             '[registers.p_gain]\naddress = 96\nsize = 2\narea = "eeprom"\naccess = "r"')}),
     C("emulate-ids-range", f"servo emulate --pty --model {SM} --design {D} --ids tilt=999", "--ids", "tilt"),
     C("emulate-ids-joint", f"servo emulate --pty --model {SM} --design {D} --ids neck=1", "--ids", "neck"),
     C("emulate-virtual-dt-negative", f"servo emulate --pty --model {SM} --design {D} --virtual-dt-s -1", "--virtual-dt-s"),

@@ -258,6 +258,7 @@ error_map = 1
     r = subprocess.run([HEADDESIGN, "optimal-gaze", str(study), "--json", str(out), "--workers", "1", "-q"], cwd=tmp_path.parent,
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
+    assert "Warning" not in r.stderr, r.stderr  # a one-sample error map is drawn without matplotlib's identical-limits warning
     d = json.loads(out.read_text())
     s = d["shifts"]["example_2"]
     assert {"C", "D", "T0", "T1", "cost", "linearity_error", "pyramid", "weights", "lut_gaze_error_deg"} <= set(s)
@@ -533,3 +534,14 @@ def test_a_shift_that_does_not_converge_is_named(tmp_path, monkeypatch):
     with pytest.raises(StudyError) as e:
         run_optimal_gaze_study(study, workers=1)
     assert e.value.field == "shifts.far" and "injected" in e.value.reason
+
+
+def test_a_long_shift_near_the_eyes_line_agrees_at_the_studys_transcription_degree():
+    """The outside tester's shift, 0.1001 separations from the eyes' axis: the BVP and the
+    transcription at the study's default degree agree to 1e-6 (at 22 they differed by 1.4e-4,
+    the transcription's truncation)."""
+    from headdesign.optimal_gaze.study import TRANSCRIPTION_DEGREE
+
+    C, D = (1.0, 2.0, 1.0), (0.0708, 3.0, 0.0708)
+    s, tr = solve_shift(C, D), transcribe(C, D, degree=TRANSCRIPTION_DEGREE)
+    assert np.max(np.abs(tr.T0 - s.T0)) < 1e-6 and abs(tr.cost - s.cost) < 1e-6

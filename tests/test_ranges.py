@@ -192,7 +192,7 @@ STUDY = [
     F(PID, P("spec", "amplitude_deg"), R.STEP_AMPLITUDE_DEG), F(PID, P("spec", "band_deg"), R.BAND_DEG),
     F(PID, P("spec", "duration_s"), R.STEP_TIME_S), F(PID, P("spec", "min_phase_margin_deg"), R.PHASE_MARGIN_DEG),
     F(PID, P("spec", "min_gain_margin_db"), R.GAIN_MARGIN_DB), F(PID, P("spec", "postures_deg", "tilt", 1), R.JOINT_ANGLE_DEG),
-    F(PID, P("paper_gains", "tilt", "Ki"), R.GAIN), F(PID, P("optimizer", "maxiter"), R.Range(1, 1000), integer=True),
+    F(PID, P("paper_gains", "tilt", "Ki"), R.FIRMWARE_GAIN), F(PID, P("optimizer", "maxiter"), R.Range(1, 1000), integer=True),
     F(PID, P("optimizer", "popsize"), R.Range(1, 100), integer=True),
     F(ID, P("logs", "gains", 0), R.GAIN), F(ID, P("logs", "amplitudes_deg", 2), R.JOINT_ANGLE_DEG),
     F(ID, P("logs", "noise_counts"), R.NOISE_COUNTS), F(ID, P("tolerance"), R.RELATIVE_TOLERANCE),
@@ -354,6 +354,9 @@ def test_every_field_kind_is_covered():
 def test_the_range_text_says_the_unit():
     assert R.GAZE_DEPTH_M.reason(1e300) == "must be in 0.3..300 m, got 1e+300"
     assert R.DEADBAND.text() == ">= 0 and < 1 duty"
+    assert R.GAIN.reason(1000001.0) == "must be in 0..1e+06 SI, got 1000001"  # never rounded into the range
+    assert R.GAIN.reason(1e6 * (1 + 1e-12)) == f"must be in 0..1e+06 SI, got {1e6 * (1 + 1e-12)!r}"
+    assert R.FIRMWARE_GAIN.text() == "in 0..1e+06 firmware units"
     assert 300.0 in R.GAZE_DEPTH_M and math.nextafter(300.0, 1e9) not in R.GAZE_DEPTH_M and math.nan not in R.GAZE_DEPTH_M
 
 
@@ -413,3 +416,53 @@ def test_a_calibration_far_above_its_noise_says_so_and_exits_1(rendered, tmp_pat
     assert rc == 1 and len(lines) == 1 and not shown, err
     assert "wrong.toml: pose: reprojection RMS right camera" in lines[0] and "above the 1 px" in lines[0], err
     assert json.loads((tmp_path / "bad.json").read_text())["calibration"]["right"]["reprojection_rms_px"] > 1.0
+
+
+# ---------------------------------------------------------------------------- text syntax
+def test_a_utf8_byte_order_mark_is_accepted_by_every_text_reader(tmp_path):
+    from headdesign._io import read_json
+    from headdesign._toml import read_toml
+    from headdesign.dynamics.trajectory import load_csv
+    from headdesign.servo.step_log import load_log
+
+    bom = "\ufeff"
+    (tmp_path / "a.toml").write_text(bom + "x = 1\n", encoding="utf-8")
+    (tmp_path / "a.json").write_text(bom + '{"x": 1}', encoding="utf-8")
+    (tmp_path / "p.csv").write_text(bom + "t_s,tilt_deg\n0,0\n0.1,10\n0.2,20\n0.3,30\n", encoding="utf-8")
+    rows = "\n".join(f"{k * 0.001:.6f},{0 if k < 10 else 5},{0 if k < 20 else 5}" for k in range(200))
+    (tmp_path / "l.csv").write_text(bom + "# headdesign servo step log v1\n# kp = 40.0\n# ki = 5.0\n# kd = 0.5\n"
+                                    "# load_inertia_kgm2 = 0.0224\nt_s,command_deg,position_deg\n" + rows, encoding="utf-8")
+    assert read_toml(tmp_path / "a.toml") == {"x": 1} and read_json(tmp_path / "a.json") == {"x": 1}
+    assert load_csv(tmp_path / "p.csv").joint_names == ("tilt",)
+    assert load_log(tmp_path / "l.csv").meta["kp"] == 40.0
+
+
+@pytest.mark.parametrize("cell", ["1_0", "１０", "0x10", "1e", ".", "--1", "1.0.0"])
+def test_a_csv_cell_is_a_decimal_number_only(cell):
+    from headdesign._csv import numeric_rows
+    from headdesign.errors import InputError
+
+    with pytest.raises(InputError) as e:
+        numeric_rows("p.csv", ["t_s", "tilt_deg"], [["0", "0"], ["0.1", cell]])
+    assert e.value.field == "tilt_deg" and "sample 2" in e.value.reason
+
+
+def test_decimal_csv_cells_are_read():
+    from headdesign._csv import numeric_rows
+
+    assert numeric_rows("p.csv", ["a"], [["12"], ["-0.5"], ["+1e-3"], [" 2.5 "], [".5"], ["5."], ["1E+2"]])[:, 0].tolist() == \
+        [12.0, -0.5, 1e-3, 2.5, 0.5, 5.0, 100.0]
+
+
+def test_a_too_long_trapezoid_names_the_field_that_makes_it_long():
+    from headdesign.dynamics.profile import read_profile
+    from headdesign.errors import StudyError
+
+    base = {"kind": "trapezoid", "joint": "tilt", "start_deg": -720.0, "end_deg": 720.0, "speed_deg_s": 60.0, "accel_deg_s2": 0.01}
+    with pytest.raises(StudyError) as e:
+        read_profile("s.toml", base)
+    assert e.value.field == "profile.accel_deg_s2"
+    with pytest.raises(StudyError) as e:
+        read_profile("s.toml", {**base, "speed_deg_s": 0.01, "accel_deg_s2": 240.0})
+    assert e.value.field == "profile.speed_deg_s"
+    read_profile("s.toml", {**base, "start_deg": 0.0, "end_deg": 90.0})  # a triangular move of 190 s: within 600 s

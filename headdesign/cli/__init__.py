@@ -15,7 +15,7 @@ import sys
 from .. import __version__
 from .._signals import EXIT_INTERRUPTED, INTERRUPTED
 from ..errors import InputError
-from ._common import EXIT_BAD_INPUT, FlagError, Parser, names, numbers, one_line, non_negative_int, pairs, positive_int, scheduler_address
+from ._common import EXIT_BAD_INPUT, FlagError, Parser, int_in, names, numbers, one_line, non_negative_int, pairs, positive_int, refuse_outputs_onto_inputs, scheduler_address
 from .check_commands import cmd_envelope, cmd_sweep
 from .gaze_commands import cmd_gaze
 from .optimal_gaze_commands import cmd_optimal_gaze
@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     gz.add_argument("--json", metavar="OUT.json")
     gz.add_argument("--figure-dir", help="folder for the views and errors figures (default: beside --json; none without it)")
     gz.add_argument("--no-figures", action="store_true")
-    gz.add_argument("--scenes", type=positive_int, help="random scenes after the trials (default: the file's gaze.scenes)")
+    gz.add_argument("--scenes", type=int_in(1, 10000), help="random scenes after the trials, 1..10000 (default: the file's gaze.scenes)")
     gz.add_argument("--save-images", metavar="DIR", help="write the calibration images of the study's rig as built, and their "
                                                          "manifest (DIR/manifest.toml), as a real session would capture them; "
                                                          "nothing else is run")
@@ -276,6 +276,7 @@ def _main(argv) -> int:
         print(f"headdesign: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        refuse_outputs_onto_inputs(args)
         return args.func(args)
     except InputError as e:
         msg = one_line(e).replace("<memory>: ", "command line: ", 1) if e.file == "<memory>" else one_line(e)
@@ -288,6 +289,10 @@ def _main(argv) -> int:
         where = f"{e.filename}: " if e.filename else ""
         print(f"headdesign: {where}{e.strerror or e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        from .._io import guard_inputs
+
+        guard_inputs({})  # the next command in this process (a test's) reads its own inputs
 
 
 if __name__ == "__main__":

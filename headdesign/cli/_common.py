@@ -49,11 +49,14 @@ def numbers(text: str) -> tuple[float, ...]:
 
 
 def pairs(cast=float, what: str = "NAME=VALUE"):
-    """An argparse ``type=`` for ``NAME=VALUE,NAME=VALUE``: a dict, each value through ``cast``."""
+    """An argparse ``type=`` for ``NAME=VALUE,NAME=VALUE``: a dict, each value through ``cast``;
+    a name given twice is refused (which one was meant cannot be told)."""
     def parse(text: str) -> dict:
         out = {}
         for item in text.split(","):
             k, sep, v = item.partition("=")
+            if sep and k.strip() in out:
+                raise argparse.ArgumentTypeError(f"{k.strip()} given twice, in {text!r}: give each name once")
             try:
                 if not sep or not k.strip():
                     raise ValueError
@@ -153,6 +156,21 @@ def _int_at_least(lowest: int):
     return parse
 
 
+def int_in(lowest: int, highest: int):
+    """An integer in ``lowest..highest`` (argparse ``type=``): a flag has the range of the file
+    field it overrides."""
+    at_least = _int_at_least(lowest)
+
+    def parse(text: str) -> int:
+        v = at_least(text)
+        if v > highest:
+            raise argparse.ArgumentTypeError(f"expected an integer in {lowest}..{highest}, got {v}")
+        return v
+
+    parse.__name__ = f"integer in {lowest}..{highest}"
+    return parse
+
+
 positive_int = _int_at_least(1)
 """An integer >= 1 (argparse ``type=``)."""
 
@@ -177,3 +195,39 @@ def scheduler_address(text: str) -> str:
     return text
 
 
+
+
+_INPUT_FLAGS = {"study": "STUDY", "designs": "DESIGN", "tuning": "TUNING", "logs": "LOG", "holdout": "--holdout",
+                "sweep": "SWEEP", "envelope": "ENVELOPE", "design": "--design", "urdf": "--urdf", "csv": "--csv",
+                "nominal": "--nominal", "model": "--model", "register_map": "--register-map"}
+"""Every parsed argument that names a file the command reads."""
+
+_FILE_OUTPUT_FLAGS = {"output": "-o", "json": "--json", "figure": "--figure", "junit": "--junit"}
+"""Every parsed argument that names a file the command writes (``-o`` of ``urdf`` and ``servo
+logs`` is a folder: the files in it are guarded by :func:`headdesign._io.guard_inputs`)."""
+
+_FOLDER_OUTPUTS = {("urdf", None), ("servo", "logs")}
+
+
+def refuse_outputs_onto_inputs(args) -> None:
+    """Bad input (before any work) when an output flag names a file the command reads: ``export
+    T.json -o T.json`` would replace its own input. Every input path is also registered with
+    :func:`headdesign._io.guard_inputs`, so that no output written inside a folder flag
+    (``--figure-dir``, ``urdf -o``) replaces one either."""
+    from .._io import guard_inputs
+    from ..errors import InputError
+
+    inputs: dict[Path, str] = {}
+    for dest in _INPUT_FLAGS:
+        v = getattr(args, dest, None)
+        for p in (v if isinstance(v, (list, tuple)) else [v]):
+            if isinstance(p, str) and p:
+                inputs[Path(p).resolve()] = p
+    guard_inputs(inputs)
+    folder_o = (getattr(args, "command", None), getattr(args, "servo_command", None)) in _FOLDER_OUTPUTS
+    for dest, flag in _FILE_OUTPUT_FLAGS.items():
+        if dest == "output" and folder_o:
+            continue
+        v = getattr(args, dest, None)
+        if isinstance(v, str) and v and Path(v).resolve() in inputs:
+            raise InputError(None, flag, f"{v} is an input of this command (it would be replaced); write elsewhere")

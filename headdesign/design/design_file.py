@@ -218,7 +218,7 @@ def find_design_files(directory: str | Path) -> list[Path]:
     for p in sorted(Path(directory).glob("*.toml")):
         try:
             with open(p, "rb") as f:
-                if "assembly" in tomllib.load(f):
+                if "assembly" in tomllib.loads(f.read().decode("utf-8-sig")):
                     out.append(p)
         except (OSError, ValueError):  # unreadable, not UTF-8, not TOML
             out.append(p)  # let load_design report it properly

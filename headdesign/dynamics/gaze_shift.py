@@ -136,6 +136,7 @@ def build_optimal_gaze(from_m, to_m, head, duration_s: float | None = None, hold
     docstring) as a trajectory of the head's joints; other joints held at ``hold_rad``."""
     from ..optimal_gaze.lbin import PlaneChart
     from ..optimal_gaze.shift import solve_shift
+    from ..optimal_gaze.study import AXIS_REASON, MIN_AXIS_DISTANCE
 
     L, b, Rp = head_frame(head)
     pts = []
@@ -143,6 +144,11 @@ def build_optimal_gaze(from_m, to_m, head, duration_s: float | None = None, hold
         p = Rp @ (np.asarray(P, float) - L) / b
         if p[2] <= 0.05:
             raise StudyError(None, f"profile.{key}", f"a fixation point ahead of the cameras, got {list(P)}")
+        near = math.hypot(p[0], p[2])
+        if near < MIN_AXIS_DISTANCE:
+            raise StudyError(None, f"profile.{key}", f"{list(P)} is {near * b:.3g} m ({near:.3g} eye separations) from the line "
+                                                     f"through the cameras; at least {MIN_AXIS_DISTANCE:g} separations "
+                                                     f"({MIN_AXIS_DISTANCE * b:.3g} m): {AXIS_REASON}")
         pts.append(p)
     chart = PlaneChart()
     try:

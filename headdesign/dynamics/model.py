@@ -8,16 +8,14 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
-import os
 import sys
-import tempfile
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from .._io import captured_stderr  # noqa: F401 (here since the URDF checks; the foundation's now)
 from .._ranges import Range
 from ..design import build_urdf, check_inertia_tensor
 from ..errors import InertiaError, StudyError
@@ -146,28 +144,6 @@ def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[st
             detail = " ".join((said() or str(e)).split())
             raise StudyError(path, "", f"Pinocchio cannot read it: {detail}") from None
     return _finish(model, model.name or path.stem, joints, file=path, q_lock=q_lock)
-
-
-@contextmanager
-def captured_stderr():
-    """Collect what C++ libraries (urdfdom) and Python write on file descriptor 2 while the
-    block runs; yields a function returning it. Nothing reaches the terminal."""
-    sys.stderr.flush()
-    saved, saved_py = os.dup(2), sys.stderr
-    with tempfile.TemporaryFile() as tmp:
-        os.dup2(tmp.fileno(), 2)
-        sys.stderr = open(os.dup(tmp.fileno()), "w", encoding="utf-8", errors="replace", closefd=True)  # noqa: SIM115
-        text: list[str] = []
-        try:
-            yield lambda: "".join(text)
-        finally:
-            sys.stderr.flush()
-            sys.stderr.close()
-            sys.stderr = saved_py
-            os.dup2(saved, 2)
-            os.close(saved)
-            tmp.seek(0)
-            text.append(tmp.read().decode("utf-8", "replace"))
 
 
 URDF_LINK_MASS_KG = Range(0.0, 1000.0, "kg", lo_open=True)

@@ -144,7 +144,15 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
         params = dict(t_s=list(t), q_rad=q)
         duration = 0.0  # within MOTION_TIME_S by its times
     if duration > R.MOTION_TIME_S.hi:
-        key = "speed_deg_s" if "speed_deg_s" in r.t else "accel_time_s"
+        if kind in ("trapezoid", "s_curve", "saccade"):  # the field whose part of the move is the longest
+            span = (abs(params["end_rad"] - params["start_rad"]) if kind != "saccade"
+                    else max((abs(b - a) for a, b in params["moves"].values()), default=0.0))
+            terms = _rest_to_rest_terms(span, params)
+            key = max(terms, key=terms.get)
+        else:  # ramp_cruise
+            terms = {"accel_time_s": params["accel_time_s"], "overrun_s": params["overrun_s"],
+                     "speed_deg_s": abs(params["end_rad"] - params["start_rad"]) / params["speed_rad_s"]}
+            key = max(terms, key=terms.get)
         raise StudyError(file, f"{prefix}{key}", f"the motion would last {duration:.4g} s, more than the {R.MOTION_TIME_S.hi:g} s "
                                                   "a study's motion may (a longer duty cycle repeats)")
     if kind in ("trapezoid", "s_curve") and r.float("end_deg") == r.float("start_deg", 0.0):
@@ -157,8 +165,21 @@ def read_profile(file, table: dict, prefix: str = "profile.") -> ProfileSpec:
 
 def _rest_to_rest_s(span_rad: float, p: dict) -> float:
     """An upper bound of a rest-to-rest move's duration (cruise, ramps, jerk phases)."""
+    return sum(_rest_to_rest_terms(span_rad, p).values())
+
+
+def _rest_to_rest_terms(span_rad: float, p: dict) -> dict[str, float]:
+    """The parts of a rest-to-rest move's duration bound, by the field that sets each: the
+    cruise (``speed_deg_s``), the ramps (``accel_deg_s2``; a move too short to reach the speed
+    ramps up and down in 2·sqrt(span/a)) and the jerk phases (``jerk_deg_s3``)."""
     v, a = p["speed_rad_s"], p["accel_rad_s2"]
-    return span_rad / v + v / a + (a / p["jerk_rad_s3"] if "jerk_rad_s3" in p else 0.0)
+    if v * v / a <= span_rad:
+        terms = {"speed_deg_s": span_rad / v - v / a, "accel_deg_s2": 2 * v / a}
+    else:
+        terms = {"speed_deg_s": 0.0, "accel_deg_s2": 2 * math.sqrt(span_rad / a)}
+    if "jerk_rad_s3" in p:
+        terms["jerk_deg_s3"] = a / p["jerk_rad_s3"]
+    return terms
 
 
 def read_profile_study(path: Path, r: Reader) -> tuple[str, str, ProfileSpec]:

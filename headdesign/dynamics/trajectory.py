@@ -277,7 +277,7 @@ def load_csv(path: str | Path, joints=None, hold_rad=None) -> Trajectory:
     if not path.is_file():
         raise StudyError(path, "", "file not found")
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:  # a spreadsheet's byte-order mark is no column
             rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
     except UnicodeDecodeError as e:
         raise StudyError(path, "", f"not UTF-8 text: {e}") from None
@@ -296,6 +296,9 @@ def load_csv(path: str | Path, joints=None, hold_rad=None) -> Trajectory:
             cols.append(h[:-4]), scale.append(math.pi / 180)
         else:
             raise StudyError(path, h, "joint columns must end in _rad or _deg")
+        if cols.count(cols[-1]) > 1:
+            first = header[1 + cols.index(cols[-1])]
+            raise StudyError(path, h, f"joint {cols[-1]} given twice (columns {first} and {h}); give each joint one column")
     from .._ranges import JOINT_ANGLE_DEG, JOINT_ANGLE_RAD, MOTION_TIME_S
 
     ranges = {h: (JOINT_ANGLE_RAD if h.endswith("_rad") else JOINT_ANGLE_DEG) for h in header[1:]}

@@ -125,9 +125,13 @@ def read_image(manifest_path, shot: Shot, intrinsics: Intrinsics, upside_down: b
         raise StudyError(manifest_path, shot.field, f"{p.name}: a PNG or JPG image (.png, .jpg), got {p.suffix or 'no suffix'}")
     if not p.is_file():
         raise StudyError(manifest_path, shot.field, f"image file {p} not found (relative to the manifest)")
-    bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise StudyError(manifest_path, shot.field, f"{p.name}: not an image OpenCV can read")
+    from .._io import captured_stderr
+
+    with captured_stderr() as said:  # libpng and libjpeg write their complaints straight to fd 2
+        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+    if bgr is None:  # a warning beside a decoded image is the library's business, not the user's
+        why = " ".join(said().split())
+        raise StudyError(manifest_path, shot.field, f"{p.name}: not an image OpenCV can read" + (f" ({why[:200]})" if why else ""))
     h, w = bgr.shape[:2]
     if (w, h) != intrinsics.size:
         raise StudyError(manifest_path, shot.field, f"{p.name} is {w} x {h} px; the camera's is {intrinsics.width_px} x "

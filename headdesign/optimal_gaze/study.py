@@ -18,7 +18,7 @@ z forward)::
     edge = 2.0                   # the tile (cube) size
     refine = [1.0]               # smaller tiles, for the error map's convergence (optional)
     error_map = 4                # error-map samples per axis (optional)
-    [solver]                     # optional: bvp_tol (1e-7), transcription_degree (22)
+    [solver]                     # optional: bvp_tol (1e-7), transcription_degree (46)
 
 A shift whose C is not the table's, or whose D is outside it, gets ``null`` lookup fields.
 """
@@ -65,10 +65,20 @@ point is 10 cm). Nearer, the gazes turn towards each other by over 157 deg and t
 grows without bound (minutes, then no convergence)."""
 
 
+TRANSCRIPTION_DEGREE = 46
+"""The independent check's polynomial degree. Degree 22 resolved the paper's examples but not a
+long shift to a point near the eyes' line: C = [1, 2, 1] to D = [0.0708, 3, 0.0708] differed from
+the BVP by 1.4e-4 at degree 22, 5e-7 at 34, 6e-9 at 46 (C = [3, -1, 5] to [0.141, 3, 0.141]:
+1e-3, 7e-6, 1e-8; [1, 2, 1] to [0.96, -2, 0.28]: 2.5e-5 at 22, 8e-9 at 34), while the BVP posed in
+the other chart agreed with itself to 1e-10: the disagreement was the check's truncation, not the
+BVP, and not the distance from the axis. 46 leaves two decades of margin below 1e-6 on those."""
+AXIS_REASON = "a point a lens can focus on; nearer, the BVP's mesh grows without bound"
+
+
 def _near_axis(P) -> str | None:
     r = math.hypot(P[0], P[2])
     if r < MIN_AXIS_DISTANCE:
-        return f"{r:.3g} eye separations from the line through the eyes; at least {MIN_AXIS_DISTANCE:g} (a point a lens can focus on)"
+        return f"{r:.4g} eye separations from the line through the eyes; at least {MIN_AXIS_DISTANCE:g} ({AXIS_REASON})"
     return None
 
 
@@ -110,29 +120,42 @@ def load_optimal_gaze_study(path: Path, doc: dict) -> OptimalGazeStudy:
         raise lt.err("upper", f"above lower on every axis, got lower {list(lower)}, upper {list(upper)}")
     edge = lt.float("edge", within=TILE_SEPARATIONS)
     refine = lt.vector("refine", None, default=(), within=TILE_SEPARATIONS, max_len=20)
+    from itertools import product
+
+    from .lbin import PaperChart
+
+    def corner_problem(corner) -> str | None:
+        try:
+            PaperChart().from_point(corner)
+        except ValueError as e:
+            return str(e)
+        return _near_axis(corner)
+
+    for corner in product(*zip(lower, upper)):
+        if corner_problem(corner):
+            raise lt.err("lower", f"the working volume's corner {list(corner)}: {corner_problem(corner)}")
+    side = min(b - a for a, b in zip(lower, upper))
     for k, e in (("edge", edge), *((f"refine[{i}]", e) for i, e in enumerate(refine))):
         if not e > 0:
             raise lt.err(k, f"a tile size > 0, got {e:g}")
-        cells = math.prod(math.ceil((b - a) / e - 1e-9) for a, b in zip(lower, upper))
+        if e > side * (1 + 1e-9):
+            raise lt.err(k, f"a tile of {e:g} is larger than the working volume's shortest side, {side:g} (upper - lower): "
+                            "the tiles must fit the box")
+        counts = [math.ceil((b - a) / e - 1e-9) for a, b in zip(lower, upper)]
+        cells = math.prod(counts)
         if cells > 512:
             raise lt.err(k, f"{cells} cubes over the volume (at most 512: one BVP per corner)")
-    from itertools import product
-
-    for corner in product(*zip(lower, upper)):
-        try:
-            from .lbin import PaperChart
-
-            PaperChart().from_point(corner)
-        except ValueError as e:
-            raise lt.err("lower", f"the working volume's corner {list(corner)}: {e}") from None
-        if _near_axis(corner):
-            raise lt.err("lower", f"the working volume's corner {list(corner)}: {_near_axis(corner)}")
+        # the tiles cover the volume from lower on: their far corner may lie beyond upper, and must be a fixation too
+        far = [a + c * e for a, c in zip(lower, counts)]
+        for corner in product(*zip(lower, far)):
+            if corner_problem(corner):
+                raise lt.err(k, f"the tiles of {e:g} reach {list(corner)} beyond upper: {corner_problem(corner)}")
     n = lt.int("error_map", 4)
     if not 1 <= n <= 20:
         raise lt.err("error_map", f"1..20 samples per axis, got {n}")
     sv = Reader(path, r.table("solver", default={}), "solver.", StudyError)
     sv.allow({"bvp_tol", "transcription_degree"})
-    tol, deg = sv.float("bvp_tol", 1e-7), sv.int("transcription_degree", 22)
+    tol, deg = sv.float("bvp_tol", 1e-7), sv.int("transcription_degree", TRANSCRIPTION_DEGREE)
     if not 1e-12 <= tol <= 1e-3:
         raise sv.err("bvp_tol", f"1e-12..1e-3, got {tol:g}")
     if not 6 <= deg <= 60:
@@ -337,11 +360,12 @@ def plot_error_map(res: OptimalGazeResult):
     em, n = res.error_map, res.study.error_map
     P = em["points"]
     e0 = np.degrees(em[res.study.edge]).reshape(n, n, n)  # (x, y, z), the grid's order
-    xs, ys, zs = (np.unique(P[:, k]) for k in range(3))
+    xs = np.unique(P[:, 0])
+    (_, y0, z0), (_, y1, z1) = res.study.lower, res.study.upper
     fig, ax = plt.subplots(1, n + 2, figsize=(4.0 * (n + 2), 3.8))
     vmax = float(e0.max())
-    for k in range(n):
-        im = ax[k].imshow(e0[k].T, origin="lower", extent=(ys[0], ys[-1], zs[0], zs[-1]), vmin=0, vmax=vmax, cmap="viridis",
+    for k in range(n):  # each sample is the centre of its cell: the panel spans the working volume (one sample too)
+        im = ax[k].imshow(e0[k].T, origin="lower", extent=(y0, y1, z0, z1), vmin=0, vmax=vmax, cmap="viridis",
                           aspect="auto")
         ax[k].set_title(f"tile {res.study.edge:g}: gaze error at x = {xs[k]:.2f}", fontsize=9)
         ax[k].set_xlabel("y")

@@ -99,7 +99,8 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
     for j, g in pg.items():
         gr = Reader(path, g, f"paper_gains.{j}.", StudyError)
         gr.allow({"Kp", "Ki", "Kd"})
-        printed[j] = (gr.float("Kp", within=R.GAIN), gr.float("Ki", within=R.GAIN), gr.float("Kd", within=R.GAIN))
+        printed[j] = (gr.float("Kp", within=R.FIRMWARE_GAIN), gr.float("Ki", within=R.FIRMWARE_GAIN),
+                      gr.float("Kd", within=R.FIRMWARE_GAIN))
     opt = Reader(path, r.table("optimizer", default={}), "optimizer.", StudyError)
     opt.allow({"seed", "maxiter", "popsize"})
     for k, lo in (("seed", 0), ("maxiter", 1), ("popsize", 1)):

@@ -100,15 +100,20 @@ def load_log(path: str | Path) -> StepLog:
         raise LogError(path, "", "file not found")
     meta, rows = {}, []
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a spreadsheet's byte-order mark is no column
     except UnicodeDecodeError as e:
         raise LogError(path, "", f"not UTF-8 text: {e}") from None
     for line in lines:
         if line.startswith("#"):
             if "=" in line:  # "# kp = 40.0   (a remark)": the value is the first word, the rest a remark
                 k, _, v = line[1:].partition("=")
+                k = k.strip()
+                if k not in META_KEYS:
+                    raise LogError(path, k, f"unknown metadata key; expected one of {', '.join(META_KEYS)}")
+                if k in meta:
+                    raise LogError(path, k, "metadata key given twice (which one the run used is unknown)")
                 words = v.split()
-                meta[k.strip()] = words[0] if words and k.strip() in NUMERIC_META else v.strip()
+                meta[k] = words[0] if words and k in NUMERIC_META else v.strip()
             continue
         if line.strip():
             rows.append(line.strip())
