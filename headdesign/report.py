@@ -711,13 +711,18 @@ def gaze_section(res) -> ReportPiece:
     L.append("- **Rotation (Eq. 4-6).** R from the homography of the normalised corners (Eq. 5, all corners, least squares) and "
              "the nearest rotation (SVD); then, with the views of the translation step, a joint least squares over every corner of "
              "every view (the residual rotation, the offset, the board's position): one view of a small board pins its tilt poorly.")
-    L.append("- **Translation (Eq. 7-12).** Eq. 9 as printed loses the sign of M (sin α = √(M²/(M²+1))) and Eq. 9-12 solve one "
+    L.append("- **Translation (Eq. 7-12).** Eq. 9 as printed loses the sign of M (sin α = √(M²/(M²+1))): with it the offset "
+             "comes out right only where M > 0, and the distance L0 is wrong elsewhere (`tests/test_gaze_truths.py` measures "
+             "T_c0^c1 with `cv2.solvePnP` in all four quadrants). Eq. 9-12 also solve one "
              "rotation about one axis for a camera already parallel to the base. Used instead: the exact linear relation "
              "R_board·C_k + p_board = F(q_k) + R_f(q_k)·o for every view k (camera centre C_k from the board, the frame F, R_f by "
              "forward kinematics), all pan and tilt views at once.")
     L.append("- **Zeros (Eq. 13).** γ = arctan|Δ/f| is exact only on the principal row or column for a camera turning about its "
-             "optical centre; the zeros are solved exactly through the rig's kinematics (both rings, three joints), Eq. 13 is shown "
-             "beside. A ring's centre is the eigenvector of Q₁⁻¹Q₂ for the ellipses of its outer and inner edges (the image of "
+             "optical centre; the zeros are solved exactly through the rig's kinematics, Eq. 13 is shown beside. The solve takes "
+             "the rings seen from the servos' zero and at the initial position (Eq. 13's p_c, which the paper uses too), with the "
+             "three zeros and each camera's optical centre across its axis as unknowns: a ring 0.25 m ahead cannot tell a pan's "
+             "zero from an optical centre 0.1 mm beside its axis (0.023°), and what the pose adjustment left of the offsets is its "
+             "own, unknown error. A ring's centre is the eigenvector of Q₁⁻¹Q₂ for the ellipses of its outer and inner edges (the image of "
              "the centre of two concentric circles): the centroid of its pixels, or an ellipse's centre, is off by about 2 px at 16°.")
     L.append("- **E_t (Eq. 17).** As printed, |(φ_i0 − φ_j0) − (φ_i1 − φ_j1)| with φ the angle to the optical axis is not zero for "
              "a camera turning about its optical centre; the invariant meant is the angle between the two corners' rays, used here.")
