@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from conftest import DESIGNS, STUDIES
+from headdesign.gaze.budget import _Exact as ExactDrive  # joints that reach their command plus the zeros
 
 GAINS = STUDIES / "gains" / "bbcpd_tuning.json"
 
@@ -117,25 +118,6 @@ def _flipped_head(head_xml: str, joints=("tilt", "left_pan")):
     return build_model_from_xml(ET.tostring(root, encoding="unicode"))
 
 
-class _Exact:
-    """Servos that reach their command (plus the zeros)."""
-
-    def __init__(self, rig):
-        self.rig, self.command, self.servo_angle = rig, np.zeros(3), np.zeros(3)
-
-    @property
-    def zeros(self):
-        return np.array([self.rig.errors.servo_zero_rad[j] for j in ("tilt", "left_pan", "right_pan")])
-
-    def at(self, command):
-        self.command = self.servo_angle = np.asarray(command, float).copy()
-        return self
-
-    def __call__(self, command):
-        self.at(command)
-        return self.command + self.zeros
-
-
 def _pixels_by_pinocchio(head, joints, point) -> dict:
     """Where each camera sees ``point``: the optical frames placed by Pinocchio at ``joints``
     (tilt, left_pan, right_pan), turned upright when mounted upside down, ``cv2.projectPoints``."""
@@ -185,9 +167,9 @@ def test_the_closed_loop_and_eq16_read_the_drive_directions_from_the_model(bbcpd
         truth = Rig(head, errors=errors)
         model = Rig(head)
         planes = random_scene(np.random.default_rng(13), eye_point(model), (1.0, 1.5), 3)
-        one = G.gaze(truth, model, _Exact(truth), planes, method="eq16", closed_loop=False)
-        loop = G.gaze(truth, model, _Exact(truth), planes, method="exact", closed_loop=True, max_iterations=4, tol_px=0.3)
-        q = loop.commands_rad[-1] + _Exact(truth).zeros
+        one = G.gaze(truth, model, ExactDrive(truth), planes, method="eq16", closed_loop=False)
+        loop = G.gaze(truth, model, ExactDrive(truth), planes, method="exact", closed_loop=True, max_iterations=4, tol_px=0.3)
+        q = loop.commands_rad[-1] + ExactDrive(truth).zeros
         px = _pixels_by_pinocchio(head, q, loop.target_world)
         c = model.intrinsics.principal_point
         e_g = sum(float(np.linalg.norm(px[s] - c)) for s in px)
