@@ -239,6 +239,10 @@ def calibrate_camera_poses(rig: Rig, drive, board: Board | None = None, views_de
     model = rig.with_errors(RigErrors())
     cal = PoseCalibration()
 
+    # every view's joints at once where the drive can batch them (each view is its own move
+    # from the initial position: the same joints as one at a time, the drive left as the last)
+    drive = _prefetched(drive, [np.zeros(3)] * len(SIDES) + [view_command(s, *v) for s in SIDES for v in views_deg])
+
     def look(r: Rig, side: str, cmd) -> np.ndarray:
         plane = board.plane(_in_view(r, side, board.distance_m))
         return find_corners(S.render([plane], r.intrinsics, *r.world_to_camera(side, drive(cmd)), **kw), board.pattern)
@@ -301,16 +305,47 @@ def from_initial_position(drive):
     """A drive for Sec. 4.1 (``drive``: a :class:`~headdesign.gaze.servo_drive.ServoDrive`
     or anything with ``zeros``, ``at`` and a call): for each view the servos are first brought
     to the ideal initial position (q = 0, by other means: the paper's order), then moved by the
-    commanded increment from there; returns the joints' physical angles."""
+    commanded increment from there; returns the joints' physical angles. With a drive that
+    batches moves (``moves``, as :class:`ServoDrive` does), ``move.many(increments)`` gives
+    the joints of several views at once, as many calls in turn would."""
     def move(increment):
         start = -drive.zeros
         return drive.at(start)(start + np.asarray(increment, float))
+
+    if hasattr(drive, "moves"):
+        def many(increments):
+            start = -drive.zeros
+            return drive.at(start).moves([start + np.asarray(i, float) for i in increments])
+        move.many = many
     return move
 
 
 def from_zero(drive):
-    """A drive for Sec. 4.2: from rest at the servos' commanded zero to each command."""
-    return lambda command: drive.at(np.zeros(3))(command)
+    """A drive for Sec. 4.2: from rest at the servos' commanded zero to each command (with
+    ``many`` as :func:`from_initial_position`'s)."""
+    def move(command):
+        return drive.at(np.zeros(3))(command)
+
+    if hasattr(drive, "moves"):
+        move.many = lambda commands: drive.at(np.zeros(3)).moves(commands)
+    return move
+
+
+def _prefetched(drive, commands):
+    """``drive``, its joints for ``commands`` computed in one batch first when it can
+    (``drive.many``: every call a move of its own from one start, so the joints of a command do
+    not depend on the calls before); a command not among them is driven. The servos are left
+    where the last of ``commands`` leaves them: list last the command the caller drives last."""
+    many = getattr(drive, "many", None)
+    if many is None or not commands:
+        return drive
+    cmds = [np.asarray(c, float) for c in commands]
+    table = {c.tobytes(): q for c, q in zip(cmds, many(cmds))}
+
+    def move(command):
+        q = table.get(np.asarray(command, float).tobytes())
+        return q.copy() if q is not None else drive(command)
+    return move
 
 
 def exact_drive(q_cmd) -> np.ndarray:
@@ -340,10 +375,16 @@ def e_t(rig: Rig, drive, side: str, board: Board, groups_deg=E_T_GROUPS_DEG, pai
     optical axis of half the group's rotation, so that it is whole in both views."""
     kw = render_kw or {}
     pan_i = 1 if side == "left" else 2
-    out = []
-    for tilt_deg, pan_deg in groups_deg:
+
+    def group_command(tilt_deg, pan_deg):
         cmd = np.zeros(3)
         cmd[0], cmd[pan_i] = math.radians(tilt_deg), math.radians(pan_deg)
+        return cmd
+
+    drive = _prefetched(drive, [c for g in groups_deg for c in (np.zeros(3), group_command(*g))])
+    out = []
+    for tilt_deg, pan_deg in groups_deg:
+        cmd = group_command(tilt_deg, pan_deg)
         R_h, p_h = rig.frame_pose(side, cmd / 2)
         plane = board.plane(p_h + R_h[:, 2] * board.distance_m)
         r = []
@@ -514,22 +555,36 @@ def zero_search(look, drive, steps_deg=SEARCH_STEPS_DEG):
     tilt step m, each pan on its own (the two pans are independent) by steps n. ``look(side,
     q)`` is the ring centre seen at physical joints q (or None), ``drive(command)`` the joints
     a command reaches. Returns (the steps, rad; {side: ring centre}) at the one command where
-    both are seen; CalibrationError when none is within the steps."""
+    both are seen; CalibrationError when none is within the steps.
+
+    With a drive that batches (``drive.many``, every command a move from the servos' zero), the
+    joints of every pan step of one tilt step are computed at once; the command the images are
+    compared at, and on failure the last one tried, are driven after them, so that the servos
+    are left as the calls in turn leave them."""
+    def step_for(m, i, n):
+        step = np.radians([m, 0.0, 0.0])
+        step[i] = math.radians(n)
+        return step
+
+    last = None
     for m in steps_deg:
         found = {}
-        for side, i in (("left", 1), ("right", 2)):
+        pans = (("left", 1), ("right", 2))
+        move = _prefetched(drive, [step_for(m, i, n) for _, i in pans for n in steps_deg])
+        for side, i in pans:
             for n in steps_deg:
-                step = np.radians([m, 0.0, 0.0])
-                step[i] = math.radians(n)
-                if look(side, drive(step)) is not None:
+                last = step_for(m, i, n)
+                if look(side, move(last)) is not None:
                     found[side] = n
                     break
         if len(found) == 2:
-            steps = np.radians([m, found["left"], found["right"]])
+            steps = last = np.radians([m, found["left"], found["right"]])
             q = drive(steps)
             p_0 = {s: look(s, q) for s in SIDES}  # both at the one command the solve uses
             if all(v is not None for v in p_0.values()):
                 return steps, p_0
+    if last is not None and getattr(drive, "many", None) is not None:
+        drive(last)
     raise CalibrationError(f"the rings are not found within ±{max(steps_deg)} deg of the servos' zeros")
 
 

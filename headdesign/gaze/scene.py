@@ -15,6 +15,7 @@ natural images shipped with scikit-image (a stereo pair among them).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,10 +116,16 @@ SCENE_IMAGES = NATURAL_IMAGES[:6]
 def natural_image(name: str) -> np.ndarray:
     """An RGB uint8 image of :data:`NATURAL_IMAGES` (``motorcycle_left``/``_right``: the two
     views of scikit-image's stereo pair); ValueError for any other name."""
-    import skimage.data as data
-
     if name not in NATURAL_IMAGES:
         raise ValueError(f"{name!r}: not one of the natural images shipped with scikit-image ({', '.join(NATURAL_IMAGES)})")
+    return _natural_image(name).copy()
+
+
+@functools.lru_cache(maxsize=None)
+def _natural_image(name: str) -> np.ndarray:
+    """:func:`natural_image`'s image, read from scikit-image's files once per process."""
+    import skimage.data as data
+
     if name.startswith("motorcycle_"):
         left, right, _ = data.stereo_motorcycle()
         img = left if name.endswith("left") else right
@@ -134,50 +141,130 @@ def render(planes, intrinsics: Intrinsics, R_cw: np.ndarray, t_cw: np.ndarray, b
 
     Each plane is warped by its homography ``K_s · [R_cw | t_cw] · M`` (``M`` its texture-to-
     world map, ``K_s`` the supersampled intrinsics), masked to the pixels where its depth along
-    the ray is positive and nearest. With distortion, the ideal image is rendered and then
+    the ray is positive and nearest (computed within the bounding box of the plane's pixels,
+    :func:`cv2.boundingRect`). With distortion, the ideal image is rendered and then
     distorted by remapping: each distorted pixel takes the ideal image at the pixel
-    :func:`cv2.undistortPoints` gives for it.
+    :func:`cv2.undistortPoints` gives for it. What depends only on the intrinsics (the rays
+    of the supersampled pixels, the distortion map) is computed once and kept
+    (:func:`_pixel_rays`, :func:`_distortion_map`).
     """
     import cv2
 
     s = int(supersample)
     W, H = intrinsics.size
     Ws, Hs = W * s, H * s
-    S = np.array([[s, 0.0, (s - 1) / 2], [0.0, s, (s - 1) / 2], [0.0, 0.0, 1.0]])
-    K = S @ intrinsics.K
-    Kinv = np.linalg.inv(K)
-    ys, xs = np.mgrid[0:Hs, 0:Ws].astype(np.float64)
-    rays = np.stack((xs, ys, np.ones_like(xs)), axis=-1) @ Kinv.T  # z = 1 along each ray
-    out = np.full((Hs, Ws, 3), float(background), np.float32)
-    depth = np.full((Hs, Ws), np.inf)
-    for pl in planes:
+    K, rays = _pixel_rays(intrinsics, s)
+    bg = np.float32(background)
+    out = depth = None  # the image; the depth of what it shows (made when a later plane needs it)
+    for k, pl in enumerate(planes):
         M = pl.texture_to_world()
         A = R_cw @ M
         A[:, 2] += t_cw
         Hm = K @ A
+        tex = pl.texture.astype(np.float32)
+        inside = cv2.warpPerspective(np.ones(tex.shape[:2], np.float32), Hm, (Ws, Hs), flags=cv2.INTER_NEAREST, borderValue=0) > 0.5
+        x0, y0, w, h = cv2.boundingRect(inside.view(np.uint8))  # the plane's pixels: nothing changes outside
+        if w == 0:
+            continue
+        roi = np.s_[y0:y0 + h, x0:x0 + w]
         # depth along the ray: the plane n·x = c in camera coordinates, x = z·ray
         n = R_cw @ pl.normal
         c = n @ (R_cw @ np.asarray(pl.origin, float) + t_cw)
-        denom = rays @ n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.where(np.abs(denom) > 1e-12, c / denom, np.inf)
-        tex = pl.texture.astype(np.float32)
+        z = _depth(rays[roi], n, c)
         warped = cv2.warpPerspective(tex, Hm, (Ws, Hs), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(-1, -1, -1))
-        inside = cv2.warpPerspective(np.ones(tex.shape[:2], np.float32), Hm, (Ws, Hs), flags=cv2.INTER_NEAREST, borderValue=0) > 0.5
-        keep = inside & (z > 1e-6) & (z < depth)
-        out[keep] = warped[keep]
-        depth[keep] = z[keep]
+        keep = inside[roi] & (z > 1e-6) & (z < (np.inf if depth is None else depth[roi]))
+        if out is None:  # the first plane seen: its warp is the image, the background where it is not kept
+            out = warped
+            out[:y0], out[y0 + h:], out[y0:y0 + h, :x0], out[y0:y0 + h, x0 + w:] = bg, bg, bg, bg
+            out[roi][~keep] = bg
+        else:
+            _copy_where(warped[roi], keep.view(np.uint8), out[roi])
+        if k < len(planes) - 1:  # the last plane's depth is not needed
+            if depth is None:
+                depth = np.full((Hs, Ws), np.inf)
+            _copy_where(z, keep.view(np.uint8), depth[roi])
+    if out is None:
+        out = np.full((Hs, Ws, 3), bg, np.float32)
     img = cv2.resize(out, (W, H), interpolation=cv2.INTER_AREA) if s > 1 else out
     if intrinsics.distortion:  # each distorted pixel shows what the ideal image has where it undistorts to
-        grid = np.stack(np.mgrid[0:H, 0:W][::-1], axis=-1).reshape(-1, 1, 2).astype(np.float64)
-        und = intrinsics.undistort(grid.reshape(-1, 2)).reshape(H, W, 2).astype(np.float32)
-        img = cv2.remap(img, und[..., 0], und[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(background,) * 3)
+        mx, my = _distortion_map(intrinsics)
+        img = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(background,) * 3)
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_px)
+    # img is this call's own float32 array from here: rounded in place
     if noise_std > 0:
         rng = rng if rng is not None else np.random.default_rng(0)
-        img = img + rng.normal(0.0, noise_std, img.shape).astype(np.float32)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        img += rng.normal(0.0, noise_std, img.shape).astype(np.float32)
+    np.rint(img, out=img)
+    np.clip(img, 0, 255, out=img)
+    return img.astype(np.uint8)
+
+
+def _depth(rays, n, c) -> np.ndarray:
+    """The depth ``c / (n·ray)`` of the plane ``n·x = c`` along each ray (z = 1), inf where the
+    ray runs parallel to it (``|n·ray| <= 1e-12``)."""
+    denom = rays @ n
+    parallel = ~((denom > 1e-12) | (denom < -1e-12))  # |denom| <= 1e-12, NaN included
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.divide(c, denom, out=denom)
+    np.copyto(z, np.inf, where=parallel)
+    return z
+
+
+def _copy_where(src, mask, dst) -> None:
+    """``dst = src`` where ``mask`` (uint8), in place (:func:`cv2.copyTo` into the view)."""
+    import cv2
+
+    r = cv2.copyTo(src, mask, dst)
+    if r is not dst:  # OpenCV wrote elsewhere (it does not for these views): copy it in
+        dst[...] = r
+
+
+_RAYS: dict = {}
+_DISTORTION_MAPS: dict = {}
+_CACHE_SIZE = 4  # intrinsics x supersampling kept (a 640 x 480 camera at 2x: 29 MB of rays)
+
+
+def _kept(cache: dict, key, make):
+    """``cache[key]``, made by ``make()`` the first time (the oldest entry dropped beyond
+    :data:`_CACHE_SIZE`); its arrays read-only, shared by every caller."""
+    try:
+        hash(key)
+    except TypeError:  # intrinsics given a list (not hashable): made each time
+        return make()
+    if key not in cache:
+        if len(cache) >= _CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        value = make()
+        for a in value:
+            a.flags.writeable = False
+        cache[key] = value
+    return cache[key]
+
+
+def _pixel_rays(intrinsics: Intrinsics, s: int):
+    """``(K_s, rays)``: the intrinsics of the ``s``-times supersampled image and the ray (z = 1)
+    through each of its pixels, (H·s, W·s, 3)."""
+    def make():
+        W, H = intrinsics.size
+        S = np.array([[s, 0.0, (s - 1) / 2], [0.0, s, (s - 1) / 2], [0.0, 0.0, 1.0]])
+        K = S @ intrinsics.K
+        Kinv = np.linalg.inv(K)
+        ys, xs = np.mgrid[0:H * s, 0:W * s].astype(np.float64)
+        return K, np.stack((xs, ys, np.ones_like(xs)), axis=-1) @ Kinv.T  # z = 1 along each ray
+
+    return _kept(_RAYS, (intrinsics, s), make)
+
+
+def _distortion_map(intrinsics: Intrinsics):
+    """``(map_x, map_y)`` float32 (H, W): where each distorted pixel undistorts to."""
+    def make():
+        W, H = intrinsics.size
+        grid = np.stack(np.mgrid[0:H, 0:W][::-1], axis=-1).reshape(-1, 1, 2).astype(np.float64)
+        und = intrinsics.undistort(grid.reshape(-1, 2)).reshape(H, W, 2).astype(np.float32)
+        return np.ascontiguousarray(und[..., 0]), np.ascontiguousarray(und[..., 1])
+
+    return _kept(_DISTORTION_MAPS, intrinsics, make)
 
 
 def save_png(path, image: np.ndarray) -> None:

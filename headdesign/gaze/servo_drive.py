@@ -11,11 +11,13 @@ the servo's zero offset), all three in parallel (Sec. 5.3: "driven in parallel")
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 
 from .rig import JOINTS
+
+_LOAD_FIELDS = ("inertia_kgm2", "gravity_amplitude_Nm", "gravity_phase_rad")
 
 
 class ServoDrive:
@@ -52,31 +54,68 @@ class ServoDrive:
     def at(self, command) -> "ServoDrive":
         """Put the servos at rest after ``command`` (a test's or a calibration's start): where
         the firmware loop settles for it (:func:`~headdesign.servo._loop.settled_start`)."""
-        from ..servo import simulate
-
         self.command = np.asarray(command, float).copy()
-        for i, j in enumerate(JOINTS):
-            g, p = self.gains[j], self.params[j]
-            r = simulate(p, self._load(i, self.command + self.zeros), (g.kp, g.ki, g.kd), np.full(2, self.command[i]))
-            self.servo_angle[i] = r.position_rad[0, 0]
+        loads = [self._load(i, self.command + self.zeros) for i in range(3)]
+        if self._one_period():
+            self.servo_angle[:] = self._simulate(loads, np.tile(self.command, (2, 1))).position_rad[0]
+        else:
+            self.servo_angle[:] = [self._simulate_one(i, loads[i], np.full(2, self.command[i]))[0] for i in range(3)]
         return self
 
     def __call__(self, command) -> np.ndarray:
         """Move to ``command`` (rad, tilt/left_pan/right_pan) from where the servos are; return
         the joints' physical angles reached."""
+        return self.moves([command])[0]
+
+    def moves(self, commands) -> np.ndarray:
+        """Each of ``commands`` (n, 3) from where the servos are now, as ``n`` separate moves
+        from this same state (each what :meth:`__call__` would reach from it); the joints'
+        physical angles reached (n, 3). The servos are left where the last move left them.
+        All in one batch of the servo simulation (the three joints of every move side by
+        side: elementwise, the same numbers as one joint at a time)."""
+        cmds = np.array([np.asarray(c, float) for c in commands]).reshape(-1, 3)
+        n = len(cmds)
+        q_now = self.servo_angle + self.zeros
+        loads = [self._load(i, q_now) for i in range(3)]
+        # settled after the last command (the loop's state where it left it), then the new one
+        if self._one_period():
+            K = self._samples(JOINTS[0])
+            r = self._simulate(loads * n, np.broadcast_to(cmds.reshape(1, 3 * n), (K, 3 * n)), np.tile(self.command, n))
+            reached = r.position_rad[-1].reshape(n, 3)
+        else:  # joints of different firmware periods cannot share a batch: one at a time
+            reached = np.array([[self._simulate_one(i, loads[i], np.full(self._samples(JOINTS[i]), c[i]), self.command[i])[-1]
+                                 for i in range(3)]
+                                for c in cmds]).reshape(n, 3)
+        self.servo_angle, self.command = reached[-1].copy(), cmds[-1].copy()
+        return reached + self.zeros
+
+    def _simulate(self, loads, command, theta0=None):
+        """The servo simulation of a batch of joints (columns: JOINTS in turn, repeated as
+        ``loads`` is), each with its own parameters, gains and load."""
         from ..servo import simulate
 
-        cmd = np.asarray(command, float)
-        q_now = self.servo_angle + self.zeros
-        reached = np.empty(3)
-        for i, j in enumerate(JOINTS):
-            p, g = self.params[j], self.gains[j]
-            K = int(round(self.move_s / p.sample_period_s)) + 1
-            # settled after the last command (the loop's state where it left it), then the new one
-            r = simulate(p, self._load(i, q_now), (g.kp, g.ki, g.kd), np.full(K, cmd[i]), theta0_rad=self.command[i])
-            reached[i] = r.position_rad[-1, 0]
-        self.servo_angle, self.command = reached, cmd.copy()
-        return reached + self.zeros
+        B = len(loads)
+        js = [JOINTS[k % 3] for k in range(B)]
+        names = [f.name for f in fields(self.params[JOINTS[0]])]
+        params = {f: np.array([getattr(self.params[j], f) for j in js], float) for f in names}
+        load = {f: np.array([getattr(ld, f) for ld in loads], float) for f in _LOAD_FIELDS}
+        gains = tuple(np.array([getattr(self.gains[j], g) for j in js], float) for g in ("kp", "ki", "kd"))
+        return simulate(params, load, gains, command, theta0_rad=theta0)
+
+    def _simulate_one(self, i: int, load, command, theta0=None) -> np.ndarray:
+        """One joint alone: its position at each sample of ``command`` (K,)."""
+        from ..servo import simulate
+
+        g = self.gains[JOINTS[i]]
+        return simulate(self.params[JOINTS[i]], load, (g.kp, g.ki, g.kd), command, theta0_rad=theta0).position_rad[:, 0]
+
+    def _samples(self, joint: str) -> int:
+        """Firmware samples of one move (``move_s``), the first included."""
+        return int(round(self.move_s / self.params[joint].sample_period_s)) + 1
+
+    def _one_period(self) -> bool:
+        """The three servos' firmware share one sample period (then they run as one batch)."""
+        return len({self.params[j].sample_period_s for j in JOINTS}) == 1
 
     def _load(self, i: int, joints):
         from ..servo import compute_servo_load
