@@ -99,7 +99,7 @@ def run_mutmut(src: Path, modules: list[str], tests: list[str], children: int, s
     tests = [t for t in tests if (src / t).is_file()]
     config = "\n[tool.mutmut]\n" + f"source_paths = {modules!r}\n".replace("'", '"') + (
         f"pytest_add_cli_args_test_selection = {tests!r}\n".replace("'", '"') +
-        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-m", "not slow"]\n'
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-m", "not slow", "-n", "0"]\n'
         'also_copy = ["headdesign/", "studies/", "urdf/", "report/", "README.md", ".ci/", "benchmarks/"]\n')
     with open(src / "pyproject.toml", "a", encoding="utf-8") as f:
         f.write(config)

@@ -167,6 +167,14 @@ class Outputs:
         fig.savefig(buf, dpi=dpi, format="png", bbox_inches="tight")
         return self.add_bytes(path, buf.getvalue())
 
+    def staged_text(self, path: str | Path) -> str:
+        """What a staged text output holds (not yet written)."""
+        return self._items[Path(path)].decode("utf-8")
+
+    def discard(self) -> None:
+        """Forget every staged output: nothing is written."""
+        self._items.clear()
+
     def commit(self) -> list[Path]:
         """Write every staged output; all of them or none."""
         created: list[Path] = []

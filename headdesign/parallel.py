@@ -18,6 +18,17 @@ from .errors import InputError
 
 _SHARED = None
 
+_NESTED = None
+"""In a worker of the report's pipeline: where the notes go (a callable taking a line), and a
+sign that chunked work runs in-process (the pipeline already keeps every CPU busy)."""
+
+
+def run_nested(sink) -> None:
+    """Run this process's chunked work in-process and send its notes to ``sink`` (a callable
+    taking a line of text): a worker of the report's pipeline (:mod:`headdesign.report.pipeline`)."""
+    global _NESTED
+    _NESTED = sink
+
 START_METHOD = "forkserver"
 """How the local pool starts its workers (``multiprocessing`` start method): never ``fork``."""
 
@@ -32,6 +43,9 @@ def _call(fn, chunk):
 
 
 def default_workers() -> int:
+    """A worker per CPU this process may use; 1 inside a worker of the report's pipeline."""
+    if _NESTED is not None:
+        return 1
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
@@ -44,7 +58,8 @@ def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: 
         workers: Local processes (default: the CPUs this process may use); 1 runs in-process.
     """
     # A bar on a terminal once the work has taken a second; nothing when output is not a terminal.
-    bar = tqdm(total=len(chunks), desc=label, delay=1.0, disable=None if progress else True, file=sys.stderr, leave=False)
+    bar = tqdm(total=len(chunks), desc=label, delay=1.0, disable=None if progress and _NESTED is None else True, file=sys.stderr,
+               leave=False)
     try:
         if scheduler:
             return _map_dask(fn, shared, chunks, scheduler, bar)
@@ -148,5 +163,7 @@ def _gib(n: float) -> str:
 def note(msg: str, progress: bool = True) -> None:
     """A progress line for a step that takes seconds, on a terminal only (stderr stays one line
     of error, or empty, when it is captured)."""
-    if progress and sys.stderr.isatty():
+    if _NESTED is not None:
+        _NESTED(msg)
+    elif progress and sys.stderr.isatty():
         print(msg, file=sys.stderr, flush=True)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -85,3 +87,54 @@ def design_dir(tmp_path) -> Path:
 def _state_dir(tmp_path_factory, monkeypatch):
     """Bus journals (headdesign.servo.journal) go to a folder of the test run, not ~/.local/state."""
     monkeypatch.setenv("HEADDESIGN_STATE_DIR", str(tmp_path_factory.getbasetemp() / "state"))
+
+
+@dataclass(frozen=True)
+class MainJob:
+    """One ``headdesign run`` of a copy of ``studies/`` (its report, URDFs, exit code and output)."""
+
+    folder: Path
+    rc: int
+    stdout: str
+    stderr: str
+
+    @property
+    def report(self) -> Path:
+        return self.folder / "report"
+
+    @property
+    def urdf(self) -> Path:
+        return self.folder / "urdf"
+
+
+def _shared_folder(tmp_path_factory) -> Path:
+    """A folder every xdist worker of this session sees (the session's base temp's parent under
+    xdist, as pytest-xdist documents; the base temp itself otherwise)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@pytest.fixture(scope="session")
+def main_job(tmp_path_factory) -> MainJob:
+    """The main job, run once per test session as a user runs it — the installed ``headdesign
+    run`` in a folder outside the checkout holding a copy of ``studies/`` — for every test that
+    reads its outputs. Under pytest-xdist the first worker to ask runs it while holding a lock;
+    the others wait for the lock and read what it wrote."""
+    import fcntl
+    import json
+    import subprocess
+    import sys
+
+    shared = _shared_folder(tmp_path_factory)
+    folder = shared / "main_job"
+    with open(shared / "main_job.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = shared / "main_job.json"
+        if not done.exists():
+            shutil.copytree(STUDIES, folder / "studies")
+            env = {**os.environ, "MPLBACKEND": "Agg"}
+            r = subprocess.run([str(Path(sys.executable).with_name("headdesign")), "run"], cwd=folder / "studies", env=env,
+                               capture_output=True, text=True, timeout=3600)
+            done.write_text(json.dumps({"rc": r.returncode, "stdout": r.stdout, "stderr": r.stderr}))
+        out = json.loads(done.read_text())
+    return MainJob(folder, out["rc"], out["stdout"], out["stderr"])

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
-import math
 import re
 import shutil
+from pathlib import Path
 
 import pytest
 
 from headdesign.cli import main
+from headdesign.report import compare_reports
 
 
 def test_help(capsys):
@@ -99,41 +100,94 @@ def test_torque_with_a_csv_profile(root, tmp_path):
     assert json.loads(out.read_text())["joints"]["left_pan"]["peak_Nm"] > 0
 
 
-_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
-
-
 def _assert_same_report(new: str, committed: str) -> None:
-    """The committed report says what the code generates: the same words, and the same numbers
-    to the printed digits (2e-3), where round-off (|x| < 1e-8: a fit residual of 1e-11, a
-    torque of 1e-16 N·m) counts as zero rather than as a digit to pin."""
-    assert _NUMBER.split(new) == _NUMBER.split(committed), "report/README.md is stale (its text): run `headdesign run`"
-    for a, b in zip(_NUMBER.findall(new), _NUMBER.findall(committed), strict=True):
-        x, y = float(a), float(b)
-        if abs(x) < 1e-8 and abs(y) < 1e-8:
-            continue
-        assert math.isclose(x, y, rel_tol=2e-3), f"report/README.md is stale: {b} is now {a}; run `headdesign run`"
+    differences = compare_reports(new, committed)
+    assert not differences, "report/README.md is stale (run `headdesign run`): " + "; ".join(differences[:5])
 
 
 def test_report_comparison_ignores_round_off_and_catches_physics():
     _assert_same_report("error +8.60e-12, J = 0.02241 kg", "error -3.1e-13, J = 0.02241 kg")
     with pytest.raises(AssertionError, match="0.02241 is now 0.02252"):
         _assert_same_report("J = 0.02252 kg", "J = 0.02241 kg")
-    with pytest.raises(AssertionError, match="its text"):
+    with pytest.raises(AssertionError, match="text differs"):
         _assert_same_report("J = 0.02241 g", "J = 0.02241 kg")
+    with pytest.raises(AssertionError, match="2 lines, now 1"):
+        _assert_same_report("a", "a\nb")
+    _assert_same_report("J = 0.02241 kg", "J = 0.022412 kg")  # within the printed digits
 
 
-def test_run_rebuilds_report_in_a_copy(root, tmp_path):
-    studies = tmp_path / "studies"
-    shutil.copytree(root / "studies", studies)
-    rc = main(["run", "--studies", str(studies), "--report", str(tmp_path / "report"), "--urdf-dir", str(tmp_path / "urdf"), "-q"])
-    assert rc == 0
-    text = (tmp_path / "report" / "README.md").read_text()
+def test_the_main_job_rebuilds_the_report_from_a_folder_outside_the_checkout(root, main_job):
+    assert main_job.rc == 0, main_job.stderr[-2000:]
+    assert main_job.stderr == "", main_job.stderr[-2000:]
+    text = (main_job.report / "README.md").read_text()
     assert "Fig. 12 reproduced" in text and "N·mm" in text
     # The committed report is what the code generates (like `urdf --check`): rerun `headdesign run`.
     _assert_same_report(text, (root / "report" / "README.md").read_text())
-    for f in ("fig12_tilt_torque.png", "romeo_neck_pitch.png", "tiago_pro_head_tilt.png"):
-        assert (tmp_path / "report" / "figures" / f).is_file()
-    assert (tmp_path / "urdf" / "bbcpd.urdf").read_text() == (root / "urdf" / "bbcpd.urdf").read_text()
+    committed = sorted(p.name for p in (root / "report" / "figures").iterdir())
+    assert sorted(p.name for p in (main_job.report / "figures").iterdir()) == committed
+    for name in ("bbcpd.urdf", "low_cog.urdf"):
+        assert (main_job.urdf / name).read_text() == (root / "urdf" / name).read_text()
+
+
+def test_the_main_job_says_what_each_study_found_and_took(root, main_job):
+    """The closing table: a row per study with its seconds and its one-line result, the stages,
+    the total."""
+    lines = main_job.stdout.splitlines()
+    head = next(k for k, line in enumerate(lines) if line.split()[:3] == ["study", "s", "result"])
+    rows = {line.split()[0]: line for line in lines[head + 2:] if line.strip() and not line.startswith("-")}
+    for study in sorted(p.name for p in (root / "studies").glob("*.toml")):
+        assert study in rows, f"no row for {study} in:\n" + "\n".join(lines[head:])
+        assert float(rows[study].split()[1]) > 0
+    assert "every servo meets the spec" in rows["pid.toml"] and "cannot meet" not in rows["pid.toml"]
+    assert "fail: low_cog." in rows["envelope_low_cog.toml"] and "fail" not in rows["envelope.toml"]
+    assert rows["fig12.toml"].split("within")[1].split(":")[1].split()[0] == "yes"
+    wall = float(next(r for r in rows.values() if r.startswith("total (wall)")).split()[2])
+    assert wall >= max(float(rows[s].split()[1]) for s in rows if s.endswith(".toml"))
+    # each study said it started and was done, with the time since the run began
+    for study in ("envelope.toml", "gaze.toml"):
+        assert any(f"] {study}: started" in line for line in lines) and any(f"] {study}: done in" in line for line in lines)
+
+
+QUICK = ("identify_synthetic.toml", "romeo_head.toml", "tiago_pro_head.toml")
+"""Studies that take seconds: the pipeline's own tests run on these."""
+
+
+@pytest.fixture
+def quick_studies(root, tmp_path) -> Path:
+    studies = tmp_path / "studies"
+    shutil.copytree(root / "studies", studies, ignore=lambda d, names: [n for n in names if n.endswith(".toml") and n not in QUICK
+                                                                       and Path(d).name == "studies"])
+    return studies
+
+
+def test_studies_give_the_same_report_on_one_worker_and_on_two(quick_studies, tmp_path):
+    assert main(["report", "--studies", str(quick_studies), "--report", str(tmp_path / "one"), "--workers", "1", "-q"]) == 0
+    assert main(["report", "--studies", str(quick_studies), "--report", str(tmp_path / "two"), "--workers", "2", "-q"]) == 0
+    assert (tmp_path / "one" / "README.md").read_text() == (tmp_path / "two" / "README.md").read_text()
+
+
+def test_report_check_compares_and_writes_nothing(quick_studies, tmp_path, capsys):
+    report = tmp_path / "report"
+    assert main(["report", "--studies", str(quick_studies), "--report", str(report), "-q"]) == 0
+    before = {p: p.read_bytes() for p in report.rglob("*") if p.is_file()}
+    assert main(["report", "--studies", str(quick_studies), "--report", str(report), "--check"]) == 0
+    assert "is what the code generates" in capsys.readouterr().out
+    readme = report / "README.md"
+    text = readme.read_text()
+    number = re.search(r"peak (\d+\.\d+)", text) or re.search(r"\| (\d+\.\d{3,}) \|", text)
+    assert number, "no number to tamper with"
+    tampered = text.replace(number.group(1), f"{float(number.group(1)) * 1.01:.6g}", 1)
+    readme.write_text(tampered)
+    assert main(["report", "--studies", str(quick_studies), "--report", str(report), "--check", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert f"{readme}: line" in err and f"is now {number.group(1)}" in err
+    assert readme.read_text() == tampered  # --check writes nothing
+    assert {p: p.read_bytes() for p in report.rglob("*") if p.is_file() and p != readme} == {p: b for p, b in before.items() if p != readme}
+
+
+def test_report_check_needs_a_committed_report(quick_studies, tmp_path, capsys):
+    assert main(["report", "--studies", str(quick_studies), "--report", str(tmp_path / "none"), "--check"]) == 2
+    assert "README.md: --check: no committed report" in capsys.readouterr().err
 
 
 def test_bad_study_leaves_report_untouched(root, tmp_path, capsys):

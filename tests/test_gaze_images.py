@@ -251,7 +251,7 @@ def test_a_manifest_in_a_studies_folder_is_run_and_reported(session, tmp_path):
     """``headdesign run``'s path: the registry loads a manifest like any study, and the report
     gets its section and figure."""
     from headdesign.checks import load_study, run_study
-    from headdesign.report import image_calibration_section
+    from headdesign.gaze.report_section import image_calibration_section
 
     manifest, err = session
     res = run_study(load_study(manifest))

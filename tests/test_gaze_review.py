@@ -253,7 +253,7 @@ def test_the_gaze_study_end_to_end(tmp_path, monkeypatch, capsys):
     from headdesign.gaze import cooperative as G
     from headdesign.gaze import images as GI
     from headdesign.gaze.study import run_gaze_study
-    from headdesign.report import gaze_section
+    from headdesign.gaze.report_section import gaze_section
     from headdesign.servo.firmware import load_schema
 
     study = _small_study(tmp_path / "g.toml")

@@ -30,17 +30,66 @@ def _tree(d: Path) -> dict:
     return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*")) if p.is_file()}
 
 
+def chains(commands: list[str], project: Path) -> list[list[str]]:
+    """The commands grouped so that a command runs after the earlier ones it reads from: a command
+    joins the chain of an earlier one when it names a path that is not in the project and that
+    the earlier one names too (``my_run.csv``), or one inside a folder the earlier one names
+    (``logs/tilt_step_1deg.csv`` after ``-o logs``). Chains are independent of each other."""
+    def paths(cmd):  # the tokens that look like paths: with a folder, an extension, or after -o
+        tokens = [t.strip("'\"") for t in re.split(r"[\s>]+", cmd) if t]
+        return {t for prev, t in zip(["", *tokens], tokens) if not t.startswith("-")
+                and ("/" in t or re.search(r"\.[a-z]{2,4}$", t) or prev in ("-o", "--output"))}
+
+    out: list[list[str]] = []
+    owner: dict[str, int] = {}
+    for cmd in commands:
+        mine = paths(cmd)
+        deps = {owner[t] for t in mine if t in owner and not (project / t).exists()}
+        deps |= {owner[d] for t in mine for d in owner if "/" in t and t.startswith(d + "/") and not (project / t).exists()}
+        if deps:
+            k = min(deps)
+            for j in sorted(deps - {k}, reverse=True):  # two chains joined by this command become one
+                out[k].extend(out[j])
+                out[j] = []
+        else:
+            k = len(out)
+            out.append([])
+        out[k].append(cmd)
+        for t in mine:
+            owner.setdefault(t, k)
+    return [c for c in out if c]
+
+
+def test_chains_keep_each_command_after_what_it_reads(tmp_path):
+    (tmp_path / "studies").mkdir()
+    got = chains(["printf 'x' > my_run.csv", "a --csv my_run.csv --json run.json", "b -o logs", "c studies",
+                  "d logs/one.csv --json id.json"], tmp_path)
+    assert got == [["printf 'x' > my_run.csv", "a --csv my_run.csv --json run.json"], ["b -o logs", "d logs/one.csv --json id.json"],
+                   ["c studies"]]
+
+
 def test_the_readme_examples_run_from_a_folder_outside_the_checkout(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
     project = tmp_path / "myhead"
     shutil.copytree(STUDIES, project / "studies")
     checkout = {d: _tree(ROOT / d) for d in ("report", "urdf", "studies")}
     env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", "MPLBACKEND": "Agg"}
     commands = readme_examples()
     assert len(commands) >= 8
-    for cmd in commands:
-        r = subprocess.run(["bash", "-c", cmd], cwd=project, env=env, capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, f"{cmd}\nexit {r.returncode}\n{r.stderr[-2000:]}"
-        assert "Traceback" not in r.stderr, cmd
+
+    def run_chain(chain):
+        for cmd in chain:
+            r = subprocess.run(["bash", "-c", cmd], cwd=project, env=env, capture_output=True, text=True, timeout=600)
+            if r.returncode != 0 or "Traceback" in r.stderr:
+                return f"{cmd}\nexit {r.returncode}\n{r.stderr[-2000:]}"
+        return None
+
+    groups = chains(commands, project)
+    assert sum(map(len, groups)) == len(commands)
+    with ThreadPoolExecutor(max_workers=len(groups)) as pool:  # independent chains side by side, the OS sharing the cores
+        failures = [f for f in pool.map(run_chain, groups) if f]
+    assert not failures, "\n\n".join(failures)
     for out in ("urdf/bbcpd.urdf", "urdf/low_cog.urdf", "fig12.json", "fig12_tilt_torque.png", "romeo.json", "run.json",
                 "logs/tilt_step_10deg.csv", "identified.json", "identified.toml", "firmware.json", "envelope.xml", "envelope.json",
                 "sweep.csv", "sweep_bbcpd.png"):

@@ -211,6 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
     common(ex)
     ex.set_defaults(func=cmd_export)
 
+    def pipeline_workers(sp):
+        sp.add_argument("--workers", type=positive_int, default=None,
+                        help="studies run at once, each in its own process (default: one per CPU; 1 runs them in this process)")
+
     def scale_out(sp):
         sp.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per CPU; 1 runs in this process)")
         sp.add_argument("--scheduler", type=scheduler_address, metavar="tcp://HOST:PORT", help="run the chunks on this Dask scheduler instead (needs headdesign[dask])")
@@ -244,6 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog=where)
     r.add_argument("--studies", help="the studies folder (default: see below)")
     r.add_argument("--report", help="the report folder (default: report/ beside the studies folder)")
+    r.add_argument("--check", action="store_true", help="regenerate the report in a temporary folder and compare it with REPORT/README.md "
+                                                        "(the same words, the numbers to their printed digits): exit 1 and the "
+                                                        "differences when they differ; nothing is written")
+    pipeline_workers(r)
     common(r)
     r.set_defaults(func=cmd_report)
 
@@ -253,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--studies", help="the studies folder (default: see below)")
     rn.add_argument("--report", help="the report folder (default: report/ beside the studies folder)")
     rn.add_argument("--urdf-dir", help="the URDF folder (default: urdf/ beside the studies folder)")
+    pipeline_workers(rn)
     common(rn)
     rn.set_defaults(func=cmd_run)
     return p

@@ -347,11 +347,18 @@ def summarise_scenes(study: GazeStudy, rows) -> dict:
         raise StudyError(study.path, "gaze.scenes", f"every one of the {study.scenes} random scenes was skipped (no interest point "
                                                     f"whose template matches in both views): no gaze error measured; check "
                                                     f"gaze.template_px, gaze.depth_m and [camera] noise_std, blur_px")
+    from .._stats import CONFIDENCE, coverage_of_max, mean_interval
+
     sc = np.asarray(rows, float)
-    return {"scenes": int(len(sc)), "skipped": int(study.scenes - len(sc)),
-            "one_shot": {"mean_E_g_px": float(sc[:, 0].mean()), "max_E_g_px": float(sc[:, 0].max())},
-            "closed_loop": {"mean_E_g_px": float(sc[:, 1].mean()), "max_E_g_px": float(sc[:, 1].max()),
-                            "mean_iterations": float(sc[:, 2].mean())},
+
+    def stats(col):
+        mean, half = mean_interval(col)
+        return {"mean_E_g_px": mean, "mean_E_g_px_half_width": half, "max_E_g_px": float(col.max())}
+
+    return {"scenes": int(len(sc)), "skipped": int(study.scenes - len(sc)), "confidence": CONFIDENCE,
+            "max_bounds_fraction_of_scenes": coverage_of_max(len(sc)),
+            "one_shot": stats(sc[:, 0]),
+            "closed_loop": {**stats(sc[:, 1]), "mean_iterations": float(sc[:, 2].mean())},
             "E_g_px": [float(v) for v in sc[:, 1]]}
 
 
