@@ -1,22 +1,47 @@
 """Every bad input: exit 2, one line on stderr naming the file (or flag) and the field, no
 traceback, and nothing created or changed (inputs included).
 
-Each case runs the installed ``headdesign`` in a fresh, empty folder outside the checkout, on a
-copy of ``studies/`` (and of any file the case makes) in a sibling folder, and snapshots both
-folders before and after. The cases cover every input kind (design and catalogue files, every
-study kind, servo model files and register maps, step logs, profile CSVs, foreign URDFs, tuning
-JSONs, flags) and every class of the issue: tracebacks, garbage accepted, partial outputs, lines
-that do not name the file or field, questionable values.
+Each case runs in a fresh, empty folder outside the checkout, on a copy of ``studies/`` (and of
+any file the case makes) in a sibling folder, and snapshots both folders (and the case's own
+``HEADDESIGN_STATE_DIR``) before and after. The cases cover every input kind (design and
+catalogue files, every study kind, servo model files and register maps, step logs, profile CSVs,
+foreign URDFs, tuning JSONs, flags) and every class of the issue: tracebacks, garbage accepted,
+partial outputs, lines that do not name the file or field, questionable values.
+
+How the cases run: in this process, one after another, through ``headdesign.cli.main(argv)``
+(:func:`_in_process`) — the current folder changed to the case's folder, Python's stdout and
+stderr captured, file descriptor 2 too (what C and C++ libraries write), warnings shown as a
+fresh interpreter shows them, an exception escaping ``main`` reported as the interpreter would
+(exit 1 and the traceback). Running each case as a process of the installed console script
+cost minutes, nearly all of it re-importing Pinocchio, OpenCV and SciPy per case. No state
+leaks from one case into the next that could matter: every case has its own copy of
+``studies/`` in its own folder (so path-keyed caches cannot collide); the process-wide caches
+(``headdesign._shared``, the tuning cache of ``headdesign.servo.pid_study``, the natural images
+of ``headdesign.gaze.scene``) are keyed by content, and ``main`` clears the registry of
+the command's inputs (``headdesign._io.guard_inputs``) when it returns.
+
+What ``main`` in this process cannot show — signal handling of the console script, warnings
+printed while it imports, anything else the interpreter does before ``main`` — is covered by
+:data:`SUBPROCESS_CASES`: one or two cases of every input kind that also run as before, through
+the installed ``headdesign`` in a fresh folder, and must give the same outcome as in this
+process (:func:`test_the_console_script_does_what_main_does`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import tempfile
+import threading
+import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +50,7 @@ import pytest
 from conftest import STUDIES
 
 HEADDESIGN = str(Path(sys.executable).with_name("headdesign"))
+TIMEOUT_S = 300
 
 URDF = """<?xml version="1.0"?>
 <robot name="pt">
@@ -544,6 +570,33 @@ CASES = [
 ]
 
 
+SUBPROCESS_CASES = (
+    # Also run through the installed console script (and compared with main() in this process):
+    # one or two per input kind, preferring those where a process could differ from a call —
+    # C/C++ libraries writing on fd 2 (urdfdom, libpng), Pinocchio, pools, argparse's own exits.
+    "design-toml-syntax",          # design file: TOML syntax
+    "catalogue-mass-negative",     # catalogue
+    "urdf-not-xml",                # foreign URDF: urdfdom writes on fd 2
+    "urdf-negative-mass",          # foreign URDF: Pinocchio's model
+    "torque-csv-text-cell",        # profile CSV
+    "torque-study-profile-joint",  # torque study
+    "fig12-unit",                  # fig12 study
+    "pid-band-negative",           # pid study (tune)
+    "model-resistance-negative",   # servo model file
+    "map-overlap",                 # register map (the emulator)
+    "log-nan-cell",                # step log (servo identify)
+    "identify-gains-negative",     # identify study, through report (the pipeline)
+    "gaze-rotation-length",        # gaze study
+    "og-D-short",                  # optimal gaze study
+    "envelope-margin-negative",    # envelope study
+    "sweep-num-zero",              # sweep study
+    "images-not-an-image",         # manifest and images: libpng/OpenCV on fd 2
+    "export-kp-text",              # tuning JSON (export)
+    "flag-unknown",                # a flag error from argparse
+    "flag-no-command",             # argparse: no command at all
+)
+
+
 def _snapshot(*dirs: Path) -> dict:
     out = {}
     for d in dirs:
@@ -557,9 +610,10 @@ def _snapshot(*dirs: Path) -> dict:
     return out
 
 
-def _prepare(tmp: Path, case: Case) -> tuple[Path, Path]:
-    work, here = tmp / "work", tmp / "elsewhere"
+def _prepare(tmp: Path, case: Case) -> tuple[Path, Path, Path]:
+    work, here, state = tmp / "work", tmp / "elsewhere", tmp / "state"
     here.mkdir()
+    state.mkdir()
     shutil.copytree(STUDIES, work / "studies")
     for rel in case.drop:
         (work / rel).unlink()
@@ -574,7 +628,7 @@ def _prepare(tmp: Path, case: Case) -> tuple[Path, Path]:
             p.write_bytes(e)
         else:
             p.write_text(e, encoding="utf-8")
-    return work, here
+    return work, here, state
 
 
 NOT_PATH_FLAGS = {"--example-robot-data", "--port", "--scheduler"}
@@ -593,44 +647,175 @@ def _argv(case: Case, work: Path) -> list[str]:
     return out
 
 
-def _run(case: Case, tmp: Path) -> dict:
-    """Run one case in its own folder; what the test asserts on."""
-    work, here = _prepare(tmp, case)
-    before = _snapshot(work, here)
+def _env(state: Path) -> dict:
+    """What the command's environment adds: no display, and a bus-journal folder of its own."""
+    return {"MPLBACKEND": "Agg", "HEADDESIGN_STATE_DIR": str(state)}
+
+
+def _run(case: Case, tmp: Path, how) -> dict:
+    """Run one case in its own folder (``how``: :func:`_in_process` or :func:`_console_script`);
+    what the tests assert on."""
+    work, here, state = _prepare(tmp, case)
+    before = _snapshot(work, here, state)
     argv = _argv(case, work)
-    env = {**os.environ, "MPLBACKEND": "Agg"}
-    r = subprocess.run([HEADDESIGN, *argv], cwd=here, capture_output=True, text=True, timeout=300, env=env)
-    after = _snapshot(work, here)
-    return {"argv": argv, "rc": r.returncode, "stdout": r.stdout, "stderr": r.stderr,
+    rc, stdout, stderr = how(argv, here, _env(state))
+    after = _snapshot(work, here, state)
+    return {"argv": argv, "rc": rc, "stdout": stdout, "stderr": stderr, "tmp": str(tmp),
             "changed": sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))}
 
 
+def _console_script(argv: list[str], here: Path, env: dict) -> tuple:
+    """The installed ``headdesign``, a process of its own in ``here``."""
+    r = subprocess.run([HEADDESIGN, *argv], cwd=here, capture_output=True, text=True, timeout=TIMEOUT_S, env={**os.environ, **env})
+    return r.returncode, r.stdout, r.stderr
+
+
+PYTHON_DEFAULT_WARNING_FILTERS = [("default", None, DeprecationWarning, "__main__", 0), ("ignore", None, DeprecationWarning, None, 0),
+                                  ("ignore", None, PendingDeprecationWarning, None, 0), ("ignore", None, ImportWarning, None, 0),
+                                  ("ignore", None, ResourceWarning, None, 0)]
+"""``warnings.filters`` of a fresh interpreter (no -W, no PYTHONWARNINGS), as the console script starts."""
+
+
+class _TimedOut(BaseException):
+    """Raised in a case that runs longer than TIMEOUT_S (a BaseException: main() catches OSError,
+    so TimeoutError would be reported as a bad input)."""
+
+
+class _InProcess:
+    """Runs cases through ``headdesign.cli.main`` in this process, one after another (the current
+    folder is process-wide: no threads). File descriptor 2 goes to one file for as long as the
+    runner is open, so that what C libraries (and any process started meanwhile, a pool's
+    forkserver included) write there is the case's stderr, as it would be a process's."""
+
+    def __enter__(self):
+        from headdesign.cli import main  # imported once: what the per-case processes paid for
+
+        self.main = main
+        self.filters = list(PYTHON_DEFAULT_WARNING_FILTERS)
+        sys.stderr.flush()
+        self.fd2 = tempfile.TemporaryFile()
+        self.saved_fd2 = os.dup(2)
+        os.dup2(self.fd2.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        os.dup2(self.saved_fd2, 2)
+        os.close(self.saved_fd2)
+        self.fd2.close()
+
+    def __call__(self, argv: list[str], here: Path, env: dict) -> tuple:
+        out, err = io.StringIO(), io.StringIO()
+        start = os.fstat(self.fd2.fileno()).st_size
+        saved_env = {k: os.environ.get(k) for k in env}
+        cwd = os.getcwd()
+
+        def show(message, category, filename, lineno, file=None, line=None):  # as the interpreter prints one
+            sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+        def timed_out(signum, frame):
+            raise _TimedOut
+
+        alarm = threading.current_thread() is threading.main_thread()  # signals are the main thread's
+        previous_alarm = signal.signal(signal.SIGALRM, timed_out) if alarm else None
+        try:
+            os.environ.update(env)
+            os.chdir(here)
+            with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                warnings.resetwarnings()  # the registries of what was shown go too: shown again, as in a fresh process
+                warnings.filters[:] = self.filters  # Python's defaults, and what the modules imported so far added
+                warnings.showwarning = show
+                if alarm:
+                    signal.alarm(TIMEOUT_S)
+                try:
+                    rc = self.main(argv)
+                except SystemExit as e:  # as the interpreter exits on it
+                    rc = 0 if e.code is None else e.code if isinstance(e.code, int) else 1
+                    if not isinstance(e.code, (int, type(None))):
+                        print(e.code, file=sys.stderr)
+                except (Exception, _TimedOut) as e:  # as the interpreter reports an uncaught exception
+                    rc = 1
+                    sys.stderr.write("".join(traceback.format_exception(e)))
+                    if isinstance(e, _TimedOut):
+                        sys.stderr.write(f"timed out after {TIMEOUT_S} s\n")
+                finally:
+                    if alarm:
+                        signal.alarm(0)
+                    sys.stdout.flush()
+                    sys.stderr.flush()
+                    self.filters = list(warnings.filters)
+        finally:
+            if alarm:
+                signal.signal(signal.SIGALRM, previous_alarm)
+            os.chdir(cwd)
+            for k, v in saved_env.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        self.fd2.seek(start)
+        c_stderr = self.fd2.read().decode("utf-8", "replace")
+        self.fd2.seek(0, os.SEEK_END)
+        return rc, out.getvalue(), err.getvalue() + c_stderr
+
+
+def _selected(request, test) -> set[str]:
+    """The ids of the cases of ``test`` this session runs (all, or those ``-k`` keeps)."""
+    return {item.callspec.params["case"].id for item in request.session.items
+            if getattr(item, "module", None) is request.module and getattr(item, "originalname", None) == test.__name__
+            and "case" in getattr(getattr(item, "callspec", None), "params", {})}
+
+
 @pytest.fixture(scope="module")
-def outcomes(request, tmp_path_factory):
-    """Every selected case (all, or those ``-k`` keeps), run four at a time (each is a process
-    that mostly imports): {id: outcome}."""
+def runs(request, tmp_path_factory):
+    """Every selected case run in this process, one after another, and those of
+    :data:`SUBPROCESS_CASES` selected also by the console script, two at a time in threads
+    meanwhile (a process in its own folder: no chdir, no fd shared): ``{"main": {id: outcome},
+    "console": {id: outcome}}``."""
     from concurrent.futures import ThreadPoolExecutor
 
-    selected = {item.callspec.params["case"].id for item in request.session.items
-                if getattr(item, "module", None) is request.module and "case" in getattr(getattr(item, "callspec", None), "params", {})}
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        futures = {c.id: pool.submit(_run, c, tmp_path_factory.mktemp(c.id)) for c in CASES if c.id in selected}
-        return {k: f.result() for k, f in futures.items()}
+    console = _selected(request, test_the_console_script_does_what_main_does)
+    in_process = _selected(request, test_bad_input_is_one_line_exit_2_and_nothing_written) | console
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {c.id: pool.submit(_run, c, tmp_path_factory.mktemp(f"{c.id}-console"), _console_script)
+                   for c in CASES if c.id in console}
+        with _InProcess() as main:
+            done = {c.id: _run(c, tmp_path_factory.mktemp(c.id), main) for c in CASES if c.id in in_process}
+        return {"main": done, "console": {k: f.result() for k, f in futures.items()}}
 
 
 def test_the_cases_are_many_and_distinct():
     assert len(CASES) >= 120
     assert len({c.id for c in CASES}) == len(CASES)
+    assert set(SUBPROCESS_CASES) <= {c.id for c in CASES} and len(set(SUBPROCESS_CASES)) == len(SUBPROCESS_CASES)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_bad_input_is_one_line_exit_2_and_nothing_written(case, outcomes):
-    r = outcomes[case.id]
+def _check(case: Case, r: dict, how: str) -> None:
     err = r["stderr"].strip().splitlines()
-    where = f"headdesign {' '.join(r['argv'])}\nstdout: {r['stdout'][-800:]}\nstderr: {r['stderr'][-2000:]}"
+    where = f"headdesign {' '.join(r['argv'])} ({how})\nstdout: {r['stdout'][-800:]}\nstderr: {r['stderr'][-2000:]}"
     assert r["rc"] == 2, where
     assert "Traceback" not in r["stderr"], where
     assert len(err) == 1, where
     for name in case.names:
         assert name in err[0], f"the line does not name {name!r}:\n{where}"
     assert not r["changed"], f"written or changed: {r['changed']}\n{where}"
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(case, runs):
+    _check(case, runs["main"][case.id], "headdesign.cli.main in this process")
+
+
+CONSOLE = [c for c in CASES if c.id in SUBPROCESS_CASES]
+
+
+@pytest.mark.parametrize("case", CONSOLE, ids=[c.id for c in CONSOLE])
+def test_the_console_script_does_what_main_does(case, runs):
+    """The installed console script, a process of its own, gives the case's outcome — the same as
+    ``main`` in this process (the paths of the two runs' folders aside)."""
+    sub, here = runs["console"][case.id], runs["main"][case.id]
+    _check(case, sub, "the installed console script")
+
+    def seen(r):
+        return {k: r[k].replace(r["tmp"], "<tmp>") if isinstance(r[k], str) else r[k] for k in ("rc", "stdout", "stderr", "changed")}
+
+    assert seen(sub) == seen(here)

@@ -4,6 +4,7 @@ metrics against independent Pinocchio calls, Monte Carlo, bad input."""
 from __future__ import annotations
 
 import math
+import re
 import shutil
 from pathlib import Path
 import xml.etree.ElementTree as ET
@@ -37,8 +38,12 @@ def _cheap_gaze(folder) -> Path:
     d = folder / "studies"
     shutil.copytree(STUDIES, d)
     p = d / "envelope.toml"
-    p.write_text(p.read_text().replace("samples = 4                      # Monte Carlo samples", "samples = 2  # Monte Carlo samples")
-                 .replace("trials = 2\n", "trials = 1\n").replace("ablation_samples = 1 ", "ablation_samples = 0 "))
+    text = p.read_text()
+    head, _, gaze = text.partition("[requirements.gaze_error]")
+    gaze, n = re.subn(r"^samples = \d+", "samples = 2", gaze, count=1, flags=re.M)
+    gaze, m = re.subn(r"^ablation_samples = \d+", "ablation_samples = 0", gaze, count=1, flags=re.M)
+    assert n == m == 1, "the shipped envelope's gaze budget has no samples/ablation_samples to cut"
+    p.write_text(head + "[requirements.gaze_error]" + gaze)
     return p
 
 
