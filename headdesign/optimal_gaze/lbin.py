@@ -73,12 +73,22 @@ def listing(g: np.ndarray) -> np.ndarray:
 def angular_velocity_matrix(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     """``M`` (6 x n, ...) from the eyes' quaternions ``q`` (8, ...) and ``dq = ∂q/∂Θ`` (8, n,
     ...): column k is the pair's spatial angular velocity per unit Θ̇_k, ``2 vec(∂q/∂Θ_k • q*)``."""
-    out = []
-    for sl in (slice(0, 4), slice(4, 8)):
-        qe = q[sl]
-        cols = [2 * qmul(dq[sl, k], qconj(qe))[1:] for k in range(dq.shape[1])]
-        out.append(np.stack(cols, axis=1))
-    return np.concatenate(out, axis=0)
+    n, rest = dq.shape[1], dq.shape[2:]
+    # both eyes and every column in one product: (4, eye, k, ...) • (4, eye, 1, ...)
+    a = dq.reshape(2, 4, n, *rest).swapaxes(0, 1)
+    b = qconj(q.reshape(2, 4, *rest).swapaxes(0, 1))[:, :, None]
+    w = 2 * qmul(a, b)[1:]  # (3, eye, k, ...)
+    return w.swapaxes(0, 1).reshape(6, n, *rest)
+
+
+def _batched(a: np.ndarray) -> np.ndarray:
+    """(i, j, ...) -> (..., i, j): the matrices last, as numpy.linalg takes them (a view)."""
+    return a.transpose(*range(2, a.ndim), 0, 1)
+
+
+def _unbatched(a: np.ndarray) -> np.ndarray:
+    """(..., i, j) -> (i, j, ...), the inverse of :func:`_batched`."""
+    return a.transpose(a.ndim - 2, a.ndim - 1, *range(a.ndim - 2))
 
 
 def fixation_point(gL: np.ndarray, gR: np.ndarray) -> np.ndarray:
@@ -116,6 +126,18 @@ class Chart:
     def dq(self, x: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def dJ(self, x, h: float = 1e-30) -> np.ndarray:
+        """``∂J/∂x_k`` (8, 3, 3, ...): ``dq``'s derivatives by the complex step (exact to rounding)."""
+        x = np.asarray(x, float)
+        # the three directions at once, as a trailing axis right after the coordinates'
+        xc = np.repeat(x[:, None].astype(complex), 3, axis=1)
+        xc[np.arange(3), np.arange(3)] += 1j * h
+        return self.dq(xc).imag / h
+
+    def q_dq(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """``(q(x), dq(x))`` (a chart may share their work)."""
+        return self.q(x), self.dq(x)
+
     def from_point(self, P) -> np.ndarray:
         """The coordinates at which both eyes fixate ``P`` (the gaze map's inverse)."""
         raise NotImplementedError
@@ -148,31 +170,82 @@ class PaperChart(Chart):
         return (B * dA - A * dB) / (A * A + B * B)
 
     @staticmethod
-    def _eye(theta, phi):
-        c, s = np.cos(phi / 2), np.sin(phi / 2)
-        return np.array([c, np.cos(theta) * s, np.sin(theta) * s, 0 * c])
+    def _parts(x):
+        """The trigonometry both q and dq are made of, each function evaluated once (φR as in
+        :meth:`phi_R`)."""
+        tL, pL, tR = x
+        return PaperChart._derived(np.sin(tL), np.cos(tL), np.sin(pL), np.cos(pL), np.sin(tR), np.cos(tR),
+                                   np.cos(pL / 2), np.sin(pL / 2))
 
     @staticmethod
-    def _eye_d(theta, phi):
-        """(∂q/∂θ, ∂q/∂φ) of Eq. 5."""
-        c, s = np.cos(phi / 2), np.sin(phi / 2)
-        z = 0 * c
-        return (np.array([z, -np.sin(theta) * s, np.cos(theta) * s, z]),
-                0.5 * np.array([-s, np.cos(theta) * c, np.sin(theta) * c, z]))
+    def _derived(sL, cL, sp, cp, sR, cR, cl, sl):
+        A, B = sL * sp, sR * cp
+        pR = np.arctan(A / B)
+        return sL, cL, sp, cp, sR, cR, A, B, cl, sl, np.cos(pR / 2), np.sin(pR / 2)
+
+    def dJ(self, x, h: float = 1e-30):
+        """:meth:`Chart.dJ`, each direction's complex step taking the sines and cosines of the
+        coordinates it does not perturb from the real point (the same numbers: their imaginary
+        parts are zero)."""
+        x = np.asarray(x, float)
+        if x.ndim == 1:  # through numpy's array loops, as the generic step's (3, 3) array is (not its scalar arithmetic)
+            return self.dJ(x[:, None], h)[..., 0]
+        tL, pL, tR = x
+        real = [np.sin(tL), np.cos(tL), np.sin(pL), np.cos(pL), np.sin(tR), np.cos(tR), np.cos(pL / 2), np.sin(pL / 2)]
+        out = np.empty((8, 3, 3, *x.shape[1:]))
+        for k in range(3):
+            v = x[k] + 1j * h
+            trig = list(real)
+            trig[2 * k], trig[2 * k + 1] = np.sin(v), np.cos(v)
+            if k == 1:
+                trig[6], trig[7] = np.cos(v / 2), np.sin(v / 2)
+            out[:, :, k] = self._dq_of(self._derived(*trig), complex, x.shape[1:]).imag / h
+        return out
+
+    @staticmethod
+    def _q_of(parts, dtype, shape):
+        sL, cL, _, _, sR, cR, _, _, cl, sl, cr, sr = parts
+        # Eq. 5, each eye: (cos φ/2, cos θ sin φ/2, sin θ sin φ/2, 0)
+        out = np.zeros((8, *shape), dtype)
+        out[0], out[1], out[2] = cl, cL * sl, sL * sl
+        out[4], out[5], out[6] = cr, cR * sr, sR * sr
+        return out
+
+    @staticmethod
+    def _dq_of(parts, dtype, shape):
+        sL, cL, sp, cp, sR, cR, A, B, cl, sl, cr, sr = parts
+        den = A * A + B * B
+        # ∇φR = (B ∇A − A ∇B)/(A² + B²), ∇A = (cos θL sin φL, sin θL cos φL, 0), ∇B = (0, −sin θR sin φL, cos θR cos φL)
+        g0 = B * (cL * sp) / den
+        g1 = (B * (sL * cp) - A * (-sR * sp)) / den
+        g2 = -(A * (cR * cp)) / den
+        out = np.zeros((8, 3, *shape), dtype)
+        # the left eye: ∂q/∂θ = (0, −sin θ sin φ/2, cos θ sin φ/2, 0), ∂q/∂φ = ½(−sin φ/2, cos θ cos φ/2, sin θ cos φ/2, 0)
+        out[1, 0], out[2, 0] = -sL * sl, cL * sl
+        out[0, 1], out[1, 1], out[2, 1] = 0.5 * -sl, 0.5 * (cL * cl), 0.5 * (sL * cl)
+        # the right eye, the same through θR and φR(Θ): ∂q/∂θR + ∂q/∂φR ∇φR
+        dRp = (0.5 * -sr, 0.5 * (cR * cr), 0.5 * (sR * cr))
+        for a, d in enumerate(dRp):
+            out[4 + a, 0], out[4 + a, 1] = d * g0, d * g1
+        out[4, 2] = dRp[0] * g2
+        out[5, 2] = -sR * sr + dRp[1] * g2
+        out[6, 2] = cR * sr + dRp[2] * g2
+        return out
+
+    @staticmethod
+    def _kind(x):
+        x = np.asarray(x)
+        return np.result_type(x.dtype, float), x.shape[1:]
 
     def q(self, x):
-        tL, pL, tR = x
-        return np.concatenate((self._eye(tL, pL), self._eye(tR, self.phi_R(x))))
+        return self._q_of(self._parts(x), *self._kind(x))
 
     def dq(self, x):
-        tL, pL, tR = x
-        dLt, dLp = self._eye_d(tL, pL)
-        dRt, dRp = self._eye_d(tR, self.phi_R(x))
-        g = self.grad_phi_R(x)
-        z = 0 * dLt
-        left = np.stack((dLt, dLp, z), axis=1)
-        right = np.stack((dRp * g[0], dRp * g[1], dRt + dRp * g[2]), axis=1)
-        return np.concatenate((left, right), axis=0)
+        return self._dq_of(self._parts(x), *self._kind(x))
+
+    def q_dq(self, x):
+        parts, kind = self._parts(x), self._kind(x)
+        return self._q_of(parts, *kind), self._dq_of(parts, *kind)
 
     @staticmethod
     def eye_angles(g) -> tuple[float, float]:
@@ -196,40 +269,37 @@ class PlaneChart(Chart):
     names = ("beta", "gamma_L", "gamma_R")
 
     @staticmethod
-    def _g(beta, gamma):
-        return np.array([np.sin(beta) * np.cos(gamma), np.sin(gamma), np.cos(beta) * np.cos(gamma)])
-
-    @staticmethod
-    def _g_d(beta, gamma):
-        return (np.array([np.cos(beta) * np.cos(gamma), 0 * beta, -np.sin(beta) * np.cos(gamma)]),
-                np.array([-np.sin(beta) * np.sin(gamma), np.cos(gamma), -np.cos(beta) * np.sin(gamma)]))
-
-    @staticmethod
-    def _dq_dg(g):
-        """∂listing/∂g (4 x 3, ...) along the sphere."""
-        gx, gy, gz = g
-        s = np.sqrt(2 * (1 + gz))
-        z = 0 * gz
-        u = np.array([1 + gz, -gy, gx, z])
-        return np.stack((np.array([z, z, 1 / s, z]), np.array([z, -1 / s, z, z]), np.array([1 / s, z, z, z]) - u / s**3), axis=1)
+    def _eyes(x):
+        """Each eye's gaze ``g = (sin β cos γ, sin γ, cos β cos γ)`` and ``s = √(2(1 + g_z))``,
+        with the sines and cosines each evaluated once."""
+        b, gL, gR = x
+        sb, cb = np.sin(b), np.cos(b)
+        out = []
+        for gam in (gL, gR):
+            sg, cg = np.sin(gam), np.cos(gam)
+            gz = cb * cg
+            out.append((sg, cg, sb * cg, sg, gz, np.sqrt(2 * (1 + gz))))
+        return sb, cb, out
 
     def q(self, x):
-        b, gL, gR = x
-        return np.concatenate((listing(self._g(b, gL)), listing(self._g(b, gR))))
+        _, _, eyes = self._eyes(x)
+        out = np.zeros((8, *np.shape(x)[1:]), np.result_type(np.asarray(x).dtype, float))
+        for e, (_, _, gx, gy, gz, s) in enumerate(eyes):  # listing(g)
+            out[4 * e], out[4 * e + 1], out[4 * e + 2] = (1 + gz) / s, -gy / s, gx / s
+        return out
 
     def dq(self, x):
-        b, gL, gR = x
-        out = []
-        for gam, col in ((gL, 1), (gR, 2)):
-            g = self._g(b, gam)
-            D = self._dq_dg(g)
-            db, dg = self._g_d(b, gam)
-            jb = np.einsum("ij...,j...->i...", D, db)
-            jg = np.einsum("ij...,j...->i...", D, dg)
-            z = 0 * jb
-            cols = [jb, jg if col == 1 else z, jg if col == 2 else z]
-            out.append(np.stack(cols, axis=1))
-        return np.concatenate(out, axis=0)
+        sb, cb, eyes = self._eyes(x)
+        zb = 0 * x[0]
+        out = np.zeros((8, 3, *np.shape(x)[1:]), np.result_type(np.asarray(x).dtype, float))
+        for e, (sg, cg, gx, gy, gz, s) in enumerate(eyes):
+            # ∂listing/∂g (4 x 3) along the sphere, times ∂g/∂β and ∂g/∂γ
+            z = 0 * gz
+            u = np.array([1 + gz, -gy, gx, z])
+            D = np.stack((np.array([z, z, 1 / s, z]), np.array([z, -1 / s, z, z]), np.array([1 / s, z, z, z]) - u / s**3), axis=1)
+            out[4 * e:4 * e + 4, 0] = np.einsum("ij...,j...->i...", D, np.array([cb * cg, zb, -sb * cg]))
+            out[4 * e:4 * e + 4, 1 + e] = np.einsum("ij...,j...->i...", D, np.array([-sb * sg, cg, -cb * sg]))
+        return out
 
     def from_point(self, P):
         P = np.asarray(P, float)
@@ -253,37 +323,43 @@ class Model:
         return np.einsum("ai...,aj...->ij...", J, J)
 
     def M(self, x):
-        return angular_velocity_matrix(self.chart.q(x), self.chart.dq(x))
+        return angular_velocity_matrix(*self.chart.q_dq(x))
 
     def dJ(self, x, h: float = 1e-30):
         """``∂J/∂x_k`` (8, 3, 3, ...) by the complex step (exact to rounding)."""
-        x = np.asarray(x, float)
-        # the three directions at once, as a trailing axis right after the coordinates'
-        xc = np.repeat(x[:, None].astype(complex), 3, axis=1)
-        xc[np.arange(3), np.arange(3)] += 1j * h
-        return self.chart.dq(xc).imag / h
+        return self.chart.dJ(x, h)
 
-    def christoffel(self, x):
-        """``Γ^i_jk`` (3, 3, 3, ...) of the metric G."""
-        J = self.chart.dq(x)
+    def connection(self, x, J=None):
+        """``(J, G, G⁻¹, Γ)`` at x, from one evaluation of ``dq`` (``J``, if given, is
+        ``chart.dq(x)``) and one complex step: what the dynamics need of the metric at a point."""
+        if J is None:
+            J = self.chart.dq(x)
         dJ = self.dJ(x)
         G = np.einsum("ai...,aj...->ij...", J, J)
         # dG[i, j, k] = ∂G_ij/∂x_k
         dG = np.einsum("aik...,aj...->ijk...", dJ, J) + np.einsum("ai...,ajk...->ijk...", J, dJ)
         # first kind: Γ_l,jk = ½(∂_j G_lk + ∂_k G_lj − ∂_l G_jk)
         first = 0.5 * (np.einsum("lkj...->ljk...", dG) + dG - np.einsum("jkl...->ljk...", dG))
-        Gi = np.moveaxis(np.linalg.inv(np.moveaxis(G, (0, 1), (-2, -1))), (-2, -1), (0, 1))
-        return np.einsum("il...,ljk...->ijk...", Gi, first)
+        Gi = _unbatched(np.linalg.inv(_batched(G)))
+        # Γ^i_jk = G^il Γ_l,jk (the sum over l written out: einsum is slow on the trailing axes)
+        Gam = Gi[:, 0, None, None] * first[0] + Gi[:, 1, None, None] * first[1] + Gi[:, 2, None, None] * first[2]
+        return J, G, Gi, Gam
 
-    def acceleration(self, x, dx, tau):
-        """Θ̈ of the Euler-Lagrange equations (Eq. 17): ``G (Θ̈ + Γ(Θ̇, Θ̇)) = τ``."""
-        G = self.G(x)
-        Gm = np.moveaxis(G, (0, 1), (-2, -1))
-        a = np.linalg.solve(Gm, np.moveaxis(np.asarray(tau, float), 0, -1)[..., None])[..., 0]
-        return np.moveaxis(a, -1, 0) - np.einsum("ijk...,j...,k...->i...", self.christoffel(x), dx, dx)
+    def christoffel(self, x):
+        """``Γ^i_jk`` (3, 3, 3, ...) of the metric G."""
+        return self.connection(x)[3]
+
+    def acceleration(self, x, dx, tau, J=None):
+        """Θ̈ of the Euler-Lagrange equations (Eq. 17): ``G (Θ̈ + Γ(Θ̇, Θ̇)) = τ`` (``J``, if
+        given, is ``chart.dq(x)``)."""
+        _, G, _, Gam = self.connection(x, J)
+        tau = np.asarray(tau, float)
+        a = np.linalg.solve(_batched(G), tau.transpose(*range(1, tau.ndim), 0)[..., None])[..., 0]
+        return a.transpose(a.ndim - 1, *range(a.ndim - 1)) - np.einsum("ijk...,j...,k...->i...", Gam, dx, dx)
 
     def torque(self, x, dx, ddx):
         """The minimal external torque T (6, ...) that moves the pair along (x, ẋ, ẍ): the
         covariant acceleration ``a = ẍ + Γ(ẋ, ẋ)``, ``τ = G a``, ``T = M (MᵀM)⁻¹ τ = ¼ M a``."""
-        a = np.asarray(ddx, float) + np.einsum("ijk...,j...,k...->i...", self.christoffel(x), dx, dx)
-        return 0.25 * np.einsum("ai...,i...->a...", self.M(x), a)
+        q, J = self.chart.q_dq(x)
+        a = np.asarray(ddx, float) + np.einsum("ijk...,j...,k...->i...", self.connection(x, J)[3], dx, dx)
+        return 0.25 * np.einsum("ai...,i...->a...", angular_velocity_matrix(q, J), a)
