@@ -301,11 +301,24 @@ def run_fig12(study) -> Fig12Result:
                 raise StudyError(study.path, "readout_deg", e.reason) from None
         return out
 
+    seen = {}  # (design name, its values to the bit) -> its readouts: a Jacobian step leaves the other design as it was
+
     def residuals(x):
+        r, todo = {}, {}
         try:
-            r = readouts(_apply(base, params, x))
+            for name, d in base.items():  # _apply, skipping the designs already made with these values
+                values = {p["path"]: v for p, v in zip(params, x) if p["design"] in (None, name)}
+                key = (name, tuple((k, float(v).hex()) for k, v in values.items()))
+                if key in seen:
+                    r[name] = seen[key]
+                else:
+                    todo[name] = (key, d.with_values(values))
         except DesignError as e:
             raise StudyError(study.path, "fit.parameters", f"the fit reached an impossible design ({e}); tighten the bounds") from None
+        if todo:
+            got = readouts({name: d for name, (_, d) in todo.items()})
+            for name, (key, _) in todo.items():
+                seen[key] = r[name] = got[name]
         return np.array([r[n][a] for n, a in keys]) / targets - 1.0
 
     x0 = np.array([p["start"] for p in params])

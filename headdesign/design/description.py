@@ -146,11 +146,32 @@ class Design:
         return float(obj)
 
     def with_values(self, values: dict[str, float]) -> "Design":
-        """A copy with the fields at the given dotted paths replaced (validated again)."""
+        """A copy with the fields at the given dotted paths replaced (validated again).
+
+        The parts below the design (components, layout, joint limits) are replaced and
+        validated path by path; the design itself is made and validated once, with every value
+        in. When that fails, the paths are applied one design at a time, as the error has
+        always been reported (the first design on the way that fails)."""
+        if len(values) > 1:
+            try:
+                return self._with_values_at_once(values)
+            except Exception:  # noqa: BLE001 - replayed one design at a time below, which raises as it always did
+                pass
         out = self
         for path, value in values.items():
             out = _set_path(out, list(_split_path(path)), value, path)
         return out
+
+    def _with_values_at_once(self, values: dict[str, float]) -> "Design":
+        children: dict[str, Any] = {}
+        for path, value in values.items():
+            parts = list(_split_path(path))
+            name = parts[0][0]
+            if name.startswith("_") or name not in {f.name for f in fields(self)}:
+                raise DesignError(None, path, "no such field")
+            child = children[name] if name in children else getattr(self, name)
+            children[name] = _new_child(child, parts, value, path)
+        return replace(self, **children)
 
 
 _PATH_PART = re.compile(r"([A-Za-z_]\w*)(?:\[(\d+)\])?")
@@ -167,8 +188,20 @@ def _split_path(path: str) -> list[tuple[str, int | None]]:
     return out
 
 
+def _new_child(child, parts, value, full):
+    """``child`` (the field ``parts[0]`` of its owner) with the value at ``parts`` set."""
+    index, rest = parts[0][1], parts[1:]
+    if rest:
+        return _set_path(child, rest, value, full)
+    if index is not None:
+        seq = list(child)
+        seq[index] = float(value)
+        return tuple(seq)
+    return type(child)(value) if isinstance(child, (int, float)) and not isinstance(child, bool) else value
+
+
 def _set_path(obj, parts, value, full):
-    (name, index), rest = parts[0], parts[1:]
+    name = parts[0][0]
     if isinstance(obj, dict):
         if name not in obj:
             raise DesignError(None, full, "no such field")
@@ -177,14 +210,7 @@ def _set_path(obj, parts, value, full):
         if not hasattr(obj, name):
             raise DesignError(None, full, "no such field")
         child = getattr(obj, name)
-    if rest:
-        new_child = _set_path(child, rest, value, full)
-    elif index is not None:
-        seq = list(child)
-        seq[index] = float(value)
-        new_child = tuple(seq)
-    else:
-        new_child = type(child)(value) if isinstance(child, (int, float)) and not isinstance(child, bool) else value
+    new_child = _new_child(child, parts, value, full)
     if isinstance(obj, dict):
         return {**obj, name: new_child}
     try:

@@ -61,6 +61,9 @@ class LoopConstants:
         Ts: Firmware sample period, s.
         coef_free, coef_limited: ZOH coefficients (:func:`zoh_coefficients`) with and without
             the back-EMF damping (the current limit removes it).
+        derived: Products of the parameters :func:`loop_step` uses every sample, computed once
+            by :func:`make_loop` (each as the sample would compute it, so the numbers are the
+            same); filled in by ``__post_init__`` when not given.
     """
 
     kp: np.ndarray
@@ -76,6 +79,57 @@ class LoopConstants:
     Ts: float
     coef_free: tuple = ()
     coef_limited: tuple = ()
+    derived: _Derived | None = None
+
+    def __post_init__(self):
+        if self.derived is None:
+            self.derived = _derive(self)
+
+
+@dataclass
+class _Derived:
+    """Per-batch constants of :func:`loop_step` (see :func:`_derive`). The thresholds are
+    arrays (B,) of the numbers the formulas use: numpy compares and selects faster against
+    an array than against a Python float, and the result is the same."""
+
+    V: np.ndarray
+    R: np.ndarray
+    ktn: np.ndarray
+    ilim: np.ndarray
+    neg_ilim: np.ndarray
+    t_lim: np.ndarray
+    deadband: np.ndarray
+    has_deadband: bool
+    static: np.ndarray
+    coul: np.ndarray
+    coef_free: np.ndarray
+    coef_limited: np.ndarray
+    rest: np.ndarray
+    """Rows J, viscous b, viscous b + back-EMF, R, current limit, limited torque, static and
+    Coulomb friction: gathered at once for the columns whose velocity reverses."""
+    Ts: np.ndarray
+    one: np.ndarray
+    neg_one: np.ndarray
+    zero: np.ndarray
+    at_rest: np.ndarray
+    undamped: bool
+    """Whether any column's damping (either regime) is below :func:`_time_to_rest`'s threshold."""
+
+
+def _derive(c: LoopConstants) -> _Derived:
+    p = c.p
+    N, Kt, R, eta = p["gear_ratio"], p["torque_constant_Nm_A"], p["resistance_ohm"], p["gear_efficiency"]
+    ilim = p["current_limit_A"]
+    t_lim = eta * N * Kt * ilim  # the current-limited torque per sign, as the sample computes it
+    db = p["pwm_deadband"]
+    bv = p["viscous_friction_Nms_rad"]
+    rest = np.stack([c.J, bv, bv + c.be, R, ilim, t_lim, p["static_friction_Nm"], p["coulomb_friction_Nm"]])
+    full = lambda v: np.full(c.J.shape, v)  # noqa: E731
+    return _Derived(p["supply_voltage_V"], R, Kt * N, ilim, -ilim, t_lim, db, bool(np.any(db > 0)), p["static_friction_Nm"],
+                    p["coulomb_friction_Nm"], np.stack(c.coef_free) if c.coef_free else None,
+                    np.stack(c.coef_limited) if c.coef_limited else None, rest,
+                    full(c.Ts), full(1.0), full(-1.0), full(0.0), full(1e-12),
+                    bool(np.any(bv * c.Ts / c.J < 1e-9) or np.any((bv + c.be) * c.Ts / c.J < 1e-9)))
 
 
 def make_loop(params, load, gains, B: int | None = None) -> LoopConstants:
@@ -100,65 +154,112 @@ def make_loop(params, load, gains, B: int | None = None) -> LoopConstants:
                  zoh_coefficients(b + be, J, Ts0), zoh_coefficients(b, J, Ts0))
 
 
-def loop_step(c: LoopConstants, theta, omega, integ, e_prev, r, jitter=0.0):
+def loop_step(c: LoopConstants, theta, omega, integ, e_prev, r, jitter=0.0, current=True):
     """One firmware sample of a batch of closed loops.
 
-    Returns (theta, omega, integ, e) after the sample and (y, duty, current) during it."""
-    p = c.p
-    y = np.round((theta + jitter) / c.count_rad) * c.count_rad
+    Returns (theta, omega, integ, e) after the sample and (y, duty, current) during it
+    (current None with ``current=False``: it feeds nothing back).
+
+    Written for few numpy operations per sample (the tuner runs millions of samples): the
+    constants come from :attr:`LoopConstants.derived`, a regime's selection (anti-windup,
+    deadband, current limit, stiction) is skipped when no column is in it, and the velocity
+    reversal is solved for the reversing columns only. Every number is the one the plain
+    element-wise formulas give."""
+    k = c.derived
+    cr = c.count_rad
+    y = np.rint((theta + jitter) / cr) * cr
     e = r - y
-    d = (e - e_prev) / c.Ts
-    integ_new = integ + e * c.Ts
-    u_raw = c.kp * e + c.ki * integ_new + c.kd * d
-    windup = (np.abs(u_raw) > 1.0) & (np.sign(u_raw) == np.sign(e))
-    integ = np.where(windup, integ, integ_new)
-    u = np.minimum(np.maximum(c.kp * e + c.ki * integ + c.kd * d, -1.0), 1.0)
-    u_eff = np.where(np.abs(u) < p["pwm_deadband"], 0.0, u)
-    N, Kt, R = p["gear_ratio"], p["torque_constant_Nm_A"], p["resistance_ohm"]
-    i0 = (p["supply_voltage_V"] * u_eff - Kt * N * omega) / R
-    limited = np.abs(i0) > p["current_limit_A"]
-    i = np.minimum(np.maximum(i0, -p["current_limit_A"]), p["current_limit_A"])
+    d = (e - e_prev) / k.Ts
+    integ_new = integ + e * k.Ts
+    kpe, kdd = c.kp * e, c.kd * d
+    u_raw = kpe + c.ki * integ_new + kdd
+    u = np.minimum(np.maximum(u_raw, k.neg_one), k.one)
+    # Conditional integration: hold the integrator while the duty saturates (u clipped, or
+    # NaN, which the sign test rejects) the way the error pushes.
+    windup = (u != u_raw) & (u_raw * e > k.zero)
+    if np.count_nonzero(windup):
+        integ = np.where(windup, integ, integ_new)
+        u = np.minimum(np.maximum(kpe + c.ki * integ + kdd, k.neg_one), k.one)
+    else:
+        integ = integ_new
+    u_eff = np.where(np.abs(u) < k.deadband, k.zero, u) if k.has_deadband else u
+    Vu = k.V * u_eff
+    i0 = (Vu - k.ktn * omega) / k.R
+    limited = np.abs(i0) > k.ilim
+    i = np.minimum(np.maximum(i0, k.neg_ilim), k.ilim) if current else None
     tau_g = c.gA * np.sin(theta + c.gphi)
     # Drive torque is affine in omega in each regime: w - b_reg * omega.
-    w_drive = np.where(limited, p["gear_efficiency"] * N * Kt * p["current_limit_A"] * np.sign(i0), c.kv * u_eff)
-    moving = np.abs(omega) > 1e-12
+    kvu = c.kv * u_eff
+    any_limited = np.count_nonzero(limited)
+    w_drive = np.where(limited, k.t_lim * np.sign(i0), kvu) if any_limited else kvu
+    s_om = np.sign(omega)
+    moving = np.abs(omega) > k.at_rest
     net_at_rest = w_drive - tau_g  # on a body at rest there is no viscous or EMF term
-    stuck = ~moving & (np.abs(net_at_rest) <= p["static_friction_Nm"])
-    fric = np.where(moving, p["coulomb_friction_Nm"] * np.sign(omega), p["coulomb_friction_Nm"] * np.sign(net_at_rest))
-    w = w_drive - tau_g - fric
-    c1, c2, c3, c4 = (np.where(limited, cl, cf) for cl, cf in zip(c.coef_limited, c.coef_free))
+    stuck = (np.abs(net_at_rest) <= k.static) > moving  # (booleans: a > b is a & ~b)
+    w = net_at_rest - k.coul * np.where(moving, s_om, np.sign(net_at_rest))  # less Coulomb friction
+    c1, c2, c3, c4 = np.where(limited, k.coef_limited, k.coef_free) if any_limited else k.coef_free
     th_new, om_new = theta + c1 * omega + c2 * w, c3 * omega + c4 * w
     # The velocity crosses zero within the sample: the body comes to rest there, then sticks
     # or sets off the other way, as the net drive at rest and static friction decide (friction
     # turns with the motion, so the rest of the sample is a second exact ZOH piece).
-    reversed_ = moving & (np.sign(om_new) != np.sign(omega))
-    if np.any(reversed_):
-        b_reg = np.where(limited, p["viscous_friction_Nms_rad"], p["viscous_friction_Nms_rad"] + c.be)
-        t_rest = np.where(reversed_, _time_to_rest(omega, w, b_reg, c.J, c.Ts), c.Ts)
-        z1, z2, _, _ = zoh_coefficients(b_reg, c.J, t_rest)
-        th_rest = theta + z1 * omega + z2 * w
-        i_rest = p["supply_voltage_V"] * u_eff / R
-        limited_rest = np.abs(i_rest) > p["current_limit_A"]
-        net_rest = np.where(limited_rest, p["gear_efficiency"] * N * Kt * p["current_limit_A"] * np.sign(i_rest), c.kv * u_eff) - tau_g
-        sticks = np.abs(net_rest) <= p["static_friction_Nm"]
-        w_go = net_rest - p["coulomb_friction_Nm"] * np.sign(net_rest)
-        b_go = np.where(limited_rest, p["viscous_friction_Nms_rad"], p["viscous_friction_Nms_rad"] + c.be)
-        _, y2, _, y4 = zoh_coefficients(b_go, c.J, c.Ts - t_rest)
-        th_new = np.where(reversed_, np.where(sticks, th_rest, th_rest + y2 * w_go), th_new)
-        om_new = np.where(reversed_, np.where(sticks, 0.0, y4 * w_go), om_new)
-    om_new = np.where(stuck, 0.0, om_new)
-    th_new = np.where(stuck, theta, th_new)
+    reversed_ = moving & (np.sign(om_new) != s_om)
+    if np.count_nonzero(reversed_):
+        n = reversed_.nonzero()[0]
+        J, bv, bfree, R, ilim, t_lim, static, coul = k.rest[:, n]
+        om, wn = omega[n], w[n]
+        b_reg = np.where(limited[n], bv, bfree)
+        t_rest = _time_to_rest(om, wn, b_reg, J, c.Ts, k.undamped)
+        i_rest = Vu[n] / R
+        limited_rest = np.abs(i_rest) > ilim
+        # The two ZOH pieces (to rest, then on) in one evaluation.
+        z1, z2, y2, y4 = _zoh_two_pieces(b_reg, np.where(limited_rest, bv, bfree), J, t_rest, c.Ts - t_rest)
+        th_rest = theta[n] + z1 * om + z2 * wn
+        net_rest = np.where(limited_rest, t_lim * np.sign(i_rest), kvu[n]) - tau_g[n]
+        sticks = np.abs(net_rest) <= static
+        w_go = net_rest - coul * np.sign(net_rest)
+        th_new[n] = np.where(sticks, th_rest, th_rest + y2 * w_go)
+        om_new[n] = np.where(sticks, 0.0, y4 * w_go)
+    if np.count_nonzero(stuck):
+        om_new = np.where(stuck, k.zero, om_new)
+        th_new = np.where(stuck, theta, th_new)
     return th_new, om_new, integ, e, y, u, i
 
 
-def _time_to_rest(omega, w, b, J, Ts):
+def _zoh_two_pieces(b1, b2, J, t1, t2):
+    """``c1, c2`` of :func:`zoh_coefficients` (b1, J, t1) and ``c2, c4`` of (b2, J, t2), the
+    same operations on the two pieces side by side (the unused coefficients left out)."""
+    b = np.concatenate((b1, b2))
+    JJ = np.concatenate((J, J))
+    t = np.concatenate((t1, t2))
+    a = b / JJ
+    small = a * t < 1e-9
+    if np.count_nonzero(small):
+        c1, c2, _, c4 = zoh_coefficients(b, JJ, t)
+    else:
+        one_e = 1 - np.exp(-a * t)
+        c1 = one_e / a
+        c2, c4 = (t - c1) / b, one_e / b
+    m = len(b1)
+    return c1[:m], c2[:m], c2[m:], c4[m:]
+
+
+def _time_to_rest(omega, w, b, J, Ts, undamped_possible=True):
     """When ``J·ω' = w − b·ω`` brings ``ω`` from ``omega`` to 0 (where it does within a sample):
-    ``ln(1 − ω₀·b/w)·J/b``, or ``−ω₀·J/w`` without damping; clipped to [0, Ts]."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        damped = np.log(1.0 - omega * b / w) * J / b
-        undamped = -omega * J / w
-    t = np.where(b * Ts / J < 1e-9, undamped, damped)
-    return np.clip(np.nan_to_num(t, nan=Ts, posinf=Ts, neginf=0.0), 0.0, Ts)
+    ``ln(1 − ω₀·b/w)·J/b``, or ``−ω₀·J/w`` without damping; clipped to [0, Ts] (NaN: Ts).
+
+    ``undamped_possible`` False: every ``b`` is known to be above the damping threshold (so
+    b > 0); the velocity reverses only against the drive (ω₀·w < 0), so the logarithm's
+    argument exceeds 1 and nothing divides by zero: no floating-point state to set aside."""
+    if undamped_possible:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.log(1.0 - omega * b / w) * J / b
+            undamped = b * Ts / J < 1e-9
+            if np.count_nonzero(undamped):
+                t = np.where(undamped, -omega * J / w, t)
+    else:
+        t = np.log(1.0 - omega * b / w) * J / b
+    t = t.clip(0.0, Ts)  # +inf -> Ts, -inf -> 0
+    return np.where(np.isnan(t), Ts, t)
 
 
 def settled_start(c: LoopConstants, command0):

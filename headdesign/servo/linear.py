@@ -23,12 +23,24 @@ def build_plant_tf(params: ServoParameters, load: ServoLoad):
     return ct.tf([params.torque_per_duty_Nm], [J, params.viscous_friction_Nms_rad + params.emf_damping_Nms_rad, 0.0])
 
 
-def build_pid_tf(gains: Gains, Ts: float):
-    """The firmware's discrete PID: backward-Euler integral, backward-difference derivative."""
+_Z_TERMS: dict = {}
+
+
+def _z_terms(Ts: float):
+    """``z``, ``z - 1`` and ``Ts·z`` at the sample period (built once per period: the tuner
+    builds thousands of PIDs; the same transfer functions every time)."""
     import control as ct
 
-    z = ct.tf([1.0, 0.0], [1.0], Ts)
-    return gains.kp + gains.ki * Ts * z / (z - 1) + gains.kd * (z - 1) / (Ts * z)
+    if Ts not in _Z_TERMS:
+        z = ct.tf([1.0, 0.0], [1.0], Ts)
+        _Z_TERMS[Ts] = (z, z - 1, Ts * z)
+    return _Z_TERMS[Ts]
+
+
+def build_pid_tf(gains: Gains, Ts: float):
+    """The firmware's discrete PID: backward-Euler integral, backward-difference derivative."""
+    z, z_minus_1, Ts_z = _z_terms(Ts)
+    return gains.kp + gains.ki * Ts * z / z_minus_1 + gains.kd * z_minus_1 / Ts_z
 
 
 def build_plant_dtf(params: ServoParameters, load: ServoLoad):
@@ -54,15 +66,23 @@ def build_closed_loop_nlsys(params: ServoParameters, load: ServoLoad, gains: Gai
     import control as ct
 
     c = make_loop(params, load, (gains.kp, gains.ki, gains.kd), 1)
+    last = [(None, None)]  # python-control asks for the output, then the update, of the same (x, u)
+
+    def step(x, u):
+        key = (np.asarray(x).tobytes(), np.asarray(u).tobytes())
+        seen, out = last[0]
+        if seen != key:
+            theta, omega, integ, e_prev = (np.array([v]) for v in x)
+            out = loop_step(c, theta, omega, integ, e_prev, np.atleast_1d(u)[:1])
+            last[0] = (key, out)
+        return out
 
     def updfcn(t, x, u, params_):
-        theta, omega, integ, e_prev = (np.array([v]) for v in x)
-        th, om, integ, e, *_ = loop_step(c, theta, omega, integ, e_prev, np.atleast_1d(u)[:1])
+        th, om, integ, e, *_ = step(x, u)
         return np.array([th[0], om[0], integ[0], e[0]])
 
     def outfcn(t, x, u, params_):
-        theta, omega, integ, e_prev = (np.array([v]) for v in x)
-        *_, y, duty, current = loop_step(c, theta, omega, integ, e_prev, np.atleast_1d(u)[:1])
+        *_, y, duty, current = step(x, u)
         return np.array([x[0], y[0], duty[0], current[0]])
 
     return ct.nlsys(updfcn, outfcn, dt=c.Ts, states=["theta", "omega", "integral", "e_prev"], inputs=["command"],

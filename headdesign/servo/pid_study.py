@@ -27,7 +27,7 @@ from .parameters import ServoModel
 from .servo_load import ServoLoad, compute_servo_load
 from .simulate import Gains
 from .step_metrics import StepSpec
-from .tune import TuneOutcome, check_robustness, step_response, tune_optimizer, tune_paper_procedure, verify
+from .tune import TuneOutcome, check_robustness, run_side_by_side, step_response, tune_optimizer, tune_paper_procedure, verify
 
 JOINTS = ("left_pan", "right_pan", "tilt")
 
@@ -246,31 +246,69 @@ class PidResult:
 _TUNING_CACHE: dict = {}
 
 
+def _tuning_key(model: ServoModel, load: ServoLoad, spec: StepSpec, optimizer: dict):
+    return (model.parameters, model.firmware, load.inertia_kgm2, load.gravity_amplitude_Nm, load.gravity_phase_rad, spec,
+            tuple(sorted(optimizer.items())))
+
+
 def _tune_cached(model: ServoModel, load: ServoLoad, spec: StepSpec, optimizer: dict):
     """Both tuners for one (servo, load, spec); identical servos (the mirrored pans, the same
     pans in two designs) are tuned once per process."""
-    key = (model.parameters, model.firmware, load.inertia_kgm2, load.gravity_amplitude_Nm, load.gravity_phase_rad, spec,
-           tuple(sorted(optimizer.items())))
+    key = _tuning_key(model, load, spec, optimizer)
     if key not in _TUNING_CACHE:
         _TUNING_CACHE[key] = (tune_paper_procedure(model, load, spec), tune_optimizer(model, load, spec, **optimizer))
     return _TUNING_CACHE[key]
+
+
+def _tune_side_by_side(cases) -> None:
+    """Tune the distinct (servo, load, spec, optimizer) ``cases`` not tuned yet side by side
+    (:func:`headdesign.servo.tune.run_side_by_side`: the same gains as one after the other,
+    their step simulations in one batch) into the cache :func:`_tune_cached` reads."""
+    todo = {}
+    for model, load, spec, optimizer in cases:
+        key = _tuning_key(model, load, spec, optimizer)
+        if key not in _TUNING_CACHE and key not in todo:
+            todo[key] = (model, load, spec, optimizer)
+    if len(todo) < 2:
+        return
+    results = run_side_by_side([lambda m=m, ld=ld, sp=sp, o=o: (tune_paper_procedure(m, ld, sp), tune_optimizer(m, ld, sp, **o))
+                                for m, ld, sp, o in todo.values()])
+    _TUNING_CACHE.update(zip(todo, results))
+
+
+def _spec_problem(study: PidStudy, design, j: str, model: ServoModel) -> StudyError | None:
+    spec = study.spec[j]
+    if model.parameters.latency_s >= spec.settle_by_s:
+        return StudyError(study.path, "spec.duration_s", f"leaves no time to settle after the {j} servo's {model.parameters.latency_s} s latency")
+    lim = design.joints[j]
+    for post in spec.postures_rad:
+        if not (lim.lower_rad <= post and post + spec.amplitude_rad <= lim.upper_rad):
+            return StudyError(study.path, f"spec.postures_deg.{j}", f"a step from {math.degrees(post):g} deg leaves the joint range")
+    return None
 
 
 def run_pid_study(study: PidStudy, progress=None) -> PidResult:
     design = load_design(study.design)
     head = build_head_model(design)
     res = PidResult(study.title, design.name, design.principle)
+    # The joints before the first with a bad spec are tuned (side by side); that one raises below, as it always has.
+    servos, ready = {}, []
     for j in JOINTS:
-        model = load_servo_model(study.servos[j])
-        load = compute_servo_load(head, j, source=f"design {design.name}")
+        servos[j] = (load_servo_model(study.servos[j]), compute_servo_load(head, j, source=f"design {design.name}"))
+        if _spec_problem(study, design, j, servos[j][0]) is not None:
+            break
+        ready.append(j)
+    if progress:
+        for j in ready:
+            progress(f"tuning {design.name}/{j}")
+    _tune_side_by_side([(*servos[j], study.spec[j], study.optimizer) for j in ready])
+    for j in JOINTS:
+        model, load = servos[j]
         spec = study.spec[j]
-        if model.parameters.latency_s >= spec.settle_by_s:
-            raise StudyError(study.path, "spec.duration_s", f"leaves no time to settle after the {j} servo's {model.parameters.latency_s} s latency")
-        lim = design.joints[j]
-        for post in spec.postures_rad:
-            if not (lim.lower_rad <= post and post + spec.amplitude_rad <= lim.upper_rad):
-                raise StudyError(study.path, f"spec.postures_deg.{j}", f"a step from {math.degrees(post):g} deg leaves the joint range")
-        if progress:
+        problem = _spec_problem(study, design, j, model)
+        if problem is not None:
+            raise problem
+        if progress and j not in ready:
             progress(f"tuning {design.name}/{j}")
         procedure, opt = _tune_cached(model, load, spec, study.optimizer)
         pg = None
@@ -296,9 +334,10 @@ def tuned_gains(study: PidStudy) -> dict:
     design = load_design(study.design)
     head = build_head_model(design)
     out = {}
+    servos = {j: (load_servo_model(study.servos[j]), compute_servo_load(head, j, source=f"design {design.name}")) for j in JOINTS}
+    _tune_side_by_side([(*servos[j], study.spec[j], study.optimizer) for j in JOINTS])
     for j in JOINTS:
-        model = load_servo_model(study.servos[j])
-        load = compute_servo_load(head, j, source=f"design {design.name}")
+        model, load = servos[j]
         procedure, opt = _tune_cached(model, load, study.spec[j], study.optimizer)
         out[j] = (ServoTuning(j, model, load, procedure, opt).selected.gains, study.spec[j], Path(study.servos[j]).resolve())
     return out

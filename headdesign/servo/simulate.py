@@ -75,13 +75,19 @@ def delay_command(command, latency_s_or_params, Ts: float | None = None):
     cmd2 = cmd[:, None] if one else cmd
     K, B = cmd2.shape
     delay = np.broadcast_to(np.ceil(np.asarray(lat, float) / Ts - 1e-9).astype(int), (B,))
-    rows = np.arange(K)[:, None] - delay[None, :]
-    seen = np.where(rows >= 0, cmd2[np.clip(rows, 0, K - 1), np.arange(B)], cmd2[0])
+    if B and np.all(delay == delay[0]) and delay[0] >= 0:  # one delay for all: a shift of the rows
+        d = min(int(delay[0]), K)
+        seen = np.empty((K, B))
+        seen[d:] = cmd2[:K - d]
+        seen[:d] = cmd2[0]
+    else:
+        rows = np.arange(K)[:, None] - delay[None, :]
+        seen = np.where(rows >= 0, cmd2[np.clip(rows, 0, K - 1), np.arange(B)], cmd2[0])
     return seen[:, 0] if one else seen
 
 
 def simulate(params: ServoParameters | dict, load: ServoLoad | dict, gains, command_rad,
-             theta0_rad=None, noise_rad: float = 0.0, rng=None) -> StepResponse:
+             theta0_rad=None, noise_rad: float = 0.0, rng=None, positions_only: bool = False) -> StepResponse:
     """Closed-loop response of a batch of servos to a command trajectory.
 
     Args:
@@ -94,6 +100,8 @@ def simulate(params: ServoParameters | dict, load: ServoLoad | dict, gains, comm
         theta0_rad: The command the servo has settled at before the run (default: the first
             command); with integral action it rests there, without it it sags under gravity.
         noise_rad: Standard deviation of encoder jitter added before quantisation.
+        positions_only: Keep the true positions only (``measured_rad``, ``duty``, ``current_A``
+            None): what the tuner's step metrics need, and cheaper.
 
     Returns:
         :class:`StepResponse` with arrays (K, B).
@@ -112,14 +120,23 @@ def simulate(params: ServoParameters | dict, load: ServoLoad | dict, gains, comm
     theta, integ = settled_start(c, theta0)
     omega = np.zeros(B)
     rng = rng if rng is not None else np.random.default_rng(0)
-    out = {k: np.empty((K, B)) for k in ("theta", "y", "u", "i")}
     e_prev = r_seen[0] - np.round(theta / c.count_rad) * c.count_rad
-    for k in range(K):
-        jitter = rng.normal(0.0, noise_rad, B) if noise_rad > 0 else 0.0
-        out["theta"][k] = theta
-        theta, omega, integ, e_prev, out["y"][k], out["u"][k], out["i"][k] = loop_step(c, theta, omega, integ, e_prev, r_seen[k], jitter)
+    noisy = noise_rad > 0
+    th_out = np.empty((K, B))
+    if positions_only:
+        y_out = u_out = i_out = None
+        for k in range(K):
+            th_out[k] = theta
+            theta, omega, integ, e_prev, *_ = loop_step(c, theta, omega, integ, e_prev, r_seen[k],
+                                                        rng.normal(0.0, noise_rad, B) if noisy else 0.0, current=False)
+    else:
+        y_out, u_out, i_out = (np.empty((K, B)) for _ in range(3))
+        for k in range(K):
+            th_out[k] = theta
+            theta, omega, integ, e_prev, y_out[k], u_out[k], i_out[k] = loop_step(
+                c, theta, omega, integ, e_prev, r_seen[k], rng.normal(0.0, noise_rad, B) if noisy else 0.0)
     t = np.arange(K) * c.Ts
-    return StepResponse(t, np.asarray(cmd, float), out["theta"], out["y"], out["u"], out["i"])
+    return StepResponse(t, np.asarray(cmd, float), th_out, y_out, u_out, i_out)
 
 
 def step_command(amplitude_rad: float, t_end_s: float, Ts: float, start_rad: float = 0.0, t_step_s: float = 0.01) -> np.ndarray:

@@ -112,3 +112,93 @@ def compute_step_metrics(t, theta, posture, spec: StepSpec, duty=None, current=N
         settled=settled,
         reversals=reversals,
     )
+
+
+def compute_step_metrics_batch(t, theta, postures, spec: StepSpec, settling_if_within: bool = False) -> dict:
+    """:func:`compute_step_metrics` of many responses at once, the numbers the tuner uses.
+
+    ``theta`` is (K, n), ``postures`` (n,). Returns lists (n,): ``settling_time_s``,
+    ``overshoot_rad``, ``steady_state_error_rad``, ``fluctuation_rad``, ``settled``,
+    ``reversals``, each the value :func:`compute_step_metrics` gives for that column (the
+    same operations on the same numbers: python-control's ``step_info`` is called once on
+    the columns as the outputs of one response, the trend is fitted column by column).
+
+    ``settling_if_within``: the settling time only of the columns that stay in the band over
+    the hold window (inf for the others: they are not settled whatever it is)."""
+    import control as ct
+
+    A = spec.amplitude_rad
+    theta = np.asarray(theta, dtype=float)
+    n = theta.shape[1]
+    post = np.asarray(postures, dtype=float)
+    sel = t >= spec.t_step_s - 1e-12
+    tt = t[sel] - t[sel][0]
+    Y = np.ascontiguousarray(theta[sel].T) - post[:, None]  # (n, steps): row i is compute_step_metrics' y
+    hold = t >= t[-1] - spec.hold_s + 1e-12
+    Yh = np.ascontiguousarray(theta[hold].T) - post[:, None]
+    peak = np.max(Y, axis=1).tolist()
+    within_rows = np.all(np.abs(Yh - A) <= spec.band_rad * (1 + 1e-9), axis=1)
+    within = within_rows.tolist()
+    if settling_if_within:
+        settling = [math.nan] * n
+        rows = np.flatnonzero(within_rows)
+        for r, ts in zip(rows.tolist(), _settling_times(ct, Y[rows], tt, A, spec.band_rad / A)):
+            settling[r] = ts
+    else:
+        settling = _settling_times(ct, Y, tt, A, spec.band_rad / A)
+    th_ = t[hold]
+    x = th_ - th_[0]
+    if Yh.shape[1] > 2:
+        coef = np.array([np.polyfit(x, Yh[i], 1) for i in range(n)]).T  # (2, n)
+        trend = np.polyval(coef[:, :, None], x[None, :])
+    else:
+        trend = Yh
+    fluct = np.ptp(Yh - trend, axis=1).tolist()
+    sse = np.abs(np.mean(Yh, axis=1) - A).tolist()
+    reversals = _reversals(np.diff(Yh, axis=1)).tolist()
+    out = {"settling_time_s": [], "overshoot_rad": [], "steady_state_error_rad": sse, "fluctuation_rad": fluct, "settled": [],
+           "reversals": reversals}
+    for i in range(n):
+        ts = settling[i]
+        out["overshoot_rad"].append(max(0.0, peak[i] - A))
+        out["settled"].append(within[i] and math.isfinite(ts) and ts <= spec.settle_by_s + 1e-12)
+        out["settling_time_s"].append(ts if math.isfinite(ts) else math.inf)
+    return out
+
+
+def _settling_times(ct, Y, tt, A, threshold) -> list:
+    """``step_info``'s settling time of each row of ``Y`` (inf where it fails, as in
+    :func:`compute_step_metrics`). The rows that reach 90 % of the step go to one call (its
+    outputs); python-control 0.10 raises on a row that never does, so those go one by one."""
+    reach = np.any(Y - 0.9 * A >= 0, axis=1)
+    out = [math.inf] * Y.shape[0]
+    rows = np.flatnonzero(reach)
+    alone = np.flatnonzero(~reach).tolist()
+    if rows.size:
+        try:
+            info = ct.step_info(Y[rows][:, None, :], timepts=tt, final_output=[[A]] * rows.size, SettlingTimeThreshold=threshold)
+        except IndexError:
+            alone = list(range(Y.shape[0]))
+        else:
+            for r, row in zip(rows.tolist(), info):
+                out[r] = float(row[0]["SettlingTime"])
+    for r in alone:
+        try:
+            out[r] = float(ct.step_info(Y[r], timepts=tt, final_output=A, SettlingTimeThreshold=threshold)["SettlingTime"])
+        except IndexError:  # python-control 0.10 fails when the response never reaches 10 %
+            out[r] = math.inf
+    return out
+
+
+def _reversals(dv):
+    """Direction reversals of each row of ``dv`` (the steps of the hold window), steps of at
+    most 1e-12 rad left out: :func:`compute_step_metrics`' count, row by row."""
+    s = np.where(np.abs(dv) > 1e-12, np.sign(dv), 0.0)
+    kept = s != 0
+    m = s.shape[1]
+    if m == 0:
+        return np.zeros(s.shape[0], dtype=int)
+    last = np.maximum.accumulate(np.where(kept, np.arange(m), -1), axis=1)  # the last kept step at or before
+    prev = np.concatenate([np.full((s.shape[0], 1), -1), last[:, :-1]], axis=1)
+    prev_sign = np.take_along_axis(s, np.maximum(prev, 0), axis=1)
+    return np.count_nonzero(kept & (prev >= 0) & (s != prev_sign), axis=1)

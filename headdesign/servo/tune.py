@@ -20,7 +20,10 @@ given); margins ``stability_margins`` of the discrete loop; the reported respons
 
 from __future__ import annotations
 
+import contextvars
+import itertools
 import math
+import threading
 import warnings
 from dataclasses import dataclass, field, fields, replace
 
@@ -29,8 +32,8 @@ import numpy as np
 from .linear import build_closed_loop_nlsys, build_loop_tf, build_plant_dtf, initial_state
 from .parameters import ServoModel
 from .servo_load import ServoLoad
-from .simulate import Gains, delay_command, simulate, step_command
-from .step_metrics import StepMetrics, StepSpec, compute_step_metrics
+from .simulate import Gains, StepResponse, delay_command, simulate, step_command
+from .step_metrics import StepMetrics, StepSpec, compute_step_metrics, compute_step_metrics_batch
 
 
 def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpec, variants=None):
@@ -47,20 +50,162 @@ def _batch_metrics(model: ServoModel, load: ServoLoad, kp, ki, kd, spec: StepSpe
     cmds = np.stack([step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, post, spec.t_step_s)
                      for post in spec.postures_rad], axis=1)
     params = {f.name: np.repeat([getattr(v, f.name) for v in variants], P * B) for f in fields(type(p))}
-    r = simulate(params, load, (np.tile(kp, P * V), np.tile(ki, P * V), np.tile(kd, P * V)), np.tile(np.repeat(cmds, B, axis=1), (1, V)))
+    r = _simulate_positions(params, load, (np.tile(kp, P * V), np.tile(ki, P * V), np.tile(kd, P * V)), np.tile(np.repeat(cmds, B, axis=1), (1, V)))
+    # compute_step_metrics of every column, in one pass over the batch.
+    m = compute_step_metrics_batch(r.t_s, r.position_rad, np.tile(np.repeat(np.asarray(spec.postures_rad, float), B), V), spec,
+                                   settling_if_within=True)  # an unsettled column's settling time is not used
     worst = {"settling_time_s": np.zeros(B), "overshoot_rad": np.zeros(B), "fluctuation_rad": np.zeros(B),
              "sse_rad": np.zeros(B), "settled": np.ones(B, bool), "reversals": np.zeros(B, int)}
     for v in range(V):
-        for k, posture in enumerate(spec.postures_rad):
+        for k in range(P):
             for b in range(B):
-                m = compute_step_metrics(r.t_s, r.position_rad[:, (v * P + k) * B + b], posture, spec)
-                worst["settling_time_s"][b] = max(worst["settling_time_s"][b], m.settling_time_s if m.settled else math.inf)
-                worst["overshoot_rad"][b] = max(worst["overshoot_rad"][b], m.overshoot_rad)
-                worst["fluctuation_rad"][b] = max(worst["fluctuation_rad"][b], m.fluctuation_rad)
-                worst["sse_rad"][b] = max(worst["sse_rad"][b], m.steady_state_error_rad)
-                worst["settled"][b] &= m.settled
-                worst["reversals"][b] = max(worst["reversals"][b], m.reversals)
+                col = (v * P + k) * B + b
+                settled = m["settled"][col]
+                worst["settling_time_s"][b] = max(worst["settling_time_s"][b], m["settling_time_s"][col] if settled else math.inf)
+                worst["overshoot_rad"][b] = max(worst["overshoot_rad"][b], m["overshoot_rad"][col])
+                worst["fluctuation_rad"][b] = max(worst["fluctuation_rad"][b], m["fluctuation_rad"][col])
+                worst["sse_rad"][b] = max(worst["sse_rad"][b], m["steady_state_error_rad"][col])
+                worst["settled"][b] &= settled
+                worst["reversals"][b] = max(worst["reversals"][b], m["reversals"][col])
     return worst
+
+
+# --------------------------------------------------------------------------------------------
+# Tunings side by side: their simulations as one batch.
+_LOCAL = threading.local()
+
+
+def _simulate_positions(params, load, gains, cmds) -> StepResponse:
+    """``simulate(..., positions_only=True)``; in a tuning run by :func:`run_side_by_side`,
+    together with the simulations the other tunings are waiting for."""
+    box = getattr(_LOCAL, "side_by_side", None)
+    if box is None:
+        return simulate(params, load, gains, cmds, positions_only=True)
+    return box.simulate(params, load, gains, cmds)
+
+
+class _SideBySide:
+    """The simulations of tunings running side by side (:func:`run_side_by_side`).
+
+    Each tuning has a thread, but one thread runs at a time: it holds ``cond``'s lock while it
+    works and lets it go only while it waits here for a simulation. When every tuning still
+    running is waiting, their requests are simulated as the columns of one batch: the columns
+    of a batch do not interact, so each gets the numbers it gets alone, and the firmware loop
+    makes one pass over all of them instead of one pass each (it costs per pass more than per
+    column)."""
+
+    def __init__(self, n: int):
+        self.cond = threading.Condition()
+        self.active = n
+        self.pending: dict = {}
+        self.done: dict = {}
+        self.tickets = itertools.count()
+
+    def simulate(self, params, load, gains, cmds) -> StepResponse:  # called holding self.cond
+        ticket = next(self.tickets)
+        self.pending[ticket] = (params, load, gains, np.asarray(cmds, dtype=float))
+        while ticket not in self.done:
+            if len(self.pending) >= self.active:
+                self._run_pending()
+            else:
+                self.cond.wait()
+        ok, value = self.done.pop(ticket)
+        if not ok:
+            raise value
+        return value
+
+    def leave(self) -> None:  # called holding self.cond
+        self.active -= 1
+        self.cond.notify_all()
+
+    def _run_pending(self) -> None:
+        requests, self.pending = self.pending, {}
+        try:
+            groups: dict = {}
+            for ticket, (params, load, gains, cmds) in requests.items():
+                groups.setdefault(_merge_key(params, cmds) or ("alone", ticket), []).append(ticket)
+            for key, tickets in groups.items():
+                if key[0] != "alone" and len(tickets) > 1:
+                    try:
+                        self.done.update(zip(tickets, [(True, r) for r in _simulate_merged([requests[t] for t in tickets])]))
+                        continue
+                    except Exception:  # noqa: BLE001 - each request again on its own, to fail (or not) as it would alone
+                        pass
+                for t in tickets:
+                    try:
+                        self.done[t] = (True, simulate(*requests[t], positions_only=True))
+                    except Exception as e:  # noqa: BLE001 - raised in the thread that asked
+                        self.done[t] = (False, e)
+        except BaseException as e:  # noqa: BLE001 - every request gets an answer, or its thread would wait for ever
+            for t in requests:
+                self.done.setdefault(t, (False, e))
+        finally:
+            self.cond.notify_all()
+
+
+def _merge_key(params, cmds):
+    """Requests with the same key can share a batch: the same number of samples and one
+    sample period (a batch has one)."""
+    Ts = np.asarray(params.get("sample_period_s") if isinstance(params, dict) else None, dtype=float)
+    if cmds.ndim != 2 or Ts.ndim != 1 or not Ts.size or not np.all(Ts == Ts[0]):
+        return None
+    return ("batch", cmds.shape[0], float(Ts[0]))
+
+
+def _simulate_merged(requests) -> list:
+    """One simulation of the columns of several requests (params dicts of arrays, loads,
+    gains, commands (K, n)); the response of each request, as :func:`simulate` gives it."""
+    from ._loop import _LOAD_NAMES, _PARAM_NAMES
+
+    sizes = [cmds.shape[1] for *_, cmds in requests]
+
+    def column(value, n):
+        return np.broadcast_to(np.asarray(value, dtype=float), (n,))
+
+    params = {k: np.concatenate([column(p[k], n) for (p, *_), n in zip(requests, sizes)]) for k in _PARAM_NAMES}
+    load = {k: np.concatenate([column(ld[k] if isinstance(ld, dict) else getattr(ld, k), n) for (_, ld, *_), n in zip(requests, sizes)])
+            for k in _LOAD_NAMES}
+    gains = tuple(np.concatenate([column(g[i], n) for (_, _, g, _), n in zip(requests, sizes)]) for i in range(3))
+    r = simulate(params, load, gains, np.concatenate([cmds for *_, cmds in requests], axis=1), positions_only=True)
+    out, start = [], 0
+    for (*_, cmds), n in zip(requests, sizes):
+        out.append(StepResponse(r.t_s, cmds, np.ascontiguousarray(r.position_rad[:, start:start + n]), None, None, None))
+        start += n
+    return out
+
+
+def run_side_by_side(jobs) -> list:
+    """Run the zero-argument callables ``jobs`` (tunings) with their step simulations merged
+    (see :class:`_SideBySide`); their results in order. The numbers are those of running them
+    one after the other; a job that raises raises here (the first such in order), after all
+    have run."""
+    jobs = list(jobs)
+    if len(jobs) < 2:
+        return [job() for job in jobs]
+    box = _SideBySide(len(jobs))
+    results: list = [None] * len(jobs)
+
+    def body(i, job):
+        with box.cond:
+            _LOCAL.side_by_side = box
+            try:
+                results[i] = (True, job())
+            except BaseException as e:  # noqa: BLE001 - re-raised by the caller's thread
+                results[i] = (False, e)
+            finally:
+                _LOCAL.side_by_side = None
+                box.leave()
+
+    threads = [threading.Thread(target=contextvars.copy_context().run, args=(body, i, job), name=f"tuning-{i}", daemon=True)
+               for i, job in enumerate(jobs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for ok, value in results:
+        if not ok:
+            raise value
+    return [value for _, value in results]
 
 
 MARGIN_GRID_POINTS = 1000
@@ -70,6 +215,18 @@ MARGIN_GRID_POINTS = 1000
 def margin_frequencies_rad_s(sample_period_s: float) -> np.ndarray:
     """The fixed grid the margins are found on (see :func:`compute_margins`)."""
     return np.logspace(-3.0, math.log10(math.pi / sample_period_s), MARGIN_GRID_POINTS)[:-1]
+
+
+_GRIDS: dict = {}
+
+
+def _margin_grid(sample_period_s: float) -> np.ndarray:
+    """:func:`margin_frequencies_rad_s`, made once per sample period (read-only)."""
+    if sample_period_s not in _GRIDS:
+        w = margin_frequencies_rad_s(sample_period_s)
+        w.setflags(write=False)
+        _GRIDS[sample_period_s] = w
+    return _GRIDS[sample_period_s]
 
 
 def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains, plant_dtf=None) -> dict:
@@ -92,14 +249,94 @@ def compute_margins(model: ServoModel, load: ServoLoad, gains: Gains, plant_dtf=
         # where python-control evaluates the loop near zero frequency. Nothing else is hidden.
         warnings.filterwarnings("ignore", message="(divide by zero|invalid value) encountered", category=RuntimeWarning,
                                 module=r"control\.")
-        frd = ct.frd(L, margin_frequencies_rad_s(model.parameters.sample_period_s), smooth=True)
-        gm, pm, _, wpc, wgc, _ = ct.stability_margins(frd)
+        # The response on the grid; stability_margins fits its own interpolating spline to it
+        # (a smooth FRD passed in would be fitted twice, the first fit unused).
+        frd = ct.frd(L, _margin_grid(model.parameters.sample_period_s))
+        with _vectorised_frd_eval(frd):
+            gm, pm, _, wpc, wgc, _ = ct.stability_margins(frd)
     cl = ct.feedback(L, 1)
     stable = bool(np.all(np.abs(cl.poles()) < 1.0))
     gm_db = 20 * math.log10(gm) if gm is not None and np.isfinite(gm) and gm > 0 else math.inf
     return {"phase_deg": float(pm) if np.isfinite(pm) else math.inf, "gain_db": gm_db,
             "phase_crossover_rad_s": float(wpc) if np.isfinite(wpc) else None,
             "gain_crossover_rad_s": float(wgc) if np.isfinite(wgc) else None, "closed_loop_stable": stable}
+
+
+VECTORISED_FRD_EVAL = True
+"""Evaluate python-control's interpolating FRD at all the frequencies of a call at once
+during :func:`compute_margins` (see :func:`_vectorised_frd_eval`). False: python-control's
+own evaluation, one frequency at a time (the same numbers; the margins then take about
+ten times as long)."""
+
+_FRD_PATCH = {"lock": threading.Lock(), "depth": 0, "original": None, "verified": None, "helpers": None}
+
+
+def _frd_eval_at_once(self, omega, squeeze=None):
+    """``FrequencyResponseData.eval`` of a SISO interpolating FRD with one ``splev`` call
+    for all the frequencies instead of one call per frequency (python-control 0.10's loop):
+    scipy's spline is evaluated point by point either way, so the values are the same; any
+    other case goes to python-control's own ``eval``."""
+    if _FRD_PATCH["helpers"] is None:
+        from control.lti import _process_frequency_response
+        from scipy.interpolate import splev
+
+        _FRD_PATCH["helpers"] = (_process_frequency_response, splev)
+    _process_frequency_response, splev = _FRD_PATCH["helpers"]
+    w = np.array(omega, ndmin=1)
+    if self._ifunc is None or self._ifunc.shape != (1, 1) or w.ndim != 1 or np.iscomplexobj(w):
+        return _FRD_PATCH["original"](self, omega, squeeze=squeeze)
+    out = np.empty((1, 1, len(w)), dtype=complex)
+    if len(w):
+        re, im = splev(w, self._ifunc[0, 0], der=0)
+        out[0, 0, :] = re + 1.0j * im
+    return _process_frequency_response(self, omega, out, squeeze=squeeze)
+
+
+class _vectorised_frd_eval:
+    """While python-control's ``stability_margins`` runs on the fixed grid: its FRD method
+    evaluates the interpolated response on the whole grid three times (phase, gain, distance
+    to -1), each by a Python loop of one ``splev`` per frequency, which took ~90 % of a
+    tuning's margins. Inside this context the class's ``eval`` is :func:`_frd_eval_at_once`
+    (the same margins algorithm, the same numbers; thread-safe, restored on exit). The first
+    use in a process checks on ``frd``'s grid that both evaluations agree bit for bit, and
+    keeps python-control's own if they do not (another scipy or python-control)."""
+
+    def __init__(self, frd):
+        self.frd = frd
+        self.active = False
+
+    def __enter__(self):
+        from control import frdata
+
+        if not VECTORISED_FRD_EVAL:
+            return self
+        P = _FRD_PATCH
+        with P["lock"]:
+            cls = frdata.FrequencyResponseData
+            if P["depth"] == 0:
+                P["original"] = cls.eval
+            if P["verified"] is None:
+                probe = frdata.FRD(self.frd, smooth=True)
+                ref, fast = P["original"](probe, probe.omega), _frd_eval_at_once(probe, probe.omega)
+                P["verified"] = bool(np.array_equal(ref, fast, equal_nan=True) and np.array_equal(np.signbit(ref.real), np.signbit(fast.real))
+                                     and np.array_equal(np.signbit(ref.imag), np.signbit(fast.imag)))
+            if not P["verified"]:
+                return self
+            cls.eval = _frd_eval_at_once
+            P["depth"] += 1
+            self.active = True
+        return self
+
+    def __exit__(self, *exc):
+        if self.active:
+            from control import frdata
+
+            P = _FRD_PATCH
+            with P["lock"]:
+                P["depth"] -= 1
+                if P["depth"] == 0:
+                    frdata.FrequencyResponseData.eval = P["original"]
+        return False
 
 
 def compute_minimum_move_time(model: ServoModel, load: ServoLoad, start_rad: float, amplitude_rad: float) -> float:
