@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 from tqdm import tqdm
 
@@ -66,9 +67,13 @@ def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: 
         workers = default_workers() if workers is None else workers
         if workers <= 1 or len(chunks) <= 1:
             out = []
-            for c in chunks:
+            last = time.monotonic()
+            for k, c in enumerate(chunks, start=1):
                 out.append(fn(shared, c))
                 bar.update()
+                if _NESTED is not None and len(chunks) > 1 and (time.monotonic() - last > 5.0 or k == len(chunks)):
+                    _NESTED(f"{label}: {k}/{len(chunks)}")  # a pipeline worker's long step says how far it is
+                    last = time.monotonic()
             return out
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed

@@ -142,8 +142,9 @@ def gaze_section(res) -> ReportPiece:
              _mean_ci(sc["closed_loop"]), fmt(sc["closed_loop"]["max_E_g_px"], 3)]]
     L.append(table([f"E_g (Eq. 19), {gz['trials']} trials", "mean (px)", "max (px)"], rows))
     L.append("")
-    L.append(f"The random scenes' means carry their {sc['confidence']:.0%} t interval (±); their max is at or above the E_g of at "
-             f"least {sc['max_bounds_fraction_of_scenes']:.1%} of all such scenes with {sc['confidence']:.0%} confidence (the largest "
+    conf = f"{sc['confidence'] * 100:.0f} %"
+    L.append(f"The random scenes' means carry their {conf} t interval (±); their max is at or above the E_g of at "
+             f"least {sc['max_bounds_fraction_of_scenes']:.1%} of all such scenes with {conf} confidence (the largest "
              f"of {sc['scenes']} independent draws, whatever their distribution).")
     L.append("")
     L.append(f"The paper's headline, a mean E_g under 3 px over its six trials (here {gz['trials']}, `gaze.trials`): **{'met' if res.meets_paper else 'NOT met'}** "

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared import once
 from .._frozen import freeze_fields
 from .. import _ranges as R
 from .._toml import Reader, read_toml
@@ -256,7 +257,8 @@ def _tune_cached(model: ServoModel, load: ServoLoad, spec: StepSpec, optimizer: 
     pans in two designs) are tuned once per process."""
     key = _tuning_key(model, load, spec, optimizer)
     if key not in _TUNING_CACHE:
-        _TUNING_CACHE[key] = (tune_paper_procedure(model, load, spec), tune_optimizer(model, load, spec, **optimizer))
+        _TUNING_CACHE[key] = once("servo_tuning", (key,), lambda: [(tune_paper_procedure(model, load, spec),
+                                                                   tune_optimizer(model, load, spec, **optimizer))])[0]
     return _TUNING_CACHE[key]
 
 
@@ -271,8 +273,10 @@ def _tune_side_by_side(cases) -> None:
             todo[key] = (model, load, spec, optimizer)
     if len(todo) < 2:
         return
-    results = run_side_by_side([lambda m=m, ld=ld, sp=sp, o=o: (tune_paper_procedure(m, ld, sp), tune_optimizer(m, ld, sp, **o))
-                                for m, ld, sp, o in todo.values()])
+    # once per run across its processes: a PID study and an envelope naming it tune the same servos
+    results = once("servo_tuning", tuple(todo), lambda: run_side_by_side(
+        [lambda m=m, ld=ld, sp=sp, o=o: (tune_paper_procedure(m, ld, sp), tune_optimizer(m, ld, sp, **o))
+         for m, ld, sp, o in todo.values()]))
     _TUNING_CACHE.update(zip(todo, results))
 
 
