@@ -96,6 +96,9 @@ def export_in_child(em, port, journal, said=None) -> int:
             sys.stderr = open(2, "w", encoding="utf-8", closefd=False)  # noqa: SIM115
             from headdesign.cli import main
 
+            # as a shell starts a command: Python's own SIGINT handler (a pytest-xdist worker
+            # ignores SIGINT, and a fork keeps that)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
             rc = main(["export", str(TUNING), "--design", str(DESIGN), "--port", port, "--journal", str(journal)])
         finally:
             sys.stdout.flush()

@@ -225,7 +225,10 @@ def test_a_signal_during_the_import_or_before_the_bus_is_one_line_and_130(tmp_pa
     out = tmp_path / "fw.json"
     argv = ["headdesign", "export", str(TUNING), "--design", str(DESIGN), "-o", str(out)]
     code = _AT_IMPORT.format(module=module, sig=sig, argv=argv, script=str(_console_script()))
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    # started as a shell starts a command, with the default handlers (a pytest-xdist worker
+    # ignores SIGINT, and an ignored signal stays ignored across exec)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert p.returncode == 130, (p.returncode, p.stderr)
     assert p.stderr.count("\n") == 1 and p.stderr.startswith("headdesign: interrupted"), p.stderr
     assert not out.exists()
