@@ -154,53 +154,13 @@ class Assembly:
         return float(sum(p.mass_kg for p in self.parts))
 
 
-_PLACED: dict = {}
-"""Placed solids of a component (frozen, shared by the parts that hold them), by the
-component's identity and the exact placement: a fit or sweep varies a few fields and places
-the same components at the same poses again and again."""
-
-_PLACED_MAX = 4096
-
-
 def _place(name: str, component, link: str, placement: pin.SE3) -> Part:
-    key = (id(component), placement.rotation.tobytes(), placement.translation.tobytes())
-    hit = _PLACED.get(key)
-    if hit is not None and hit[0] is component:
-        solids = hit[1]
-    else:
-        solids = tuple(s.moved(placement) for s in component.solids())
-        if len(_PLACED) >= _PLACED_MAX:
-            _PLACED.clear()
-        _PLACED[key] = (component, solids)  # holding the component keeps its id from being reused
+    solids = tuple(s.moved(placement) for s in component.solids())
     return Part(name, component.name, link, placement, solids)
 
 
-_ASSEMBLIES: dict = {}
-"""The last few assemblies, by the identity of their (frozen) design: a new design's
-:func:`check_layout` places its parts, and its URDF right after places them again."""
-
-_ASSEMBLIES_MAX = 16
-
-
 def build_assembly(design) -> Assembly:
-    """Place every component of ``design`` (see the module docstring for the frames).
-
-    The assembly is frozen; the last few are kept by the identity of their design, so a
-    design's assembly is built once however often it is asked for."""
-    params = getattr(type(design), "__dataclass_params__", None)
-    if params is None or not params.frozen:  # only a frozen design cannot change under its assembly
-        return _build_assembly(design)
-    hit = _ASSEMBLIES.get(id(design))
-    if hit is not None and hit[0] is design:
-        return hit[1]
-    asm = _build_assembly(design)
-    if len(_ASSEMBLIES) >= _ASSEMBLIES_MAX:
-        _ASSEMBLIES.pop(next(iter(_ASSEMBLIES)))
-    _ASSEMBLIES[id(design)] = (design, asm)  # holding the design keeps its id from being reused
-    return asm
-
-
-def _build_assembly(design) -> Assembly:
+    """Place every component of ``design`` (see the module docstring for the frames)."""
     cat, lay = design.catalogue, design.layout
     cam, servo, module, frame = cat.camera, cat.servo, cat.pose_module, cat.transmission_frame
     brace, ring, base = cat.braced_frame, cat.calibration_object, cat.base
@@ -294,24 +254,6 @@ def _build_assembly(design) -> Assembly:
     return Assembly(tuple(parts), tuple(joints), optical)
 
 
-_LAYOUTS_PASSED: dict = {}
-"""Inputs of :func:`check_layout` that passed it (see :func:`_layout_key`); a fit or sweep
-makes the same design many times over."""
-
-_LAYOUTS_PASSED_MAX = 4096
-
-
-def _layout_key(design):
-    """What :func:`check_layout`'s verdict depends on: the principle, catalogue, layout and
-    joint limits (the file name only goes into its messages). None when not hashable."""
-    key = (design.principle, design.catalogue, design.layout, design.joints)
-    try:
-        hash(key)
-    except TypeError:
-        return None
-    return key
-
-
 def check_layout(design) -> None:
     """Geometric feasibility that no URDF parser checks. Raises :class:`DesignError`.
 
@@ -320,37 +262,7 @@ def check_layout(design) -> None:
       range, and clear each other;
     - the braced frames reach the tilt shaft; the tilt load clears the base over the tilt
       range; the calibration objects and brackets stand on the base plate.
-
-    A design equal in all of :func:`_layout_key` to one that passed passes without being
-    checked again (a failure is checked, and reported, every time).
     """
-    key = _layout_key(design)
-    if key is not None and key in _LAYOUTS_PASSED:
-        return
-    _check_layout(design)
-    if key is not None:
-        if len(_LAYOUTS_PASSED) >= _LAYOUTS_PASSED_MAX:
-            _LAYOUTS_PASSED.clear()
-        _LAYOUTS_PASSED[key] = True
-
-
-_TILT_ROTATIONS: dict = {}
-
-
-def _tilt_rotations_T(lower: float, upper: float) -> np.ndarray:
-    """``pin.utils.rotate("y", -a).T`` at the 181 angles of the tilt sweep, stacked (181, 3, 3)
-    (each a transposed view, as the single products were)."""
-    k = (lower, upper)
-    if k not in _TILT_ROTATIONS:
-        if len(_TILT_ROTATIONS) > 64:
-            _TILT_ROTATIONS.clear()
-        R = np.stack([pin.utils.rotate("y", -a) for a in np.linspace(lower, upper, 181)])
-        R.setflags(write=False)
-        _TILT_ROTATIONS[k] = R.transpose(0, 2, 1)
-    return _TILT_ROTATIONS[k]
-
-
-def _check_layout(design) -> None:
     f = design.source_file
     cat, lay = design.catalogue, design.layout
     cam, servo, module, frame = cat.camera, cat.servo, cat.pose_module, cat.transmission_frame
@@ -382,10 +294,9 @@ def _check_layout(design) -> None:
         for size, center, sweep in footprints:
             xs = center[0] + np.array([-1, -1, 1, 1]) * size[0] / 2
             ys = center[1] + np.array([-1, 1, -1, 1]) * size[1] / 2
-            # Every angle at once: yr = xs·sin(a) + ys·cos(a), the corners' y over the sweep.
-            sin_a = np.array([math.sin(a) for a in sweep])[:, None]
-            cos_a = np.array([math.cos(a) for a in sweep])[:, None]
-            reach_y = max(reach_y, float(np.max(np.abs(xs * sin_a + ys * cos_a))))
+            for a in sweep:
+                yr = xs * math.sin(a) + ys * math.cos(a)
+                reach_y = max(reach_y, float(np.max(np.abs(yr))))
         if lay.pan_offset_m + reach_y > half_inner_w + 1e-12:
             raise DesignError(
                 f, "layout.pan_offset_m",
@@ -398,11 +309,13 @@ def _check_layout(design) -> None:
     if cat.braced_frame.size_m[2] < lay.tilt_axis_above_base_m:
         raise DesignError(f, "catalogue.braced_frame.size_m[2]", f"{cat.braced_frame.size_m[2]} m brackets do not reach the tilt shaft {lay.tilt_axis_above_base_m} m above the base")
     asm = build_assembly(design)
-    # The corners of every solid of the tilt load, in the tilt frame (the pan links' at q = 0).
-    corners = np.vstack([_corners_of(p.solids, _link_origin(asm, p)) for p in asm.parts if p.link != "base" and p.solids])
+    moving = [s for p in asm.parts if p.link != "base" for s in _solids_in_tilt_frame(asm, p)]
+    corners = np.vstack([s.corners() for s in moving])
     tl = design.joints["tilt"]
-    # The corners turned to each of 181 angles of the tilt range (corners @ R.T at each): the lowest z.
-    lowest = min(math.inf, float(np.min(np.matmul(corners, _tilt_rotations_T(tl.lower_rad, tl.upper_rad))[:, :, 2])))
+    lowest = math.inf
+    for a in np.linspace(tl.lower_rad, tl.upper_rad, 181):
+        R = pin.utils.rotate("y", -a)
+        lowest = min(lowest, float(np.min((corners @ R.T)[:, 2])))
     if lay.tilt_axis_above_base_m + lowest < 0:
         raise DesignError(
             f, "layout.tilt_axis_above_base_m",
@@ -412,35 +325,13 @@ def _check_layout(design) -> None:
     bx, by = cat.base.size_m[0] / 2, cat.base.size_m[1] / 2
     for p in asm.parts:
         if p.link == "base" and p.component in ("braced_frame", "calibration_object"):
-            c = _corners_of(p.solids)
+            c = np.vstack([s.corners() for s in p.solids])
             if np.any(np.abs(c[:, 0]) > bx + 1e-9) or np.any(np.abs(c[:, 1]) > by + 1e-9):
                 raise DesignError(f, "catalogue.base.size_m", f"{p.name} stands off the {cat.base.size_m[0]} x {cat.base.size_m[1]} m base plate")
 
 
-_CORNERS: dict = {}
-_CORNERS_MAX = 4096
-
-
-def _link_origin(asm: Assembly, part: Part):
-    """The placement of a pan-link part's link in the tilt frame at q = 0 (None in the tilt link)."""
+def _solids_in_tilt_frame(asm: Assembly, part: Part):
     if part.link == "transmission_frame":
-        return None
-    return next(j for j in asm.joints if j.child == part.link).origin
-
-
-def _corners_of(solids: tuple, origin: pin.SE3 | None = None) -> np.ndarray:
-    """The stacked corners of ``solids`` (moved by ``origin`` first when given), read-only;
-    kept by the identity of the solids (held here) and the exact origin: the placed solids are
-    shared between assemblies (see :func:`_place`)."""
-    key = (tuple(map(id, solids)), None if origin is None else (origin.rotation.tobytes(), origin.translation.tobytes()))
-    hit = _CORNERS.get(key)
-    if hit is not None and all(a is b for a, b in zip(hit[0], solids)):
-        return hit[1]
-    moved = solids if origin is None else [s.moved(origin) for s in solids]
-    c = np.vstack([s.corners() for s in moved])
-    c.setflags(write=False)
-    if len(_CORNERS) >= _CORNERS_MAX:
-        _CORNERS.clear()
-    _CORNERS[key] = (tuple(solids), c)
-    return c
-
+        return part.solids
+    j = next(j for j in asm.joints if j.child == part.link)
+    return [s.moved(j.origin) for s in part.solids]
