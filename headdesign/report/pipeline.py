@@ -39,7 +39,6 @@ class StudyRun:
     result: object
     seconds: float
     piece: ReportPiece | None = None
-    section_seconds: float = 0.0
 
 
 def load_studies(studies_dir: str | Path) -> list:
@@ -89,11 +88,8 @@ def _timed(study, say, explain: bool) -> StudyRun:
     t = time.perf_counter()
     result = run_study(study, say)
     seconds = time.perf_counter() - t
-    if needs_others(study):
-        return StudyRun(study, result, seconds)
-    t = time.perf_counter()
-    piece = render_section(study, result, explain).rendered()
-    return StudyRun(study, result, seconds, piece, time.perf_counter() - t)
+    piece = None if needs_others(study) else render_section(study, result, explain).rendered()
+    return StudyRun(study, result, seconds, piece)
 
 
 _QUEUE = None
@@ -105,13 +101,14 @@ def _init_worker(queue, folder) -> None:
     global _QUEUE
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
     _QUEUE = queue
-    parallel.run_nested(lambda msg: None)  # a study's own pools run in-process; its notes come through `say`
     _shared.use_run_folder(folder)
 
 
 def _worker(i: int, study, explain: bool) -> StudyRun:
-    say = (lambda msg: _QUEUE.put((i, msg))) if _QUEUE is not None else None
-    parallel.run_nested(say or (lambda msg: None))
+    def say(msg):
+        _QUEUE.put((i, msg))
+
+    parallel.run_nested(say)  # the study's own pools run in-process; its notes go to the parent
     return _timed(study, say, explain)
 
 
