@@ -1,0 +1,23 @@
+"""The collision stage (after dynamics, before servo): self-collision and clearance of a head
+(or any robot) from its URDF.
+
+Takes in a design (from :mod:`headdesign.design`, through its generated URDF) or any URDF file
+with its meshes and, optionally, an SRDF. Gives out a :class:`CollisionModel` (Pinocchio's
+``GeometryModel`` with coal shapes, reduced to the studied joints, the checked pairs and why
+every other pair is not checked), the signed distances of the checked pairs at a
+configuration, the :class:`Clearance` along a motion and the :class:`UsableRange` of a joint
+before two parts touch. Imports :mod:`headdesign.design` and :mod:`headdesign.dynamics` of the
+stages.
+
+Modules: :mod:`~.model` (building the model; the pair rule), :mod:`~.clearance` (clearance
+along configurations, usable joint ranges).
+"""
+
+from .clearance import Clearance, RangeEnd, UsableRange, clearance_along, usable_range
+from .model import CONTACT_M, CollisionModel, collision_model_for_design, collision_model_from_urdf
+
+__all__ = [
+    "CONTACT_M",
+    "Clearance", "CollisionModel", "RangeEnd", "UsableRange",
+    "clearance_along", "collision_model_for_design", "collision_model_from_urdf", "usable_range",
+]
