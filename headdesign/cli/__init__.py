@@ -20,6 +20,7 @@ from .check_commands import cmd_envelope, cmd_sweep
 from .gaze_commands import cmd_gaze
 from .optimal_gaze_commands import cmd_optimal_gaze
 from .design_commands import cmd_urdf
+from .init_commands import cmd_init
 from .report_commands import cmd_report, cmd_run
 from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_servo_recover, cmd_tune
 from .torque_commands import cmd_torque
@@ -54,6 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp):
         sp.add_argument("-q", "--quiet", action="store_true", help="print errors only")
+
+    ini = sub.add_parser("init", help="start a project: DIR/studies/, a copy of the shipped studies, ready for headdesign run",
+                         description="Write DIR/studies/: the studies, design files, servo models and gains headdesign ships, "
+                                     "byte for byte (every path inside them is relative to its file). Then run "
+                                     "`headdesign run` in DIR. Refused (exit 2, nothing written) when DIR/studies exists or DIR is a file.")
+    ini.add_argument("dir", metavar="DIR", help="the project folder (made if missing)")
+    # --urdf PACKAGE (to come): a design file for a URDF package, added by init_commands.project_files
+    common(ini)
+    ini.set_defaults(func=cmd_init)
 
     u = sub.add_parser("urdf", help="generate URDFs from design files", description="Generate one URDF per design file (checked with yourdfpy and Pinocchio before writing).")
     u.add_argument("designs", nargs="+", metavar="DESIGN.toml")
