@@ -109,6 +109,7 @@ def C(id, argv, *names, edits=None, drop=()):
 
 
 D = "studies/designs/bbcpd.toml"
+DC = "studies/designs/bbcpd_cad.toml"
 CAT = "studies/designs/catalogue.toml"
 SM = "studies/servos/ht_s_4315.toml"
 RM = "studies/servos/registers_sms_sts.toml"
@@ -163,6 +164,15 @@ def images_case(id, *names, old=None, new=None, argv=f"gaze {MF} --json c.json",
     edits = {**IMAGES, MF: MANIFEST if old is None else MANIFEST.replace(old, new, 1), **(files or {})}
     assert old is None or old in MANIFEST
     return C(id, argv, *names, edits=edits)
+
+
+def _open_box_stl() -> bytes:
+    """A 40 mm box with one face missing: not watertight, no volume."""
+    import trimesh
+
+    box = trimesh.creation.box((40.0, 40.0, 40.0))
+    box.update_faces(list(range(2, len(box.faces))))
+    return trimesh.exchange.stl.export_stl(box)
 
 
 def design_edit(old, new):
@@ -560,6 +570,24 @@ CASES = [
       edits={"studies/odd.toml": 'schema_version = 1\nkind = "dance"\ntitle = "x"\n'}),
     C("run-bad-study-late", "run --studies studies --report rep --urdf-dir u", "tiago_pro_head.toml", "profile.speed_deg_s",
       edits={"studies/tiago_pro_head.toml": ("speed_deg_s = 90.0", "speed_deg_s = -90.0")}),
+    # ------------------------------------------------------------------ mesh parts (catalogue meshes)
+    C("mesh-missing", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh", "not found",
+      edits={DC: ("parts/camera.stl", "parts/nope.stl")}),
+    C("mesh-unknown-format", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh", ".xyz",
+      edits={DC: ("parts/camera.stl", "parts/camera.xyz"), "studies/designs/parts/camera.xyz": "0 0 0\n1 0 0\n0 1 0\n"}),
+    C("mesh-unit-absent", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh_unit",
+      edits={DC: ('camera = { mesh = "parts/camera.stl", mesh_unit = "mm", ', 'camera = { mesh = "parts/camera.stl", ')}),
+    C("mesh-unit-inch", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh_unit",
+      edits={DC: ('camera = { mesh = "parts/camera.stl", mesh_unit = "mm"', 'camera = { mesh = "parts/camera.stl", mesh_unit = "in"')}),
+    C("mesh-not-watertight-density-only", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh", "watertight",
+      edits={DC: ('camera = { mesh = "parts/camera.stl", mesh_unit = "mm"', 'camera = { mesh = "parts/open.stl", mesh_unit = "mm"'),
+             "studies/designs/parts/open.stl": _open_box_stl(), CAT: ("mass_kg = 0.10\n", "")}),
+    C("mesh-not-a-mesh", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh",
+      edits={"studies/designs/parts/camera.stl": b"solid nothing here\n"}),
+    C("mesh-too-big-for-box", f"urdf {DC} -o out", "bbcpd_cad.toml", "catalogue.camera.mesh", "mesh_unit",
+      edits={DC: ('camera = { mesh = "parts/camera.stl", mesh_unit = "mm"', 'camera = { mesh = "parts/camera.stl", mesh_unit = "m"')}),
+    C("mesh-field-without-mesh", f"urdf {D} -o out", "catalogue.toml", "camera.mesh_unit",
+      edits={CAT: ("mass_kg = 0.10", 'mass_kg = 0.10\nmesh_unit = "mm"')}),
     # ------------------------------------------------------------------ flags (argparse)
     C("flag-unknown", "urdf --colour red x.toml", "--colour", "--help"),
     C("flag-missing-required", "export", "TUNING.json", "--help"),
@@ -592,6 +620,7 @@ SUBPROCESS_CASES = (
     "sweep-num-zero",              # sweep study
     "images-not-an-image",         # manifest and images: libpng/OpenCV on fd 2
     "export-kp-text",              # tuning JSON (export)
+    "mesh-not-a-mesh",             # a mesh part: trimesh reading a broken STL
     "flag-unknown",                # a flag error from argparse
     "flag-no-command",             # argparse: no command at all
 )
@@ -819,3 +848,20 @@ def test_the_console_script_does_what_main_does(case, runs):
         return {k: r[k].replace(r["tmp"], "<tmp>") if isinstance(r[k], str) else r[k] for k in ("rc", "stdout", "stderr", "changed")}
 
     assert seen(sub) == seen(here)
+
+
+def test_a_step_part_without_the_cad_extra_is_one_line_naming_it(tmp_path):
+    """A STEP part needs the [cad] extra (OCP): without it, one line naming the file, the field
+    and the extra, exit 2, nothing written. OCP is hidden from the process, as if not installed."""
+    shutil.copytree(STUDIES, tmp_path / "studies")
+    cad = tmp_path / "studies" / "designs" / "bbcpd_cad.toml"
+    cad.write_text(cad.read_text(encoding="utf-8").replace("parts/camera.stl", "parts/camera.step"), encoding="utf-8")
+    code = ("import sys; sys.modules['OCP'] = None; from headdesign._console import main; "
+            "sys.argv = ['headdesign', 'urdf', 'studies/designs/bbcpd_cad.toml', '-o', 'out']; sys.exit(main())")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT_S)
+    err = r.stderr.strip().splitlines()
+    assert r.returncode == 2, r.stderr
+    assert len(err) == 1 and "Traceback" not in r.stderr, r.stderr
+    for name in ("bbcpd_cad.toml", "catalogue.camera.mesh", "headdesign[cad]"):
+        assert name in err[0], err[0]
+    assert not (tmp_path / "out").exists()

@@ -74,12 +74,12 @@ def test_parts_sit_where_the_layout_puts_them(design):
         jnt = urdf.joint_map[f"{side}_pan"]
         np.testing.assert_allclose(jnt.origin[:3, 3], want[f"{side}_shaft"][2], atol=1e-9,
                                    err_msg=f"{side} pan shaft is not where the layout puts it")
-        visuals = {v.name: v for v in urdf.link_map[f"{side}_camera"].visuals}
+        visuals = {v.name: v for v in urdf.link_map[f"{side}_camera"].collisions}
         for part in ("camera", "pose_module"):
             got = (jnt.origin @ visuals[f"{side}_{part}"].origin)[:3, 3]
             np.testing.assert_allclose(got, want[f"{side}_{part}"][2], atol=1e-9,
                                        err_msg=f"{design.name}: the {side} {part} is not where the layout puts it")
-    frame_visuals = {v.name: v for v in urdf.link_map["transmission_frame"].visuals}
+    frame_visuals = {v.name: v for v in urdf.link_map["transmission_frame"].collisions}
     for side in ("left", "right"):
         np.testing.assert_allclose(frame_visuals[f"{side}_pan_servo"].origin[:3, 3], want[f"{side}_pan_servo"][2], atol=1e-9)
     head = build_head_model(design)

@@ -20,7 +20,7 @@ def test_committed_urdfs_are_what_the_generator_writes(root):
     from headdesign.design import find_design_files
 
     designs = [load_design(p) for p in find_design_files(root / "studies" / "designs")]
-    assert {d.name for d in designs} == {"bbcpd", "low_cog"}
+    assert {d.name for d in designs} == {"bbcpd", "low_cog", "bbcpd_cad"}
     assert check_urdf_dir(designs, root / "urdf") == []
 
 

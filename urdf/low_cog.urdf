@@ -8,56 +8,56 @@
       <mass value="2.285"/>
       <inertia ixx="0.0694176070876" ixy="-0.000259513129103" ixz="-0.00360594952306" iyy="0.0796542516901" iyz="0.00351440148473" izz="0.0941549425601"/>
     </inertial>
-    <visual name="base">
+    <visual name="base_visual">
       <geometry>
         <box size="0.6 0.46 0.015"/>
       </geometry>
       <origin xyz="0.0 0.0 -0.0075" rpy="0.0 -0.0 0.0"/>
       <material name="base"/>
     </visual>
-    <visual name="tilt_servo">
+    <visual name="tilt_servo_visual">
       <geometry>
         <box size="0.04 0.02 0.0405"/>
       </geometry>
       <origin xyz="0.0 -0.14025 0.32" rpy="-1.5707963267948966 -0.0 0.0"/>
       <material name="servo"/>
     </visual>
-    <visual name="left_braced_frame_0">
+    <visual name="left_braced_frame_0_visual">
       <geometry>
         <box size="0.04 0.008 0.36"/>
       </geometry>
       <origin xyz="0.0 0.129 0.18" rpy="0.0 -0.0 0.0"/>
       <material name="braced_frame"/>
     </visual>
-    <visual name="left_braced_frame_1">
+    <visual name="left_braced_frame_1_visual">
       <geometry>
         <box size="0.04 0.052 0.008"/>
       </geometry>
       <origin xyz="0.0 0.159 0.004" rpy="0.0 -0.0 0.0"/>
       <material name="braced_frame"/>
     </visual>
-    <visual name="right_braced_frame_0">
+    <visual name="right_braced_frame_0_visual">
       <geometry>
         <box size="0.04 0.008 0.36"/>
       </geometry>
       <origin xyz="3.18408167778e-18 -0.1645 0.18" rpy="0.0 -0.0 3.141592653589793"/>
       <material name="braced_frame"/>
     </visual>
-    <visual name="right_braced_frame_1">
+    <visual name="right_braced_frame_1_visual">
       <geometry>
         <box size="0.04 0.052 0.008"/>
       </geometry>
       <origin xyz="-4.89858719659e-19 -0.1945 0.004" rpy="0.0 -0.0 3.141592653589793"/>
       <material name="braced_frame"/>
     </visual>
-    <visual name="left_calibration_object">
+    <visual name="left_calibration_object_visual">
       <geometry>
         <box size="0.01 0.06 0.35"/>
       </geometry>
       <origin xyz="0.25 0.064 0.175" rpy="0.0 -0.0 0.0"/>
       <material name="calibration_object"/>
     </visual>
-    <visual name="right_calibration_object">
+    <visual name="right_calibration_object_visual">
       <geometry>
         <box size="0.01 0.06 0.35"/>
       </geometry>
@@ -119,42 +119,42 @@
       <mass value="0.2843"/>
       <inertia ixx="0.00698931321609" ixy="0.0" ixz="0.0" iyy="0.00496000771609" iyz="1.62630325873e-19" izz="0.00208711716667"/>
     </inertial>
-    <visual name="transmission_frame_0">
+    <visual name="transmission_frame_0_visual">
       <geometry>
         <box size="0.03 0.24 0.01"/>
       </geometry>
       <origin xyz="0.0 0.0 -0.2576" rpy="0.0 -0.0 0.0"/>
       <material name="transmission_frame"/>
     </visual>
-    <visual name="transmission_frame_1">
+    <visual name="transmission_frame_1_visual">
       <geometry>
         <box size="0.03 0.24 0.01"/>
       </geometry>
       <origin xyz="0.0 0.0 0.1124" rpy="0.0 -0.0 0.0"/>
       <material name="transmission_frame"/>
     </visual>
-    <visual name="transmission_frame_2">
+    <visual name="transmission_frame_2_visual">
       <geometry>
         <box size="0.03 0.01 0.36"/>
       </geometry>
       <origin xyz="0.0 0.115 -0.0726" rpy="0.0 -0.0 0.0"/>
       <material name="transmission_frame"/>
     </visual>
-    <visual name="transmission_frame_3">
+    <visual name="transmission_frame_3_visual">
       <geometry>
         <box size="0.03 0.01 0.36"/>
       </geometry>
       <origin xyz="0.0 -0.115 -0.0726" rpy="0.0 -0.0 0.0"/>
       <material name="transmission_frame"/>
     </visual>
-    <visual name="left_pan_servo">
+    <visual name="left_pan_servo_visual">
       <geometry>
         <box size="0.04 0.02 0.0405"/>
       </geometry>
       <origin xyz="0.0 0.064 -0.23235" rpy="0.0 -0.0 0.0"/>
       <material name="servo"/>
     </visual>
-    <visual name="right_pan_servo">
+    <visual name="right_pan_servo_visual">
       <geometry>
         <box size="0.04 0.02 0.0405"/>
       </geometry>
@@ -204,14 +204,14 @@
       <mass value="1.109"/>
       <inertia ixx="0.0021087544109" ixy="0.0" ixz="0.0" iyy="0.00211229607757" iyz="0.0" izz="0.000635608333333"/>
     </inertial>
-    <visual name="left_pose_module">
+    <visual name="left_pose_module_visual">
       <geometry>
         <box size="0.06 0.06 0.1195"/>
       </geometry>
       <origin xyz="0.0 0.0 0.05975" rpy="0.0 -0.0 0.0"/>
       <material name="pose_module"/>
     </visual>
-    <visual name="left_camera">
+    <visual name="left_camera_visual">
       <geometry>
         <box size="0.045 0.04 0.04"/>
       </geometry>
@@ -237,14 +237,14 @@
       <mass value="1.109"/>
       <inertia ixx="0.0021087544109" ixy="0.0" ixz="0.0" iyy="0.00211229607757" iyz="0.0" izz="0.000635608333333"/>
     </inertial>
-    <visual name="right_pose_module">
+    <visual name="right_pose_module_visual">
       <geometry>
         <box size="0.06 0.06 0.1195"/>
       </geometry>
       <origin xyz="0.0 0.0 0.05975" rpy="0.0 -0.0 0.0"/>
       <material name="pose_module"/>
     </visual>
-    <visual name="right_camera">
+    <visual name="right_camera_visual">
       <geometry>
         <box size="0.045 0.04 0.04"/>
       </geometry>

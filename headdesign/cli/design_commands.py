@@ -27,9 +27,7 @@ def cmd_urdf(args) -> int:
 
 def stage_urdfs(designs, out_dir, outputs) -> None:
     """Generate and check every URDF, staged in ``outputs`` (written when it is committed)."""
-    from ..design import build_urdf, check_urdf_round_trip, urdf_path
+    from ..design.urdf import stage_urdf
 
     for d in designs:
-        xml = build_urdf(d)
-        check_urdf_round_trip(d, xml)
-        outputs.add_text(urdf_path(d, out_dir), xml)
+        stage_urdf(d, out_dir, outputs)

@@ -6,7 +6,8 @@ Takes in design and catalogue files (TOML, SI but for ``*_deg`` angles). Gives o
 ``pin.Inertia`` algebra) and its generated URDF (yourdfpy objects, round-trip checked with
 Pinocchio). Imports no other stage.
 
-Modules: :mod:`~.components` (the parts and their shapes), :mod:`~.inertia` (solids, composition,
+Modules: :mod:`~.components` (the parts and their shapes), :mod:`~.mesh` (a part's shape and
+mass properties from a mesh or STEP file), :mod:`~.inertia` (solids, composition,
 physical checks), :mod:`~.assembly` (placing the parts; layout feasibility), :mod:`~.description`
 (:class:`Design` and its dotted-path variations), :mod:`~.design_file` (reading the files),
 :mod:`~.urdf` (Design -> URDF and ``--check``).
@@ -16,14 +17,16 @@ from .assembly import COLORS, LINKS, Assembly, JointSpec, Part, build_assembly, 
 from .components import COMPONENTS, BracedFrame, Camera, Catalogue, Component, PoseModule, Servo, TransmissionFrame
 from .description import JOINTS, PRINCIPLES, Design, JointLimits, Layout
 from .design_file import SCHEMA_VERSION, find_design_files, load_design, load_designs
+from .mesh import MESH_FORMATS, MESH_UNITS, STEP_FORMATS, MeshShape, load_mesh_shape
 from .inertia import Solid, check_inertia_tensor, check_spatial_inertia, compose, split_by_plane
 from .urdf import build_robot, build_urdf, check_urdf_dir, check_urdf_round_trip, urdf_path, write_urdf
 
 __all__ = [
     "COLORS", "COMPONENTS", "JOINTS", "LINKS", "PRINCIPLES", "SCHEMA_VERSION",
     "Assembly", "BracedFrame", "Camera", "Catalogue", "Component", "Design", "JointLimits", "JointSpec", "Layout", "Part",
+    "MESH_FORMATS", "MESH_UNITS", "STEP_FORMATS", "MeshShape",
     "PoseModule", "Servo", "Solid", "TransmissionFrame",
     "build_assembly", "build_robot", "build_urdf", "check_inertia_tensor", "check_layout", "check_spatial_inertia",
-    "check_urdf_dir", "check_urdf_round_trip", "compose", "find_design_files", "load_design", "load_designs", "split_by_plane",
+    "check_urdf_dir", "check_urdf_round_trip", "compose", "find_design_files", "load_design", "load_designs", "load_mesh_shape", "split_by_plane",
     "stack_reaches", "urdf_path", "write_urdf",
 ]

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import DesignError
 from ._validate import check_finite, check_positive
 from .inertia import Solid, check_inertia_tensor
+
+if TYPE_CHECKING:
+    from .mesh import MeshShape
 
 COMPONENTS = (
     "camera",
@@ -35,6 +39,10 @@ class Component:
     The mass properties are either those of a uniform solid of the part's shape
     (``density_kg_m3`` given: the density checks that the stated mass fits in the shape) or an
     explicit inertia tensor about the centre of mass (``inertia_kgm2`` given, e.g. from CAD).
+    A part whose shape is a mesh or STEP file (``mesh``) is a uniform solid of that shape: its
+    centre of mass and the shape of its inertia are the mesh's (trimesh; STEP through OCP), its
+    mass the stated ``mass_kg`` (which the density, when given, bounds); its ``size_m`` is the
+    box the assembly stacks it by, which must hold the placed mesh.
 
     Attributes:
         name: Catalogue key (``camera``, ``servo`` ...).
@@ -44,7 +52,10 @@ class Component:
         source: Where the numbers come from (a datasheet, a measurement, or "assumed ...").
         density_kg_m3: Material density, in kg/m^3, or None when ``inertia_kgm2`` is given.
         inertia_kgm2: (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) about the centre of mass, in kg·m^2.
-        com_m: Centre of mass relative to the centre of the bounding box, in m.
+        com_m: Centre of mass relative to the centre of the bounding box, in m (a mesh part's
+            is the mesh's).
+        mesh: The part's shape from a file (:class:`~headdesign.design.mesh.MeshShape`, placed in
+            the part frame, in m), or None for a box-built part.
     """
 
     name: str
@@ -54,9 +65,13 @@ class Component:
     density_kg_m3: float | None = None
     inertia_kgm2: tuple[float, float, float, float, float, float] | None = None
     com_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mesh: MeshShape | None = None
 
     def __post_init__(self):
         check_positive("mass_kg", self.mass_kg)
+        if self.mesh is not None:
+            self._check_mesh()
+            return
         for i, s in enumerate(self.size_m):
             check_positive(f"size_m[{i}]", s)
         for i, c in enumerate(self.com_m):
@@ -81,8 +96,40 @@ class Component:
                 check_finite(f"inertia_kgm2[{i}]", v)
             check_inertia_tensor(self.inertia_matrix(), field_name="inertia_kgm2")
 
+    def _check_mesh(self) -> None:
+        """The checks of a mesh part: its box holds the mesh, the stated mass fits in a solid of
+        the mesh's volume at the density, the CoM is the mesh's, no second inertia."""
+        mesh = self.mesh
+        if not self.source.strip():
+            raise DesignError(None, "source", "say where the mass properties come from (a datasheet, a measurement, or 'assumed ...')")
+        if self.inertia_kgm2 is not None:
+            raise DesignError(None, "inertia_kgm2", "the mesh gives the inertia; give mass_kg or density_kg_m3, not a tensor")
+        half = np.asarray(self.size_m, dtype=float) / 2
+        for i in range(3):
+            check_positive(f"size_m[{i}]", self.size_m[i])
+            lo, hi = float(mesh.bounds_m[0][i]), float(mesh.bounds_m[1][i])
+            if lo < -half[i] - 1e-9 or hi > half[i] + 1e-9:
+                raise DesignError(
+                    None, "mesh",
+                    f"the placed mesh spans {lo * 1e3:.3f}..{hi * 1e3:.3f} mm along {'xyz'[i]}, outside the part's box size_m "
+                    f"(+-{half[i] * 1e3:.3f} mm): check mesh_unit and the placement, or give the part's size_m",
+                )
+        if not np.allclose(self.com_m, mesh.com_m, rtol=0, atol=1e-12):
+            raise DesignError(None, "com_m", "the mesh gives the centre of mass; a mesh part takes no com_m")
+        if self.density_kg_m3 is not None:
+            check_positive("density_kg_m3", self.density_kg_m3)
+            solid = self.density_kg_m3 * mesh.volume_m3
+            if self.mass_kg > solid * (1 + 1e-9):
+                raise DesignError(
+                    None, "mass_kg",
+                    f"{self.mass_kg:.6g} kg is more than the solid mesh at {self.density_kg_m3:g} kg/m^3 ({solid:.6g} kg)",
+                )
+        check_inertia_tensor(mesh.inertia_kgm2(self.mass_kg), field_name="mesh")
+
     def solid_volume_m3(self) -> float:
-        """Volume of solid material in the part's shape (a full box here), in m^3."""
+        """Volume of solid material in the part's shape (a full box here; a mesh's volume), in m^3."""
+        if self.mesh is not None:
+            return float(self.mesh.volume_m3)
         return float(np.prod(self.size_m))
 
     def inertia_matrix(self) -> np.ndarray | None:
@@ -106,6 +153,9 @@ class Component:
         size = np.asarray(self.size_m, dtype=float)
         com = np.asarray(self.com_m, dtype=float)
         m = self.mass_kg
+        if self.mesh is not None:
+            # A uniform solid of the mesh's shape, one lump at its centre of volume.
+            return [Solid(com, size, m, I3, self.mesh.inertia_kgm2(m))]
         if self.inertia_kgm2 is not None:
             return [Solid(com, size, m, I3, self.inertia_matrix())]
         boxes = self.boxes()

@@ -151,7 +151,7 @@ def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: 
     def prefix_of(key):
         return f"catalogue.{comp}." if key in overridden else f"{prefix}{comp}."
 
-    allowed = {"mass_kg", "size_m", "source", "density_kg_m3", "inertia_kgm2", "com_m"}
+    allowed = {"mass_kg", "size_m", "source", "density_kg_m3", "inertia_kgm2", "com_m", *MESH_FIELDS}
     extra = {
         Camera: {"optical_center_m"},
         Servo: {"model", "stall_torque_Nm", "no_load_speed_rad_s", "range_deg", "encoder_counts"},
@@ -173,14 +173,37 @@ def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: 
         return reader(key).vector(key, n, within=FIELD_RANGES[key])
 
     kw: dict[str, Any] = {"name": comp}
-    kw["mass_kg"] = num("mass_kg")
-    kw["size_m"] = vec("size_m", 3)
+    mesh_keys = MESH_FIELDS & set(tbl)
+    if mesh_keys and "mesh" not in tbl:
+        key = sorted(mesh_keys)[0]
+        raise DesignError(file_of(key), f"{prefix_of(key)}{key}", "only for a part whose shape is a file: give mesh = \"...\" too")
+    if "mesh" in tbl:
+        mesh = _load_mesh(tbl, file_of, prefix_of, comp)
+        kw["mesh"] = mesh
+        kw["com_m"] = tuple(float(c) for c in mesh.com_m)
+        for key, why in (("com_m", "the mesh gives the centre of mass"), ("inertia_kgm2", "the mesh gives the inertia")):
+            if key in tbl:
+                raise DesignError(file_of(key), f"{prefix_of(key)}{key}", f"{why}; a mesh part takes mass_kg or density_kg_m3")
+        if "mass_kg" in tbl:
+            kw["mass_kg"] = num("mass_kg")
+        elif "density_kg_m3" in tbl:
+            kw["mass_kg"] = num("density_kg_m3") * mesh.volume_m3
+        else:
+            raise DesignError(file_of("mass_kg"), f"{prefix_of('mass_kg')}mass_kg", "missing: a mesh part needs mass_kg or density_kg_m3")
+        if "size_m" in tbl:
+            kw["size_m"] = vec("size_m", 3)
+        else:
+            # The smallest box about the part origin that holds the placed mesh.
+            kw["size_m"] = tuple(float(2 * max(-lo, hi)) for lo, hi in zip(mesh.bounds_m[0], mesh.bounds_m[1]))
+    else:
+        kw["mass_kg"] = num("mass_kg")
+        kw["size_m"] = vec("size_m", 3)
     kw["source"] = reader("source").str("source")
     if "density_kg_m3" in tbl:
         kw["density_kg_m3"] = num("density_kg_m3")
     if "inertia_kgm2" in tbl:
         kw["inertia_kgm2"] = vec("inertia_kgm2", 6)
-    if "com_m" in tbl:
+    if "com_m" in tbl and "mesh" not in tbl:
         kw["com_m"] = vec("com_m", 3)
     if cls is Camera and "optical_center_m" in tbl:
         kw["optical_center_m"] = vec("optical_center_m", 3)
@@ -203,6 +226,30 @@ def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: 
         key = e.field.split("[")[0]
         cls_ = type(e) if isinstance(e, DesignError) else DesignError
         raise cls_(file_of(key), f"{prefix_of(key)}{e.field}", e.reason) from None
+
+
+MESH_FIELDS = {"mesh", "mesh_unit", "mesh_origin_m", "mesh_rpy_deg", "inertia_from"}
+"""The fields of a part whose shape is a mesh or STEP file (:mod:`headdesign.design.mesh`)."""
+
+
+def _load_mesh(tbl: dict, file_of, prefix_of, comp: str):
+    """The :class:`~headdesign.design.mesh.MeshShape` of a component table with ``mesh``: the
+    file relative to the TOML file that names it, its unit never guessed."""
+    from .mesh import load_mesh_shape
+
+    def r(key):
+        return Reader(file_of(key), tbl, prefix_of(key))
+
+    ref = r("mesh").str("mesh")
+    where = Path(file_of("mesh"))
+    unit = r("mesh_unit").str("mesh_unit") if "mesh_unit" in tbl else None
+    origin = r("mesh_origin_m").vector("mesh_origin_m", 3, within=R.PART_OFFSET_M) if "mesh_origin_m" in tbl else None
+    rpy = r("mesh_rpy_deg").vector("mesh_rpy_deg", 3, within=R.JOINT_ANGLE_DEG) if "mesh_rpy_deg" in tbl else (0.0, 0.0, 0.0)
+    inertia_from = r("inertia_from").str("inertia_from") if "inertia_from" in tbl else "mesh"
+    return load_mesh_shape(
+        (where.parent / ref).resolve(), unit, origin_m=origin, rpy_deg=rpy, inertia_from=inertia_from,
+        file=where, field=f"{prefix_of('mesh')}mesh",
+    )
 
 
 def _construct(cls, kwargs, file, prefix):

@@ -2,7 +2,11 @@
 
 The URDF is generated, never hand-edited: its header says so and names the design file.
 Link inertias are composed from the components' parameters (see :mod:`headdesign.design.inertia`);
-every solid box is also a visual and a collision box of its link.
+every solid box is also a visual and a collision box of its link. A part whose shape is a mesh or
+STEP file is one visual and one collision mesh instead: the placed mesh in the part frame, in
+metres, written as binary STL beside the URDF (``meshes/<design>/<component>.stl``, a filename
+relative to the URDF, so the folder can be moved; a STEP part's tessellation, since no URDF reader
+takes STEP).
 """
 
 from __future__ import annotations
@@ -14,9 +18,10 @@ import numpy as np
 import pinocchio as pin
 
 from .. import __version__
-from .._io import write_text
+from .._io import Outputs
 from ..errors import DesignError
 from .assembly import COLORS, LINKS, build_assembly
+from .components import COMPONENTS
 from .inertia import check_spatial_inertia
 
 
@@ -30,6 +35,28 @@ def _matrix(M: pin.SE3) -> np.ndarray:
     T[:3, :3] = M.rotation
     T[:3, 3] = M.translation
     return np.vectorize(_r)(T)
+
+
+MESH_DIR = "meshes"
+"""Folder beside the URDFs that holds the designs' mesh files, one subfolder per design."""
+
+
+def mesh_name(design, component: str) -> str:
+    """The URDF's filename of a mesh part, relative to the URDF file."""
+    return f"{MESH_DIR}/{design.name}/{component}.stl"
+
+
+def mesh_files(design) -> dict[str, bytes]:
+    """The mesh files of a design's URDF, by filename relative to it: binary STL, in m, in the
+    part frame. Empty for a design built of boxes."""
+    from trimesh.exchange.stl import export_stl
+
+    out = {}
+    for comp in COMPONENTS:
+        shape = getattr(design.catalogue, comp).mesh
+        if shape is not None:
+            out[mesh_name(design, comp)] = export_stl(shape.trimesh())
+    return out
 
 
 def build_robot(design):
@@ -47,11 +74,17 @@ def build_robot(design):
         inertial = yourdfpy.Inertial(origin=np.vectorize(_r)(T), mass=_r(Y.mass), inertia=np.vectorize(_r)(Y.inertia))
         visuals, collisions = [], []
         for part in asm.link_parts(name):
+            if getattr(design.catalogue, part.component).mesh is not None:
+                geom = yourdfpy.Geometry(mesh=yourdfpy.Mesh(filename=mesh_name(design, part.component)))
+                material = yourdfpy.Material(name=part.component)
+                visuals.append(yourdfpy.Visual(name=f"{part.name}_visual", origin=_matrix(part.placement), geometry=geom, material=material))
+                collisions.append(yourdfpy.Collision(name=part.name, origin=_matrix(part.placement), geometry=geom))
+                continue
             for k, s in enumerate(part.solids):
                 M = pin.SE3(s.rotation, s.center_m)
                 geom = yourdfpy.Geometry(box=yourdfpy.Box(size=np.vectorize(_r)(s.size_m)))
                 label = part.name if len(part.solids) == 1 else f"{part.name}_{k}"
-                visuals.append(yourdfpy.Visual(name=label, origin=_matrix(M), geometry=geom, material=yourdfpy.Material(name=part.component)))
+                visuals.append(yourdfpy.Visual(name=f"{label}_visual", origin=_matrix(M), geometry=geom, material=yourdfpy.Material(name=part.component)))
                 collisions.append(yourdfpy.Collision(name=label, origin=_matrix(M), geometry=geom))
         links.append(yourdfpy.Link(name=name, inertial=inertial, visuals=visuals, collisions=collisions))
     joints = []
@@ -79,7 +112,7 @@ def build_urdf(design) -> str:
     from lxml import etree
 
     robot = build_robot(design)
-    urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
+    urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False, filename_handler=yourdfpy.filename_handler_null)
     body = etree.tostring(urdf.write_xml(), pretty_print=True, xml_declaration=True, encoding="UTF-8").decode("utf-8")
     src = Path(design.source_file).name if design.source_file else "<memory>"
     header = (
@@ -95,19 +128,65 @@ def urdf_path(design, out_dir: str | Path) -> Path:
 
 
 def write_urdf(design, out_dir: str | Path) -> Path:
-    """Generate, verify (yourdfpy + Pinocchio round trip) and atomically write a design's URDF."""
+    """Generate, verify (yourdfpy + Pinocchio round trip, meshes included) and write a design's
+    URDF and its mesh files, all staged and moved into place together."""
+
+    outputs = Outputs()
+    stage_urdf(design, out_dir, outputs)
+    outputs.commit()
+    return urdf_path(design, out_dir)
+
+
+def stage_urdf(design, out_dir: str | Path, outputs) -> None:
+    """Generate and check a design's URDF and its meshes, staged in ``outputs`` (an
+    :class:`~headdesign._io.Outputs`: written when it is committed)."""
     xml = build_urdf(design)
-    check_urdf_round_trip(design, xml)
-    return write_text(urdf_path(design, out_dir), xml)
+    meshes = mesh_files(design)
+    check_urdf_round_trip(design, xml, meshes)
+    outputs.add_text(urdf_path(design, out_dir), xml)
+    for name, data in meshes.items():
+        outputs.add_bytes(Path(out_dir) / name, data)
 
 
-def check_urdf_round_trip(design, xml: str) -> None:
+_MATERIALIZED: dict[str, Path] = {}
+
+
+def materialized_urdf(design) -> Path:
+    """A design's URDF with its meshes as files in a folder of this process's own (made once per
+    design and process, removed at exit): for readers that load geometry from files (Pinocchio's
+    geometry models, MuJoCo)."""
+    import atexit
+    import hashlib
+    import shutil
+    import tempfile
+
+    xml = build_urdf(design)
+    meshes = mesh_files(design)
+    key = hashlib.sha256(xml.encode() + b"".join(k.encode() + v for k, v in sorted(meshes.items()))).hexdigest()
+    if key not in _MATERIALIZED:
+        folder = Path(tempfile.mkdtemp(prefix="headdesign-urdf-"))
+        atexit.register(shutil.rmtree, folder, True)
+        for name, data in meshes.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_bytes(data)
+        (folder / f"{design.name}.urdf").write_text(xml, encoding="utf-8")
+        _MATERIALIZED[key] = folder / f"{design.name}.urdf"
+    return _MATERIALIZED[key]
+
+
+def check_urdf_round_trip(design, xml: str, meshes: dict[str, bytes] | None = None) -> None:
     """Raise :class:`DesignError` unless the URDF parses and validates with yourdfpy and loads in
-    Pinocchio with the design's total mass, joint axes and limits."""
+    Pinocchio with the design's total mass, joint axes and limits; with ``meshes`` (filename
+    relative to the URDF -> bytes), also unless yourdfpy loads every mesh and Pinocchio builds
+    the visual and collision models with one geometry per visual and collision element."""
     import yourdfpy
 
+    if meshes:
+        _check_urdf_geometry(design, xml, meshes)
+
     try:
-        parsed = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False)
+        parsed = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False,
+                                     filename_handler=yourdfpy.filename_handler_null)
     except Exception as e:  # yourdfpy raises several exception types
         raise DesignError(design.source_file, "urdf", f"generated URDF does not parse with yourdfpy: {e}") from None
     if not parsed.validate():
@@ -138,6 +217,36 @@ def check_urdf_round_trip(design, xml: str) -> None:
             raise DesignError(design.source_file, f"joints.{j.name}", "limits or axis differ between the design and yourdfpy's reading of the URDF")
 
 
+def _check_urdf_geometry(design, xml: str, meshes: dict[str, bytes]) -> None:
+    import tempfile
+
+    import yourdfpy
+
+    with tempfile.TemporaryDirectory(prefix="headdesign-urdf-check-") as tmp:
+        path = Path(tmp) / f"{design.name}.urdf"
+        for name, data in meshes.items():
+            (Path(tmp) / name).parent.mkdir(parents=True, exist_ok=True)
+            (Path(tmp) / name).write_bytes(data)
+        path.write_text(xml, encoding="utf-8")
+        try:
+            parsed = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=True, load_collision_meshes=True)
+        except Exception as e:  # yourdfpy raises several exception types
+            raise DesignError(design.source_file, "urdf", f"generated URDF's meshes do not load in yourdfpy: {e}") from None
+        n_visual = sum(len(link.visuals) for link in parsed.robot.links)
+        n_collision = sum(len(link.collisions) for link in parsed.robot.links)
+        if len(parsed.scene.geometry) < len(meshes):
+            raise DesignError(design.source_file, "urdf", "yourdfpy did not load every mesh of the generated URDF")
+        try:
+            _, collision, visual = pin.buildModelsFromUrdf(str(path), package_dirs=[tmp])
+        except Exception as e:  # Pinocchio raises ValueError/RuntimeError
+            raise DesignError(design.source_file, "urdf", f"Pinocchio cannot build the geometry of the generated URDF: {e}") from None
+        if visual.ngeoms != n_visual or collision.ngeoms != n_collision:
+            raise DesignError(
+                design.source_file, "urdf",
+                f"Pinocchio built {visual.ngeoms} visual / {collision.ngeoms} collision geometries for {n_visual} / {n_collision} in the URDF",
+            )
+
+
 def check_urdf_dir(designs, out_dir: str | Path) -> list[str]:
     """Differences between the committed URDFs in ``out_dir`` and what the generator writes.
 
@@ -151,4 +260,10 @@ def check_urdf_dir(designs, out_dir: str | Path) -> list[str]:
             problems.append(f"{p}: missing (run `headdesign urdf {d.source_file} -o {out_dir}`)")
         elif p.read_text(encoding="utf-8") != build_urdf(d):
             problems.append(f"{p}: differs from what {d.source_file} generates (run `headdesign urdf {d.source_file} -o {out_dir}`)")
+        for name, data in mesh_files(d).items():
+            m = Path(out_dir) / name
+            if not m.is_file():
+                problems.append(f"{m}: missing (run `headdesign urdf {d.source_file} -o {out_dir}`)")
+            elif m.read_bytes() != data:
+                problems.append(f"{m}: differs from the mesh {d.source_file} generates (run `headdesign urdf {d.source_file} -o {out_dir}`)")
     return problems
