@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import itertools
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +33,7 @@ import pinocchio as pin
 
 from .._io import captured_stderr
 from ..design import build_urdf
+from ..design.urdf import materialized_urdf, mesh_files
 from ..dynamics.model import _finish, check_urdf_file
 from ..errors import StudyError
 
@@ -42,6 +43,9 @@ CONTACT_M = 1e-6
 GJK_TOLERANCE_M = 1e-9
 """coal's GJK and EPA tolerance, m. Its default (1e-6 m) reports two shapes closer than about a
 micrometre as touching (distance 0), which puts a refined contact angle microradians early."""
+
+REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+"""Pinocchio's one-angle revolute joints (a continuous joint is two numbers, cos and sin)."""
 
 SAME_BODY = "same body"
 MATING = "adjacent, in contact when assembled"
@@ -70,6 +74,7 @@ class CollisionModel:
     joint_names: tuple[str, ...]
     pairs: tuple[tuple[str, str], ...]
     excluded: tuple[tuple[str, str, str], ...]
+    _levers: np.ndarray | None = field(default=None, repr=False)
 
     def neutral(self) -> np.ndarray:
         return pin.neutral(self.model)
@@ -97,6 +102,48 @@ class CollisionModel:
         pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, self._q(q))
         return float(pin.computeDistance(self.geom_model, self.geom_data, k).min_distance)
 
+    def pair_levers(self) -> np.ndarray:
+        """(K, nq) for each checked pair and free joint, a bound on how fast the pair's distance
+        changes with that joint, m/rad: turning a revolute joint by ``dq`` moves a point at most
+        ``rho |dq|`` (``rho`` its distance from the joint's origin), and a distance is 1-Lipschitz
+        in each body's position, so ``|d(q') - d(q)| <= sum_j L[k, j] |q'_j - q_j|``.
+
+        ``rho`` is bounded without a configuration: the object's bounding sphere (coal's local
+        AABB centre and radius) from its joint's origin, plus the lengths of the joint placements
+        between. A joint that carries both objects moves them together and does not change their
+        distance (0). A free joint that is not revolute has no such bound (inf)."""
+        if self._levers is not None:
+            return self._levers
+        m, objs = self.model, self.geom_model.geometryObjects
+        nq = m.nq
+        revolute = {j: m.joints[j].shortname() in REVOLUTE for j in range(1, m.njoints)}
+
+        def chain(j):
+            out = []
+            while j > 0:
+                out.append(j)
+                j = m.parents[j]
+            return out
+        rho = np.zeros((len(objs), m.njoints))
+        for g, o in enumerate(objs):
+            o.geometry.computeLocalAABB()
+            c = o.placement.act(np.asarray(o.geometry.aabb_center))
+            reach = float(np.linalg.norm(c)) + float(o.geometry.aabb_radius)
+            for j in chain(o.parentJoint):  # from the object's joint up to the root
+                rho[g, j] = reach
+                reach += float(np.linalg.norm(m.jointPlacements[j].translation))
+        L = np.zeros((len(self.pairs), nq))
+        for k, cp in enumerate(self.geom_model.collisionPairs):
+            ca, cb = set(chain(objs[cp.first].parentJoint)), set(chain(objs[cp.second].parentJoint))
+            for j in ca ^ cb:
+                idx = m.joints[j].idx_q
+                if m.joints[j].nq != 1 or not revolute[j]:
+                    L[k, idx] = np.inf
+                else:
+                    L[k, idx] += rho[cp.first, j] if j in ca else rho[cp.second, j]
+        self._levers = L
+        return L
+
     def clearance(self, q) -> tuple[float, tuple[str, str]]:
         """The smallest signed distance at ``q``, in m, and its pair (``inf`` and ``("", "")``
         when no pair is checked)."""
@@ -108,7 +155,8 @@ class CollisionModel:
 
 
 def collision_model_for_design(design, joints: list[str] | None = None) -> CollisionModel:
-    """The collision model of a head design, from its generated URDF (in memory, no files).
+    """The collision model of a head design, from its generated URDF (in memory; a design with
+    mesh parts through a copy of its URDF and meshes in a folder of this process's).
 
     Args:
         design: A :class:`headdesign.design.Design`.
@@ -116,7 +164,12 @@ def collision_model_for_design(design, joints: list[str] | None = None) -> Colli
     """
     xml = build_urdf(design)
     model = pin.buildModelFromXML(xml)
-    geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
+    if mesh_files(design):
+        # Mesh parts: the URDF and its meshes as files (Pinocchio loads meshes from files only).
+        path = materialized_urdf(design)
+        geom = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, package_dirs=[str(path.parent)])
+    else:
+        geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
     _rename_from_urdf(geom, model, ET.fromstring(xml.encode("utf-8")))
     return _build(model, geom, design.name, joints)
 
