@@ -231,6 +231,8 @@ ENERGY_J = Range(1e-6, 1e5, "J")
 """A gaze shift's energy budget: a microjoule to 100 kJ."""
 ERROR_ANGLE_DEG = Range(1e-6, 180.0, "deg")
 """An angle error limit (steady state, gaze): a microdegree to half a turn."""
+CLEARANCE_M = Range(0.0, 1.0, "m")
+"""A clearance limit between two parts: 0 (touching allowed) to a metre (a head's size)."""
 TOLERANCE_OFFSET_M = Range(0.0, 0.1, "m")
 """A manufacturing ± tolerance on a CoM or a placement: a tolerance is millimetres; 10 cm is
 the head's size."""

@@ -74,9 +74,9 @@ def test_shipped_bbcpd_passes_with_junit(tmp_path, capsys):
     cases = root.findall(".//testcase")
     names = {c.get("name") for c in cases}
     for req in ("peak_torque[tilt]", "rms_torque[right_pan]", "torque_speed[tilt]", "peak_speed[left_pan]", "holding_power",
-                "gaze_shift_energy", "total_mass", "settling_time[tilt]", "steady_state_error[tilt]", "gaze_error"):
+                "gaze_shift_energy", "total_mass", "settling_time[tilt]", "steady_state_error[tilt]", "gaze_error", "no_self_collision", "min_clearance"):
         assert req in names
-    assert len(cases) == 22 and root.get("failures") == "0"
+    assert len(cases) == 24 and root.get("failures") == "0"
     gaze = next(c for c in cases if c.get("name") == "gaze_error")
     assert gaze.find("skipped") is None and gaze.find("failure") is None  # evaluated, and passed
     import json

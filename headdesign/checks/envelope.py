@@ -37,7 +37,8 @@ from .envelope_file import DesignEntry, EnvelopeStudy
 from .envelope_result import EnvelopeResult, RequirementResult
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
 from .motions import build_motions, motion_table
-from .requirements import NEEDS_GAZE, NOT_EVALUATED, Requirement, passes, requirement_values
+from .clearance import clearance_summary
+from .requirements import NEEDS_COLLISION, NEEDS_GAZE, NOT_EVALUATED, Requirement, passes, requirement_values, worst_index
 from .tolerances import ToleranceSamples, sample_tolerances, split_samples
 
 
@@ -100,8 +101,18 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
         post = ev.samples.posture_q[int(raw.servo_sets["servos"].holding_posture[0])] if entry.servos else None
         if post is not None:
             res.worst_postures[dname] = {j: math.degrees(float(post[i])) for i, j in enumerate(ev.joints)}
+        collision_reqs = [r for r in study.requirements if r.name in NEEDS_COLLISION and (r.designs is None or dname in r.designs)]
+        clearance = None
+        if collision_reqs:
+            note(f"{study.path}: clearance of {design.name} along the motions"
+                 f" ({max(r.gaze['samples'] for r in collision_reqs)} Monte Carlo placements)", progress)
+            summary, clearance = clearance_summary(design, motions, basis, mc.assembly_offset_m, max(r.gaze["samples"] for r in collision_reqs))
+            res.clearances[dname] = summary
         for req in study.requirements:
             if req.designs is not None and dname not in req.designs:
+                continue
+            if req.name in NEEDS_COLLISION:
+                res.results.append(_clearance_requirement(req, dname, clearance))
                 continue
             if req.name in NEEDS_GAZE:
                 res.results.append(_gaze_requirement(req, dname, entry, study, design, res, workers, scheduler, progress))
@@ -152,6 +163,19 @@ def _gaze_requirement(req: Requirement, dname, entry, study, design, res, worker
     kind = req.kind
     return RequirementResult(dname, req.name, None, kind.description, kind.unit, kind.scale, kind.si_unit, float(values[0]), float(values[worst_i]),
                              limit, float(np.mean(ok)), int(values.size), worst_i, "pass" if bool(np.all(ok)) else "fail")
+
+
+def _clearance_requirement(req: Requirement, dname, clearance) -> RequirementResult:
+    """A collision requirement over the nominal design and its first ``samples`` Monte Carlo
+    placements: the smallest distance between parts along every motion, held above the limit."""
+    kind = req.kind
+    values = clearance.min_distance_m[: 1 + req.gaze["samples"]]
+    limit = req.absolute_limit
+    ok = passes(values, limit, at_least=True)
+    worst_i = worst_index(values, at_least=True)
+    return RequirementResult(dname, req.name, None, kind.description, kind.unit, kind.scale, kind.si_unit, float(values[0]),
+                             float(values[worst_i]), limit, float(np.mean(ok)), int(values.size), worst_i,
+                             "pass" if bool(np.all(ok)) else "fail", at_least=True)
 
 
 def _gains(study: EnvelopeStudy, entry: DesignEntry, design, progress: bool) -> dict:

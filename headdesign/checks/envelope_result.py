@@ -36,6 +36,8 @@ class RequirementResult:
     worst_sample: int | None
     status: str
     reason: str = ""
+    at_least: bool = False
+    """The value is held above the limit (a clearance): the worst is the smallest."""
 
     @property
     def id(self) -> str:
@@ -43,14 +45,20 @@ class RequirementResult:
 
     @property
     def margin(self) -> float:
-        """1 - worst / limit (negative: by how much it fails)."""
-        return 1.0 - self.worst / self.limit if self.status != "skipped" and self.limit else math.nan
+        """1 - worst / limit, or worst / limit - 1 for a value held above its limit (negative: by
+        how much it fails); NaN for a limit that is no scale (no_self_collision's contact)."""
+        if self.status == "skipped" or not self.limit:
+            return math.nan
+        if self.at_least:
+            return self.worst / self.limit - 1.0 if self.limit > 1e-6 else math.nan
+        return 1.0 - self.worst / self.limit
 
     def to_dict(self) -> dict:
         return {"id": self.id, "requirement": self.requirement, "joint": self.joint, "description": self.description,
                 "status": self.status, "reason": self.reason, "nominal": self.nominal, "worst": self.worst, "limit": self.limit,
                 "margin": self.margin, "pass_fraction": self.pass_fraction, "samples": self.samples,
-                "worst_sample": self.worst_sample, "display_unit": self.unit, "display_scale": self.scale}
+                "worst_sample": self.worst_sample, "display_unit": self.unit, "display_scale": self.scale,
+                "sense": "at_least" if self.at_least else "at_most"}
 
 
 @dataclass
@@ -68,6 +76,9 @@ class EnvelopeResult:
     """Per design: each motion's peak torque per joint and mechanical energy (nominal design)."""
     gaze_budgets: dict = field(default_factory=dict)
     """Per design: the gaze-error budget's samples and ablation (``gaze_error``)."""
+    clearances: dict = field(default_factory=dict)
+    """Per design: the nominal clearance of each motion (its pair and time) and each joint's
+    usable range before first contact (:mod:`headdesign.checks.clearance`)."""
     gains_from: dict = field(default_factory=dict)
     """Per design: the file its gains come from (a tuning or firmware JSON shipped, or a PID
     study tuned in the run), relative to the envelope file."""
@@ -91,6 +102,7 @@ class EnvelopeResult:
             "designs": {d: {"passed": all(r.status != "fail" for r in self.results if r.design == d),
                             "worst_holding_posture_deg": self.worst_postures.get(d), "gains_from": self.gains_from.get(d),
                             "gaze_budget": self.gaze_budgets.get(d), "motions": self.motion_tables.get(d),
+                            "clearance": self.clearances.get(d),
                             "requirements": [r.to_dict() for r in self.results if r.design == d]} for d in self.design_names()},
         }
 

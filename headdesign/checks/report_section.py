@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 
 import numpy as np
 
@@ -141,7 +143,8 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
                 continue
             lo, hi = proportion_interval(round(r.pass_fraction * r.samples), r.samples)
             cells.append([f"`{r.id}`", f"{fmt(r.nominal * r.scale)} {r.unit}", f"{fmt(r.worst * r.scale)} {r.unit}",
-                          f"{fmt(r.limit * r.scale)} {r.unit}", f"{r.margin:.1%}", f"{r.pass_fraction:.1%} ({lo:.1%}–{hi:.1%})",
+                          f"{fmt(r.limit * r.scale)} {r.unit}", "–" if math.isnan(r.margin) else f"{r.margin:.1%}",
+                          f"{r.pass_fraction:.1%} ({lo:.1%}–{hi:.1%})",
                           f"{coverage_of_max(r.samples - 1):.1%}" if r.samples > 1 else "–", r.status])
         L.append(table(["requirement", "nominal", "worst", "limit", "margin", "samples passing (95 % interval)",
                         "builds the worst bounds (95 % conf.)", "result"], cells))
@@ -157,6 +160,9 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
         mt = res.motion_tables.get(d)
         if mt and any("optimal_gaze" == res.motions.get(n, {}).get("kind") for n in res.motions):
             L.extend(_motion_table_lines(d, mt, res.motions))
+        cl = res.clearances.get(d)
+        if cl:
+            L.extend(_clearance_lines(d, cl))
         gb = res.gaze_budgets.get(d)
         if gb:
             L.extend(_gaze_budget_lines(d, gb))
@@ -181,6 +187,43 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
 _SOURCE_NAMES = {"camera_rotation": "camera rotation on its pose module", "camera_offset": "optical centre off its frame",
                  "servo_zero": "servo zeros", "servo_static": "servos' static error (simulated, shipped gains)",
                  "matching": "matching and sensor noise only (an ideal rig)"}
+
+
+def _pair(p) -> str:
+    return f"`{p[0]}` / `{p[1]}`"
+
+
+def _range_end(e) -> str:
+    if e["kind"] == "limit":
+        return f"{fmt(e['angle_deg'], 4)}° (the joint limit)"
+    return f"**{fmt(e['angle_deg'], 4)}°**: {_pair(e['pair'])} touch"
+
+
+def _clearance_lines(d, cl) -> list:
+    """The clearance of a design along the motions, its worst over the placements, and the
+    joint ranges usable before two parts touch."""
+    ex = cl["pairs_excluded"]
+    L = [f"Clearance of {d} (the collision stage: Pinocchio's geometry model of the URDF, coal's signed distances; each motion "
+         "sampled so that no joint moves more than 0.1° between samples, the minimum refined between them): "
+         f"{cl['pairs_checked']} pairs of parts checked; not checked: "
+         + ", ".join(f"{n} ({why})" for why, n in ex.items())
+         + ". Nominal closest approach: "
+         + (f"{fmt(cl['nominal_min_m'] * 1e3, 4)} mm, {_pair(cl['nominal_pair'])} in `{cl['nominal_motion']}` at "
+            f"{fmt(cl['nominal_time_s'], 3)} s" if cl["nominal_min_m"] is not None else "none (no pair)")
+         + f"; over the nominal and {cl['monte_carlo_samples']} Monte Carlo placements the worst is "
+         f"{fmt(cl['worst_m'] * 1e3, 4)} mm ({_pair(cl['worst_pair'])}). A negative distance is a penetration depth.", ""]
+    L.append(table(["motion", "closest approach (nominal)", "pair", "at"],
+                   [[f"`{n}`", f"{fmt(m['min_m'] * 1e3, 4)} mm", _pair(m["pair"]), f"{fmt(m['time_s'], 3)} s"]
+                    for n, m in cl["per_motion"].items()]))
+    L.append("")
+    L.append(f"Usable joint ranges of {d}: each joint alone from the neutral posture toward its limits until two parts touch "
+             "(the first contact, found without missing a thin part between steps and refined to 1e-6 rad).")
+    L.append("")
+    L.append(table(["joint", "design range", "usable from", "usable to"],
+                   [[j, f"{fmt(math.degrees(u['lower_limit_rad']), 4)}° … {fmt(math.degrees(u['upper_limit_rad']), 4)}°",
+                     _range_end(u["lower"]), _range_end(u["upper"])] for j, u in cl["usable_ranges"].items()]))
+    L.append("")
+    return L
 
 
 def _motion_table_lines(d, mt, motions) -> list:

@@ -45,6 +45,10 @@ class RequirementKind:
     unit: str = ""
     scale: float = 1.0
     needs_tuning: bool = False
+    at_least: bool = False
+    """The metric is held above the limit (``value >= limit``: a clearance), not below it."""
+    fixed_limit: float | None = None
+    """The limit of a kind that takes none from the file (``no_self_collision``), SI."""
 
     def __post_init__(self):
         freeze_fields(self)
@@ -71,6 +75,12 @@ REQUIREMENTS = {
     "steady_state_error": RequirementKind(True, "steady_state_error_rad", "steady-state error of the tuning spec's step <= limit", "rad",
                                           limit_units={"max_deg": math.pi / 180, "max_rad": 1.0}, unit="deg", scale=180 / math.pi,
                                           needs_tuning=True),
+    "no_self_collision": RequirementKind(False, "min_clearance_m",
+                                         "no two parts that may collide touch: their smallest distance over every motion > 1 µm (coal's contact)",
+                                         "m", unit="mm", scale=1e3, at_least=True, fixed_limit=1e-6),
+    "min_clearance": RequirementKind(False, "min_clearance_m",
+                                     "smallest distance between parts that may collide, over every motion >= limit", "m",
+                                     limit_units={"min_mm": 1e-3, "min_m": 1.0}, unit="mm", scale=1e3, at_least=True),
     "gaze_error": RequirementKind(False, "gaze_error_rad", "gaze error: the worse camera's angle to the interest point after a gaze <= limit", "rad",
                                   limit_units={"max_deg": math.pi / 180, "max_rad": 1.0}, unit="deg", scale=180 / math.pi),
 }
@@ -78,6 +88,10 @@ REQUIREMENTS = {
 
 NOT_EVALUATED: dict = {}
 """Requirements a file may name that nothing evaluates yet (reported as skipped, with why)."""
+
+NEEDS_COLLISION = ("no_self_collision", "min_clearance")
+"""Requirements the collision stage evaluates: the clearance of the parts along the motions
+(:mod:`headdesign.checks.clearance`), over the first ``samples`` Monte Carlo placements."""
 
 NEEDS_GAZE = ("gaze_error",)
 """Requirements the gaze simulation evaluates (the envelope's, not a sweep's: each sample is a
@@ -110,7 +124,8 @@ class Requirement:
     dwell_s: float = 0.0
     gaze: dict = field(default_factory=dict)
     """``gaze_error``'s run: ``calibrated``, Monte Carlo ``samples``, ``trials`` per sample,
-    ``ablation_samples`` per error source."""
+    ``ablation_samples`` per error source; a collision requirement's ``samples`` (the Monte Carlo
+    placements its clearance is computed for)."""
 
     def __post_init__(self):
         freeze_fields(self)
@@ -157,8 +172,10 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
             allowed |= {"dwell_s"}
         if name in NEEDS_GAZE:
             allowed |= {"calibrated", "samples", "trials", "ablation_samples"}
+        if name in NEEDS_COLLISION and not sweep:
+            allowed |= {"samples"}
         for k in tbl:
-            if k not in allowed and k.startswith("max_") and kind.limit_units:
+            if k not in allowed and k.startswith(("max_", "min_")) and kind.limit_units:
                 raise StudyError(path, f"{prefix}.{k}", f"inconsistent unit: {name} is in {kind.unit}; give one of {', '.join(kind.limit_units)}")
         r.allow(allowed)
         ds = _names(path, f"{prefix}.designs", tbl.get("designs"), assignments, "design")
@@ -200,6 +217,13 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
             for dname in ds or tuple(assignments):
                 if (tuning or {}).get(dname) is None:
                     raise StudyError(path, f"designs.{dname}.tuning", f"missing: requirement {name} needs the gains the servos run (their static error)")
+        if name in NEEDS_COLLISION:
+            n = r.int("samples", 100) if not sweep else 0
+            if not 0 <= n <= 100000:
+                raise StudyError(path, f"{prefix}.samples", f"0..100000 Monte Carlo placements, got {n}")
+            gaze = {"samples": n}
+        if kind.fixed_limit is not None:
+            limit = kind.fixed_limit
         dwell = r.float("dwell_s", 0.0, within=R.MOTION_TIME_S) if name == "rms_torque" else 0.0
         if dwell < 0:
             raise StudyError(path, f"{prefix}.dwell_s", f"must be >= 0, got {dwell}")
@@ -216,10 +240,11 @@ def read_requirements(path, t, assignments: dict, servos: dict, tuning: dict | N
 
 LIMIT_RANGES = {"max_W": R.POWER_W, "max_mW": R.POWER_W.scaled(1e3, "mW"), "max_J": R.ENERGY_J, "max_mJ": R.ENERGY_J.scaled(1e3, "mJ"),
                 "max_kg": R.HEAD_MASS_KG, "max_g": R.HEAD_MASS_KG.scaled(1e3, "g"), "max_s": R.STEP_TIME_S,
-                "max_ms": R.STEP_TIME_S.scaled(1e3, "ms"), "max_deg": R.ERROR_ANGLE_DEG, "max_rad": R.ERROR_ANGLE_DEG.scaled(R.DEG, "rad")}
+                "max_ms": R.STEP_TIME_S.scaled(1e3, "ms"), "max_deg": R.ERROR_ANGLE_DEG, "max_rad": R.ERROR_ANGLE_DEG.scaled(R.DEG, "rad"),
+                "min_m": R.CLEARANCE_M, "min_mm": R.CLEARANCE_M.scaled(1e3, "mm")}
 """The physical range of each absolute limit, in the unit of its key (the same quantity's range
 in every unit: a power budget of 1 µW..10 kW, an energy of 1 µJ..100 kJ, a head of at most
-1000 kg, a settling time of 1 ms..60 s, an angle error of 1e-6..180 deg)."""
+1000 kg, a settling time of 1 ms..60 s, an angle error of 1e-6..180 deg, a clearance of 0..1 m)."""
 
 
 def _names(path, field_name, value, known, what):
@@ -259,6 +284,17 @@ def requirement_values(req: Requirement, design_metrics: Metrics, servo_metrics:
     return out
 
 
-def passes(values: np.ndarray, limit: float) -> np.ndarray:
-    """Which values meet ``value <= limit`` (to a relative 1e-12 of round-off)."""
+def passes(values: np.ndarray, limit: float, at_least: bool = False) -> np.ndarray:
+    """Which values meet ``value <= limit`` (``value >= limit`` with ``at_least``), to a relative
+    1e-12 of round-off."""
+    if at_least:
+        return np.asarray(values) >= limit * (1 - 1e-12)
     return np.asarray(values) <= limit * (1 + 1e-12)
+
+
+def worst_index(values: np.ndarray, at_least: bool = False) -> int:
+    """The worst of the values (a NaN is worst): the largest, or the smallest with ``at_least``."""
+    values = np.asarray(values, dtype=float)
+    if at_least:
+        return int(np.argmin(np.where(np.isnan(values), -np.inf, values)))
+    return int(np.argmax(np.where(np.isnan(values), np.inf, values)))

@@ -11,7 +11,10 @@ Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads 
   offset D, ``layout.pan_offset_m`` is the baseline, component sizes ...) makes a kinematic
   variant: the design is rebuilt and validated, its regressor built once.
 
-The servo choice (``[servos]``) costs nothing more: the same torques are held to each servo's
+Each kinematic variant's clearance along the motion set (:mod:`headdesign.checks.clearance`:
+the smallest distance between parts that may collide, nominal placements) is the
+``min_clearance_mm`` column, and the ``no_self_collision`` and ``min_clearance`` requirements
+hold it. The servo choice (``[servos]``) costs nothing more: the same torques are held to each servo's
 torque-speed line and ratings. A point that is not physical (a part heavier than solid
 material, a CoM outside its part, a layout that does not fit) is reported with its reason and
 skipped; an axis none of whose values is physical is bad input.
@@ -34,7 +37,8 @@ from ..errors import DesignError, StudyError
 from ..parallel import map_chunks
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
 from .motions import build_motions
-from .requirements import passes, requirement_values
+from .clearance import motion_set_clearance
+from .requirements import NEEDS_COLLISION, passes, requirement_values
 from .sweep_file import SweepStudy
 
 
@@ -172,7 +176,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     M = in_grid.shape[0]
     kin_points = list(itertools.product(*[a.values for a in kin]))
     servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in JOINTS} for s, m in study.servos.items()}
-    evaluators, tasks, variant_info = {}, [], []
+    evaluators, tasks, variant_info, clearance_m = {}, [], [], {}
     skipped = []
     motions = None
     for v, kp in enumerate(kin_points):
@@ -190,6 +194,8 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             continue
         basis = build_inertial_basis(d)
         motions = motions or build_motions(study, basis.head)
+        # Geometry is the kinematic variant's: its clearance holds for every inertial point of it.
+        clearance_m[v] = float(motion_set_clearance(d, motions).min_distance_m[0])
         ev = build_evaluator(basis, motions, servo_sets, study.dt_s, posture_steps=41)
         evaluators[v] = ev
         P = len(basis.names)
@@ -229,9 +235,11 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             base_metrics = finished.get("rms_torque") or finish_metrics(raw, motions, 0.0)
             # Pass/fail of every requirement instance over all of the variant's points at once.
             verdicts = {s: [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
-                            for req in study.requirements
+                            for req in study.requirements if req.name not in NEEDS_COLLISION
                             for j, vals, limit in requirement_values(req, finished[req.name]["design"], finished[req.name][s],
                                                                      {jj: s for jj in JOINTS}, study.servos)]
+                        + [(req.name, passes(np.full(idx.size, clearance_m[v]), req.absolute_limit, at_least=True))
+                           for req in study.requirements if req.name in NEEDS_COLLISION]
                         for s in study.servos}
             pos = {int(n): i for i, n in enumerate(idx)}
         for n in range(M):
@@ -254,6 +262,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
                             row[f"{k}.{j}"] = float(sm.value(k, j)[i])
                     row["holding_power_W"] = float(sm.value("holding_power_W")[i])
                     row["gaze_shift_energy_J"] = float(sm.value("gaze_shift_energy_J")[i])
+                    row["min_clearance_mm"] = clearance_m[v] * 1e3  # mm, the CSV's one non-SI column (a clearance reads in mm)
                     failed = [name for name, ok in verdicts[s] if not ok[i]]
                     row["feasible"] = not failed
                     row["failed"] = " ".join(failed)

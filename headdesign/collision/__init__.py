@@ -13,11 +13,13 @@ Modules: :mod:`~.model` (building the model; the pair rule), :mod:`~.clearance` 
 along configurations, usable joint ranges).
 """
 
-from .clearance import Clearance, RangeEnd, UsableRange, clearance_along, usable_range
+from .clearance import (Clearance, RangeEnd, UsableRange, VariantClearance, clearance_along, clearance_of_variants,
+                        path_configurations, usable_range)
 from .model import CONTACT_M, CollisionModel, collision_model_for_design, collision_model_from_urdf
 
 __all__ = [
     "CONTACT_M",
-    "Clearance", "CollisionModel", "RangeEnd", "UsableRange",
-    "clearance_along", "collision_model_for_design", "collision_model_from_urdf", "usable_range",
+    "Clearance", "CollisionModel", "RangeEnd", "UsableRange", "VariantClearance",
+    "clearance_along", "clearance_of_variants", "collision_model_for_design", "collision_model_from_urdf", "path_configurations",
+    "usable_range",
 ]

@@ -377,7 +377,7 @@ def clearance_of_variants(cm: CollisionModel, Q: np.ndarray, offsets_m: np.ndarr
     order = []
     for k in range(K):
         a, b = first[k], second[k]
-        near = np.flatnonzero(D[:, k] - worst_shift[k] < reach)
+        near = np.flatnonzero(D[:, k] - worst_shift[k] <= reach)
         if not near.size:
             order.append(near)
             continue
@@ -407,7 +407,7 @@ def clearance_of_variants(cm: CollisionModel, Q: np.ndarray, offsets_m: np.ndarr
                 evaluated += 1
                 if d < best:
                     best, bk, bi = d, int(k), int(i)
-        if refine and n > 1:
+        if refine and n > 1 and bk >= 0:
             lo, hi = max(bi - 1, 0), min(bi + 1, n - 1)
 
             def along(x, s=s, k=bk, lo=lo, hi=hi):

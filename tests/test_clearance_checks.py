@@ -1,0 +1,196 @@
+"""Clearance along motions and over Monte Carlo placements: the envelope's no_self_collision and
+min_clearance, the sweep's min_clearance_mm column.
+
+Truths: coal's distance of every pair at every sample of every variant (brute force, the objects
+moved by hand), closed forms of the BBCPD's gaps (the 5 mm bearing gap of the assembly, the
+pose module's corner sweeping past the frame's side bar), and a contact angle computed by hand."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from headdesign.checks.clearance import motion_set_clearance, object_offsets, part_of_object
+from headdesign.checks.motions import Motion
+from headdesign.collision import clearance_of_variants, collision_model_for_design, path_configurations
+from headdesign.design import build_assembly, load_design
+from headdesign.dynamics import build_inertial_basis
+from headdesign.dynamics.trajectory import build_saccade
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = ROOT / "studies" / "designs"
+r = math.radians
+
+
+@pytest.fixture(scope="module")
+def bbcpd():
+    return load_design(DESIGNS / "bbcpd.toml")
+
+
+@pytest.fixture(scope="module")
+def cm(bbcpd):
+    return collision_model_for_design(bbcpd)
+
+
+def _brute(cm, Q, offsets):
+    """Every checked pair at every sample of every variant, each object moved by hand."""
+    gd = cm.geom_data
+    objs = cm.geom_model.geometryObjects
+    out = np.full(len(offsets), np.inf)
+    for q in Q:
+        pin.updateGeometryPlacements(cm.model, cm.data, cm.geom_model, gd, q)
+        base = [pin.SE3(gd.oMg[g]) for g in range(len(objs))]
+        for s in range(len(offsets)):
+            for g, o in enumerate(objs):
+                R_joint = base[g].rotation @ np.asarray(o.placement.rotation).T
+                gd.oMg[g] = pin.SE3(base[g].rotation, base[g].translation + R_joint @ offsets[s, g])
+            pin.computeDistances(cm.geom_model, gd)
+            out[s] = min(out[s], min(res.min_distance for res in gd.distanceResults))
+    return out
+
+
+def test_variants_equal_brute_force(cm):
+    traj = build_saccade({"tilt": (r(-30), r(30)), "left_pan": (r(-55), r(55)), "right_pan": (r(-55), r(55))},
+                         r(180), r(1000), r(20000), joints=("tilt", "left_pan", "right_pan"))
+    Q = path_configurations(cm, traj, step_rad=r(1.0))
+    G = len(cm.geom_model.geometryObjects)
+    rng = np.random.default_rng(3)
+    offsets = np.vstack([np.zeros((1, G, 3)), rng.uniform(-1e-3, 1e-3, (6, G, 3))])
+    want = _brute(cm, Q, offsets)
+    # Every candidate kept (no cap, no refinement): the same minimum as brute force, exactly.
+    exact = clearance_of_variants(cm, Q, offsets, refine=False, per_pair=10**9)
+    np.testing.assert_allclose(exact.min_distance_m, want, rtol=0, atol=1e-12)
+    # The default: at most 48 samples per near-critical pair, then a refinement between samples;
+    # never above brute force by more than the cap's spacing allows here, and the nominal exact.
+    default = clearance_of_variants(cm, Q, offsets)
+    assert default.min_distance_m[0] <= want[0] + 1e-12
+    assert np.all(default.min_distance_m <= want + 2e-5)
+
+
+def test_path_steps_are_at_most_the_step(cm):
+    traj = build_saccade({"tilt": (r(-60), r(60))}, r(180), r(1000), r(20000), joints=("tilt", "left_pan", "right_pan"))
+    Q = path_configurations(cm, traj, step_rad=r(0.1))
+    assert np.max(np.abs(np.diff(Q, axis=0))) <= r(0.1) * (1 + 1e-9)
+    np.testing.assert_allclose(Q[[0, -1], cm.q_index("tilt")], [r(-60), r(60)], atol=1e-12)
+
+
+def test_bearing_gap_is_five_mm_and_a_placement_moves_it_by_its_offset(cm, bbcpd):
+    """The assembly leaves a 5 mm bearing gap between the frame and the left bracket (assembly.py);
+    moving the bracket 1 mm toward the frame along y closes it to 4 mm, exactly."""
+    basis = build_inertial_basis(bbcpd)
+    k = cm.pairs.index(("left_braced_frame_0", "transmission_frame_2"))
+    q0 = cm.neutral()
+    assert cm.distances(q0)[k] == pytest.approx(0.005, abs=1e-9)
+    P = len(basis.names)
+    ao = np.zeros((2, P, 3))
+    ao[1, basis.part_index("left_braced_frame"), 1] = -0.001  # the left bracket, 1 mm toward the frame (-y)
+    off = object_offsets(cm, basis, ao)
+    g = [o.name for o in cm.geom_model.geometryObjects].index("left_braced_frame_0")
+    np.testing.assert_allclose(off[1, g], [0.0, -0.001, 0.0], atol=1e-15)
+    v = clearance_of_variants(cm, q0[None, :], off, refine=False)
+    # The nominal: the closest pair at neutral (the bearing gap is it, or something nearer).
+    assert v.min_distance_m[0] == pytest.approx(cm.clearance(q0)[0], abs=1e-12)
+    assert v.min_distance_m[1] == pytest.approx(0.004, abs=1e-9)
+    assert cm.pairs[v.pair[1]] == ("left_braced_frame_0", "transmission_frame_2")
+
+
+def test_pose_module_corner_passes_the_side_bar_at_the_closed_form(cm, bbcpd):
+    """At pan angle a the left pose module (a 60 x 60 mm square on the pan axis, 64 mm from the
+    frame centre) reaches y = p + h (cos a + sin a), h its half side; the frame's inner side bar
+    is at half its inner width. The clearance is the difference (nothing else is nearer)."""
+    cat, lay = bbcpd.catalogue, bbcpd.layout
+    h = cat.pose_module.size_m[0] / 2
+    a = r(55)
+    want = cat.transmission_frame.inner_width_m / 2 - (lay.pan_offset_m + h * (math.cos(a) + math.sin(a)))
+    q = cm.neutral()
+    q[cm.q_index("left_pan")] = a
+    k = cm.pairs.index(("transmission_frame_2", "left_pose_module"))
+    assert cm.distances(q)[k] == pytest.approx(want, abs=1e-9)
+
+
+def test_contact_angle_by_hand_fails_no_self_collision_past_it():
+    """The BBCPD with its rings 190 mm in front of the tilt axis: the bottom bar's front edge meets
+    the rings' back face where r sin(theta + beta) = X (tests/test_collision.py derives 69.40 deg
+    from the placements). A tilt to 65 deg clears them; to 75 deg penetrates."""
+    design = load_design(DESIGNS / "bbcpd.toml").with_values({"layout.calibration_distance_m": 0.19})
+    asm = build_assembly(design)
+    frame = next(p for p in asm.parts if p.name == "transmission_frame")
+    bottom = frame.solids[0]  # the bottom bar (components.TransmissionFrame.boxes: bottom first)
+    ring = next(p for p in asm.parts if p.name == "left_calibration_object").solids[0]
+    z_axis = design.layout.tilt_axis_above_base_m
+    # The bar's front-bottom edge in the tilt frame (x forward, z up from the axis) and the ring's back face.
+    ex, ez = bottom.center_m[0] + bottom.size_m[0] / 2, bottom.center_m[2] - bottom.size_m[2] / 2
+    X = ring.center_m[0] - ring.size_m[0] / 2
+    rad, beta = math.hypot(ex, ez), math.atan2(ex, -ez)
+    theta = math.asin(X / rad) - beta  # a positive tilt swings the bottom of the frame forward
+    assert 0 < theta < r(90) and ring.center_m[2] + ring.size_m[2] / 2 > z_axis + ez * math.cos(theta)
+    cm = collision_model_for_design(design)
+    for end, touches in ((theta - r(4), False), (theta + r(4), True)):
+        traj = build_saccade({"tilt": (0.0, end)}, r(60), r(240), None, joints=("tilt", "left_pan", "right_pan"))
+        c = motion_set_clearance(design, [Motion("tilt", traj)], cm=cm)
+        assert (c.min_distance_m[0] <= 0) == touches, (math.degrees(end), c.min_distance_m[0], c.pair[0])
+        if touches:
+            assert set(c.pair[0]) == {"left_calibration_object", "transmission_frame_0"} or \
+                set(c.pair[0]) == {"right_calibration_object", "transmission_frame_0"}
+
+
+def test_part_of_object_names():
+    parts = ("transmission_frame", "left_pose_module", "left_pan_servo")
+    assert part_of_object("transmission_frame_2", parts) == 0
+    assert part_of_object("left_pose_module", parts) == 1
+    with pytest.raises(KeyError):
+        part_of_object("wheel_0", parts)
+
+
+def test_envelope_holds_the_clearance_and_reports_the_usable_range(tmp_path):
+    """An envelope file on the BBCPD with its rings at 190 mm: the tilt saccade to 75 deg runs the
+    frame into them (contact at 69.40 deg by hand, above), so no_self_collision fails; its usable
+    tilt range ends there; min_clearance holds the same distance to 1 mm."""
+    import shutil
+
+    from headdesign.checks.envelope import run_envelope
+    from headdesign.checks.envelope_file import load_envelope
+
+    shutil.copytree(ROOT / "studies", tmp_path / "studies")
+    d = tmp_path / "studies" / "designs" / "bbcpd.toml"
+    d.write_text(d.read_text(encoding="utf-8").replace("calibration_distance_m = 0.25", "calibration_distance_m = 0.19"), encoding="utf-8")
+    env = tmp_path / "studies" / "clear.toml"
+    env.write_text('''schema_version = 1
+kind = "envelope"
+title = "clearance"
+[servos]
+s = "servos/ht_s_4315.toml"
+[designs.bbcpd]
+file = "designs/bbcpd.toml"
+servos = { tilt = "s", left_pan = "s", right_pan = "s" }
+[motions.up]
+kind = "saccade"
+speed_deg_s = 60.0
+accel_deg_s2 = 240.0
+start_deg = { tilt = 0.0 }
+end_deg = { tilt = 75.0 }
+[tolerances]
+samples = 8
+assembly_offset_m = { default = 0.001 }
+[requirements.no_self_collision]
+samples = 8
+[requirements.min_clearance]
+min_mm = 1.0
+samples = 8
+[requirements.total_mass]
+max_kg = 6.0
+''', encoding="utf-8")
+    res = run_envelope(load_envelope(env), workers=1, progress=False)
+    by = {r.requirement: r for r in res.results}
+    assert by["no_self_collision"].status == "fail" and by["no_self_collision"].nominal < 0
+    assert by["min_clearance"].status == "fail" and by["min_clearance"].samples == 9
+    assert by["min_clearance"].worst <= by["min_clearance"].nominal  # the worst of the placements, the smallest
+    assert by["total_mass"].status == "pass"
+    up = res.clearances["bbcpd"]["usable_ranges"]["tilt"]["upper"]
+    assert up["kind"] == "contact" and up["angle_deg"] == pytest.approx(69.398870, abs=1e-4)
+    assert not res.passed and "no_self_collision" in res.table()
+    assert res.to_dict()["designs"]["bbcpd"]["requirements"][0]["sense"] in ("at_least", "at_most")
