@@ -146,3 +146,24 @@ def test_parts_match_the_catalogue_boxes(cad):
     for comp in ("camera", "servo", "transmission_frame"):
         shape = getattr(cad.catalogue, comp).mesh
         np.testing.assert_allclose(shape.bounds_m[1] - shape.bounds_m[0], getattr(base, comp).size_m, atol=1e-9)
+
+
+def test_fig12_compares_the_cad_head_with_the_fitted_bbcpd():
+    """studies/fig12.toml runs bbcpd_cad beside the fitted BBCPD. At 0 deg (the ramp) the CAD
+    head's cameras, their CoM x_bar behind the axis, take 2 m g |x_bar| off the torque; at 90 deg
+    (cruise, no acceleration) that offset is vertical and the servos' shaft-side CoM shifts cancel
+    between the upright and the hanging servo: the same torque as the box head."""
+    from headdesign.checks.fig12 import run_fig12
+    from headdesign.checks.registry import load_study
+
+    res = run_fig12(load_study(ROOT / "studies" / "fig12.toml"))
+    c = res.compared["bbcpd_cad"]
+    assert c["against"] == "bbcpd"
+    cad = load_design(DESIGNS / "bbcpd_cad.toml")
+    x_bar = cad.catalogue.camera.com_m[0]
+    assert c["gravity_part_Nm"]["0"] == pytest.approx(2 * cad.catalogue.camera.mass_kg * G * x_bar, rel=1e-6)
+    r90 = c["readouts_Nm"]["90"]
+    assert r90["bbcpd_cad"] == pytest.approx(r90["bbcpd"], rel=1e-9)
+    r0 = c["readouts_Nm"]["0"]
+    assert r0["bbcpd_cad"] - r0["bbcpd"] == pytest.approx(c["gravity_part_Nm"]["0"] + c["inertia_part_Nm"]["0"], abs=1e-12)
+    assert c["loads"]["bbcpd_cad"]["mass_kg"] == pytest.approx(c["loads"]["bbcpd"]["mass_kg"], rel=1e-12)

@@ -37,6 +37,7 @@ from ..dynamics import (
 )
 from ..design.design_file import design_field_range
 from ..errors import DesignError, StudyError
+from ..servo import compute_servo_load
 from .fig12_findings import compute_findings
 
 
@@ -63,6 +64,9 @@ class Fig12Study:
     fit_parameters: tuple[dict, ...]
     tolerance: float
     figure: str
+    compare: tuple[Path, ...] = ()
+    """Designs run beside the fitted ones (not fitted): each takes the fitted values of the design
+    of its assembly principle, so their torques differ from it by their parts' shapes alone."""
 
     def __post_init__(self):
         freeze_fields(self)
@@ -72,10 +76,16 @@ def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
     """A ``kind = "fig12"`` study from its parsed file (``schema_version`` and ``kind`` checked)."""
     r = Reader(path, doc, "", StudyError)
     title, figure, profile = read_profile_study(path, r)
-    r.allow({"schema_version", "kind", "title", "figure", "profile", "designs", "joint", "readout_deg", "paper", "fit"})
+    r.allow({"schema_version", "kind", "title", "figure", "profile", "designs", "joint", "readout_deg", "paper", "fit", "compare"})
     designs = doc.get("designs")
     if not isinstance(designs, list) or len(designs) < 2 or not all(isinstance(d, str) for d in designs):
         raise StudyError(path, "designs", "must list at least two design files")
+    compare = doc.get("compare", [])
+    if not isinstance(compare, list) or not all(isinstance(d, str) for d in compare):
+        raise StudyError(path, "compare", "must be a list of design files")
+    for i, c in enumerate(compare):
+        if not (path.parent / c).is_file():
+            raise StudyError(path, f"compare[{i}]", f"design file {c!r} not found (looked for {path.parent / c})")
     readout = tuple(r.vector("readout_deg", None, within=R.JOINT_ANGLE_DEG, max_len=1000))
     pr = Reader(path, r.table("paper"), "paper.", StudyError)
     readout_keys = {f"{a:g}" for a in readout}
@@ -122,7 +132,7 @@ def load_fig12_study(path: Path, doc: dict) -> Fig12Study:
                            design=pr_.str("design", default=None),
                            label=pr_.str("label", default=p["path"])))
     return Fig12Study(path, title, tuple(path.parent / d for d in designs), r.str("joint"), readout, profile,
-                      scales[unit], unit, paper, tuple(params), _tolerance(fr), figure)
+                      scales[unit], unit, paper, tuple(params), _tolerance(fr), figure, tuple(path.parent / c for c in compare))
 
 
 @dataclass
@@ -146,6 +156,10 @@ class Fig12Result:
     fit: dict
     findings: dict = field(default_factory=dict)
     tolerance: float = 0.02
+    compared: dict = field(default_factory=dict)
+    """``{name: {...}}`` of the study's ``compare`` designs: the fitted design of the same principle
+    they are held against, both loads (m, J, gravity A sin(θ+φ)) and the readouts with their
+    difference split by Eq. 3 into the inertia part ΔJ·α and the gravity part."""
 
     @property
     def within_tolerance(self) -> bool:
@@ -203,6 +217,7 @@ class Fig12Result:
             "assumed_components": self.assumed_components(),
             "fit": self.fit,
             "findings": self.findings,
+            "compared": self.compared,
         }
 
     def assumed_components(self) -> dict:
@@ -358,7 +373,48 @@ def run_fig12(study) -> Fig12Result:
     result = Fig12Result(study.title, study.joint, study.readout_deg, fitted, studies, study.paper, fit, tolerance=study.tolerance)
     result.findings = compute_findings(result, study)
     result.findings["eq3_check"] = {name: compute_eq3_check(fitted[name], studies[name], study.joint, heads[name]) for name in fitted}
+    result.compared = {}
+    for path in study.compare:
+        d = load_design(path)
+        against = next(n for n, f in fitted.items() if f.principle == d.principle)
+        values = {p["path"]: v for p, v in zip(params, sol.x) if p["design"] in (None, against)}
+        try:
+            d = d.with_values(values)
+        except DesignError as e:
+            raise StudyError(study.path, "compare", f"{path.name} cannot take the fitted values of {against}: {e}") from None
+        result.compared[d.name] = compare_loads(d, fitted[against], study)
     return result
+
+
+def compare_loads(design, against, study) -> dict:
+    """A design beside another along the study's run: each one's tilt load (m, J, gravity
+    A sin(θ + φ), :func:`headdesign.servo.compute_servo_load`) and the readouts of both (RNEA);
+    with the other joints at rest the joint's torque is exactly τ = J·α + A sin(θ + φ) (Eq. 3),
+    so the difference of the readouts is ΔJ·α (the shapes' inertia) plus the gravity terms'
+    difference (where the shapes put the CoM)."""
+    out = {"against": against.name, "loads": {}, "readouts_Nm": {}, "inertia_part_Nm": {}, "gravity_part_Nm": {}, "eq3_residual_Nm": 0.0}
+    heads = {}
+    for d in (design, against):
+        head = heads[d.name] = build_head_model(d)
+        load = compute_servo_load(head, study.joint)
+        out["loads"][d.name] = {"mass_kg": float(sum(head.model.inertias[i].mass for i in head.subtree_joint_ids(study.joint))),
+                                "inertia_kgm2": load.inertia_kgm2, "gravity_amplitude_Nm": load.gravity_amplitude_Nm,
+                                "gravity_phase_rad": load.gravity_phase_rad}
+    traj = study.profile.build(heads[design.name].joint_names, heads[design.name])
+    k = traj.column(study.joint)
+    la, lb = out["loads"][design.name], out["loads"][against.name]
+    for ang in study.readout_deg:
+        key = f"{ang:g}"
+        t = traj.time_at_angle(study.joint, math.radians(ang))
+        th, alpha = float(traj.q(t)[0, k]), float(traj.a(t)[0, k])
+        both = {n: compute_readouts(h, traj, study.joint, [ang])[key] for n, h in heads.items()}
+        out["readouts_Nm"][key] = both
+        out["inertia_part_Nm"][key] = (la["inertia_kgm2"] - lb["inertia_kgm2"]) * alpha
+        grav = [l["gravity_amplitude_Nm"] * math.sin(th + l["gravity_phase_rad"]) for l in (la, lb)]
+        out["gravity_part_Nm"][key] = grav[0] - grav[1]
+        explained = out["inertia_part_Nm"][key] + out["gravity_part_Nm"][key]
+        out["eq3_residual_Nm"] = max(out["eq3_residual_Nm"], abs(both[design.name] - both[against.name] - explained))
+    return out
 
 
 def compute_eq3_check(design: Design, res: TorqueResult, joint: str = "tilt", head=None) -> dict:

@@ -113,7 +113,36 @@ def fig12_section(res, figure_name: str) -> ReportPiece:
              f"after the fit the BBCPD's shaft sits {(lay_cs.tilt_axis_height_m - lay_cs.optical_center_height_m) * 1e3:+.1f} mm "
              "from its optical centres, within the rounding of the paper's 180 mm.")
     L.append("")
+    L.extend(_compared_lines(res))
     return ReportPiece("\n".join(L), {figure_name: res.plot()})
+
+
+def _compared_lines(res) -> list:
+    """The designs run beside the fitted ones (Fig. 12's ``compare``): their torques against the
+    fitted design of their principle, the difference split by Eq. 3."""
+    L = []
+    for name, c in res.compared.items():
+        a = c["against"]
+        la, lb = c["loads"][name], c["loads"][a]
+        D = {n: l["gravity_amplitude_Nm"] / (l["mass_kg"] * 9.81) for n, l in c["loads"].items()}
+        L.append(f"**{name} beside {a}** (the same run, {a}'s fitted values, parts' shapes from CAD): the tilt load is "
+                 f"{fmt(la['mass_kg'], 4)} kg in both; its CoM sits {fmt(D[name] * 1e3, 4)} mm from the tilt axis at "
+                 f"{fmt(math.degrees(la['gravity_phase_rad']), 4)}° (against {fmt(D[a] * 1e3, 4)} mm at "
+                 f"{fmt(math.degrees(lb['gravity_phase_rad']), 4)}°) and its inertia about the axis is "
+                 f"{fmt(la['inertia_kgm2'], 4)} kg·m² (against {fmt(lb['inertia_kgm2'], 4)}). With the pans at rest the tilt torque is "
+                 "exactly τ = J·α + A·sin(θ + φ) (Eq. 3 with the load's own A and φ), so the readouts' difference is the "
+                 "inertia part ΔJ·α plus the gravity part; the two explain it to "
+                 f"{c['eq3_residual_Nm'] * 1e3:.1e} N·mm.")
+        L.append("")
+        rows = []
+        for key, both in c["readouts_Nm"].items():
+            d = both[name] - both[a]
+            rows.append([f"{key}°", f"{fmt(both[a] * 1e3, 4)}", f"{fmt(both[name] * 1e3, 4)}", f"{fmt(d * 1e3, 4)}",
+                         f"{fmt(c['inertia_part_Nm'][key] * 1e3, 4)}", f"{fmt(c['gravity_part_Nm'][key] * 1e3, 4)}"])
+        L.append(table(["tilt angle", f"{a} (N·mm)", f"{name} (N·mm)", "difference (N·mm)", "of it ΔJ·α (N·mm)",
+                        "of it gravity (N·mm)"], rows))
+        L.append("")
+    return L
 
 
 
