@@ -38,7 +38,9 @@ from ..dynamics import (
 from ..design.design_file import design_field_range
 from ..errors import DesignError, StudyError
 from ..servo import compute_servo_load
+from .clearance import motion_set_clearance, usable_ranges
 from .fig12_findings import compute_findings
+from .motions import Motion
 
 
 def _tolerance(fr) -> float:
@@ -414,6 +416,14 @@ def compare_loads(design, against, study) -> dict:
         out["gravity_part_Nm"][key] = grav[0] - grav[1]
         explained = out["inertia_part_Nm"][key] + out["gravity_part_Nm"][key]
         out["eq3_residual_Nm"] = max(out["eq3_residual_Nm"], abs(both[design.name] - both[against.name] - explained))
+    # Clearance along the run (the collision stage, on the parts' own shapes: meshes for CAD
+    # parts) and each joint's usable range, for both.
+    run = [Motion("fig12", traj)]
+    out["clearance"] = {}
+    for d in (design, against):
+        c = motion_set_clearance(d, run)
+        out["clearance"][d.name] = {"min_m": float(c.min_distance_m[0]), "pair": list(c.pair[0]), "time_s": float(c.time_s[0]),
+                                    "usable_ranges": usable_ranges(d)}
     return out
 
 

@@ -142,6 +142,14 @@ def _compared_lines(res) -> list:
         L.append(table(["tilt angle", f"{a} (N·mm)", f"{name} (N·mm)", "difference (N·mm)", "of it ΔJ·α (N·mm)",
                         "of it gravity (N·mm)"], rows))
         L.append("")
+        cl = c.get("clearance", {})
+        if cl:
+            L.append("Clearance along this run (the collision stage, on each design's own shapes: the CAD parts as meshes): "
+                     + "; ".join(f"{n} {fmt(v['min_m'] * 1e3, 4)} mm ({_pair(v['pair'])})" for n, v in cl.items())
+                     + f". Usable ranges of {name}, each joint alone from the neutral posture until two parts touch: "
+                     + "; ".join(f"{j} {_range_end(u['lower'])} to {_range_end(u['upper'])}" for j, u in cl[name]["usable_ranges"].items())
+                     + ".")
+            L.append("")
     return L
 
 
