@@ -148,3 +148,32 @@ def test_the_pipeline_says_what_each_study_does_and_reports_it(root, tmp_path):
         assert f"{name}: started" in lines and any(line.startswith(f"{name}: done in ") for line in lines)
         assert r.seconds > 0 and r.piece is not None
         assert all(png.startswith(b"\x89PNG") for png in r.piece.figures.values()) and r.piece.figures
+
+
+def test_ctrl_c_in_a_parallel_report_is_one_line_and_nothing_written(root, tmp_path):
+    """Ctrl-C while a worker runs a study whose chunks made a (disabled) progress bar: exit 130,
+    the one line, no report; and no semaphore left for Python's resource tracker to report
+    (tqdm's multiprocessing lock, which the terminated worker would leak)."""
+    import shutil
+    import signal
+    import subprocess
+    import sys
+
+    studies = tmp_path / "studies"
+    shutil.copytree(root / "studies", studies, ignore=lambda d, names: [n for n in names if n.endswith(".toml") and Path(d).name == "studies"
+                                                                       and n not in ("envelope.toml", "pid.toml")])
+    exe = str(Path(sys.executable).with_name("headdesign"))
+    p = subprocess.Popen([exe, "report", "--workers", "2", "--report", str(tmp_path / "rep")], cwd=tmp_path, text=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.default_int_handler))  # xdist workers ignore SIGINT
+    seen = []
+    for line in p.stdout:  # the envelope's Monte Carlo chunks are done: its worker made the bar (and the lock)
+        seen.append(line)
+        if "envelope.toml: envelope bbcpd: " in line:
+            break
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert any("envelope bbcpd: " in line for line in seen), "".join(seen) + out
+    assert p.returncode == 130, (seen, out, err)
+    assert err.strip().splitlines() == ["headdesign: interrupted; no file is half-written (those reported as written are complete)"], err
+    assert not (tmp_path / "rep").exists()

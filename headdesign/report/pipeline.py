@@ -102,6 +102,12 @@ def _init_worker(queue, folder) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
     _QUEUE = queue
     _shared.use_run_folder(folder)
+    # tqdm makes a multiprocessing lock (a named semaphore) for its bars the first time one is
+    # made, disabled or not; a worker the parent terminates on Ctrl-C would leave it for the
+    # resource tracker to report as leaked. A worker shows no bar: a thread lock does.
+    from tqdm import tqdm
+
+    tqdm.set_lock(threading.RLock())
 
 
 def _worker(i: int, study, explain: bool) -> StudyRun:
