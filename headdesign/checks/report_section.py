@@ -216,7 +216,16 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
              "the joints. Settling time and steady-state error come from the gains the envelope file names for the design — the "
              "tuning JSON the team ships (`headdesign tune --json`, evaluated as shipped; a test checks the BBCPD's equals what "
              "`studies/pid.toml` selects) or a PID study tuned in the run — simulated against each sample's load (J from CRBA, gravity A·sin(θ+φ)) for the nominal and the first "
-             "`step_samples` samples.")
+             "`step_samples` samples. Self-collision and clearance (decided here; the paper checks none): every two collision "
+             "objects on different bodies are checked except the mating faces of a joint — objects on adjacent bodies that "
+             "touch as assembled (the pan servo's body and the pose module on its shaft, the tilt servo and the frame's bar "
+             "it drives), which touch by construction; adjacent objects that do not touch are checked (a camera stack can "
+             "swing into the frame's side bar), and so are non-adjacent ones that touch at neutral (an interference, not a "
+             "mating face). A Monte Carlo sample moves each part on its link by its `assembly_offset_m` draw; a sample's "
+             "clearance is computed at the motion samples that a 1-Lipschitz bound (a distance changes by at most the parts' "
+             "displacement) cannot rule out — at most 48 spread along a pair whose whole motion stays near the minimum (a gap "
+             "the motion does not change) — and refined between samples; on the shipped BBCPD this agrees with coal on every "
+             "pair, sample and placement to 2e-5 m (`tests/test_clearance_checks.py`).")
     L.append("")
     return ReportPiece("\n".join(L), figures)
 
