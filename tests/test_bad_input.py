@@ -179,6 +179,39 @@ def design_edit(old, new):
     return {D: (old, new)}
 
 
+def _head_urdf() -> str:
+    """The BBCPD's generated URDF as a CAD exporter would name it (a URDF design's input)."""
+    xml = (STUDIES.parent / "urdf" / "bbcpd.urdf").read_text(encoding="utf-8")
+    for ours, theirs in {"tilt": "neck_pitch", "left_pan": "eye_l_yaw", "right_pan": "eye_r_yaw",
+                         "left_camera_optical": "cam_l_optical", "right_camera_optical": "cam_r_optical"}.items():
+        xml = xml.replace(f'"{ours}"', f'"{theirs}"').replace(f'"{ours}_joint"', f'"{theirs}_joint"')
+    return xml
+
+
+HEAD_URDF = _head_urdf()
+UD = "studies/designs/head.toml"
+HU = "studies/designs/head_description/urdf/head.urdf"
+HEAD = """schema_version = 1
+name = "head"
+[model]
+urdf = "head_description/urdf/head.urdf"
+joints = { tilt = "neck_pitch", left_pan = "eye_l_yaw", right_pan = "eye_r_yaw" }
+cameras = { left = "cam_l_optical", right = "cam_r_optical" }
+servos = { tilt = "../servos/ht_s_4315.toml" }
+drive_direction = { tilt = -1, right_pan = -1 }
+"""
+
+
+def urdf_design_case(id, *names, old=None, new=None, urdf=None, argv=f"torque --design {UD} --json t.json", edits=None):
+    """A URDF design (the BBCPD's URDF renamed, mapped back) with one edit of its design file
+    (``old`` -> ``new``) or of its URDF (``urdf``: (old, new))."""
+    assert old is None or HEAD.count(old) == 1
+    text = HEAD if old is None else HEAD.replace(old, new)
+    xml = HEAD_URDF if urdf is None else HEAD_URDF.replace(*urdf)
+    assert urdf is None or HEAD_URDF.count(urdf[0]) == 1
+    return C(id, argv, *names, edits={UD: text, HU: xml, **(edits or {})})
+
+
 CASES = [
     # ------------------------------------------------------------------ design files
     C("design-missing", "urdf nope.toml -o out", "nope.toml", "file not found"),
@@ -596,6 +629,41 @@ CASES = [
       edits={DC: ('camera = { mesh = "parts/camera.stl", mesh_unit = "mm"', 'camera = { mesh = "parts/camera.stl", mesh_unit = "m"')}),
     C("mesh-field-without-mesh", f"urdf {D} -o out", "catalogue.toml", "camera.mesh_unit",
       edits={CAT: ("mass_kg = 0.10", 'mass_kg = 0.10\nmesh_unit = "mm"')}),
+    # ------------------------------------------------------------------ URDF designs ([model] and a role map)
+    urdf_design_case("urdf-design-missing-joint", "head.toml", "model.joints.tilt", "'neck'", "neck_pitch",
+                     old='tilt = "neck_pitch"', new='tilt = "neck"'),
+    urdf_design_case("urdf-design-fixed-joint", "head.toml", "model.joints.tilt", "fixed", old='tilt = "neck_pitch"', new='tilt = "cam_l_optical_joint"'),
+    urdf_design_case("urdf-design-continuous-joint", "head.toml", "model.joints.right_pan", "continuous",
+                     urdf=('<joint name="eye_r_yaw" type="revolute">', '<joint name="eye_r_yaw" type="continuous">')),
+    urdf_design_case("urdf-design-pans-above-tilt", "head.toml", "model.joints.left_pan", "not below the tilt",
+                     old='tilt = "neck_pitch", left_pan = "eye_l_yaw"', new='tilt = "eye_l_yaw", left_pan = "neck_pitch"'),
+    urdf_design_case("urdf-design-one-pan-right", "head.toml", "model.joints.right_pan", "left_pan",
+                     old='left_pan = "eye_l_yaw", right_pan', new="right_pan"),
+    urdf_design_case("urdf-design-unknown-role", "head.toml", "model.joints.neck", "roles",
+                     old='right_pan = "eye_r_yaw" }', new='right_pan = "eye_r_yaw", neck = "neck_pitch" }'),
+    urdf_design_case("urdf-design-missing-camera", "head.toml", "model.cameras.left", "cam_left", old='left = "cam_l_optical"', new='left = "cam_left"'),
+    urdf_design_case("urdf-design-camera-not-below-pan", "head.toml", "model.cameras.left", "not below the left pan",
+                     old='left = "cam_l_optical", right = "cam_r_optical"', new='left = "cam_r_optical", right = "cam_l_optical"'),
+    urdf_design_case("urdf-design-camera-body-link", "head.toml", "model.cameras.left", "optical frame",
+                     old='left = "cam_l_optical"', new='left = "left_camera"'),
+    urdf_design_case("urdf-design-servo-missing", "head.toml", "model.servos.tilt", "nope.toml",
+                     old='"../servos/ht_s_4315.toml"', new='"../servos/nope.toml"'),
+    urdf_design_case("urdf-design-drive-direction", "head.toml", "model.drive_direction.tilt", old="tilt = -1,", new="tilt = 2,"),
+    urdf_design_case("urdf-design-and-catalogue", "head.toml", "catalogue", old='name = "head"', new='name = "head"\ncatalogue = "catalogue.toml"'),
+    urdf_design_case("urdf-design-urdf-missing", "head.toml", "model.urdf", "nope.urdf", old='urdf = "head_description/urdf/head.urdf"', new='urdf = "nope.urdf"'),
+    urdf_design_case("urdf-design-urdf-negative-mass", "head.urdf", "links.transmission_frame.inertial.mass",
+                     urdf=('<mass value="0.2843"/>', '<mass value="-0.2843"/>')),
+    urdf_design_case("urdf-design-mesh-missing", "head.urdf", "links.base.collision[0].mesh", "package://nope",
+                     urdf=('<collision name="base">\n      <geometry>\n        <box size="0.6 0.46 0.015"/>',
+                           '<collision name="base">\n      <geometry>\n        <mesh filename="package://nope/base.stl"/>')),
+    urdf_design_case("urdf-design-urdf-command", "head.toml", "model.urdf", "given", argv=f"urdf {UD} -o out"),
+    urdf_design_case("urdf-design-gaze-pan-tilt", "gaze.toml", "design", "right_pan", argv=f"gaze {GZ} --json g.json",
+                     old=', right_pan = "eye_r_yaw" }\ncameras = { left = "cam_l_optical", right = "cam_r_optical" }\n'
+                         'servos = { tilt = "../servos/ht_s_4315.toml" }\ndrive_direction = { tilt = -1, right_pan = -1 }',
+                     new=' }\nservos = { tilt = "../servos/ht_s_4315.toml" }\ndrive_direction = { tilt = -1 }', edits={GZ: ('design = "designs/bbcpd.toml"', 'design = "designs/head.toml"')}),
+    urdf_design_case("urdf-design-pid-no-servo", "pid.toml", "servos.left_pan", "missing", argv=f"tune {PID} --json t.json",
+                     edits={PID: ('design = "designs/bbcpd.toml"\n\n[servos]\nleft_pan = "servos/ht_s_4315.toml"\nright_pan = "servos/ht_s_4315.toml"\ntilt = "servos/ht_s_4315.toml"',
+                                  'design = "designs/head.toml"')}),
     # ------------------------------------------------------------------ flags (argparse)
     C("flag-unknown", "urdf --colour red x.toml", "--colour", "--help"),
     C("flag-missing-required", "export", "TUNING.json", "--help"),
@@ -629,6 +697,7 @@ SUBPROCESS_CASES = (
     "images-not-an-image",         # manifest and images: libpng/OpenCV on fd 2
     "export-kp-text",              # tuning JSON (export)
     "mesh-not-a-mesh",             # a mesh part: trimesh reading a broken STL
+    "urdf-design-missing-joint",   # a URDF design's role map (yourdfpy reading the URDF)
     "flag-unknown",                # a flag error from argparse
     "flag-no-command",             # argparse: no command at all
 )

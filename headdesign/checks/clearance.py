@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._frozen import freeze_fields
+from ..design import UrdfDesign
 from ..collision import clearance_of_variants, collision_model_for_design, path_configurations, usable_range
 
 
@@ -55,14 +56,22 @@ def part_of_object(name: str, part_names) -> int:
     raise KeyError(f"collision object {name!r} is not a part of the design ({', '.join(names)})")
 
 
-def object_offsets(cm, basis, assembly_offset_m: np.ndarray) -> np.ndarray:
+def object_offsets(cm, basis, assembly_offset_m: np.ndarray, by_link: bool = False) -> np.ndarray:
     """(S, G, 3) translation of each collision object in its joint's frame from the parts'
     placement offsets on their links (S, P, 3), as :mod:`headdesign.dynamics.inertial_basis`
-    applies them to the inertias (rotated by the link's placement in its joint)."""
+    applies them to the inertias (rotated by the link's placement in its joint). ``by_link``:
+    the parts are links (a URDF design's), each object moves with the link it is on; an object
+    on a link without mass (no part) stays where the URDF puts it."""
     ao = np.asarray(assembly_offset_m, dtype=float)
     out = np.zeros((ao.shape[0], len(cm.geom_model.geometryObjects), 3))
     for g, obj in enumerate(cm.geom_model.geometryObjects):
-        p = part_of_object(obj.name, basis.names)
+        if by_link:
+            link = cm.model.frames[obj.parentFrame].name
+            if link not in basis.names:
+                continue
+            p = list(basis.names).index(link)
+        else:
+            p = part_of_object(obj.name, basis.names)
         out[:, g] = ao[:, p] @ basis.link_rotation[p].T
     return out
 
@@ -112,7 +121,7 @@ def clearance_summary(design, motions, basis=None, assembly_offset_m=None, sampl
     offsets = None
     if samples and assembly_offset_m is not None:
         rows = np.asarray(assembly_offset_m)[: 1 + samples]
-        offsets = object_offsets(cm, basis, rows)
+        offsets = object_offsets(cm, basis, rows, by_link=isinstance(design, UrdfDesign))
     msc = motion_set_clearance(design, motions, offsets, cm)
     summary = {
         "pairs_checked": len(cm.pairs),

@@ -142,7 +142,7 @@ def _gaze_requirement(req: Requirement, dname, entry, study, design, res, worker
     g = req.gaze
     gains = _gains(study, entry, design, progress)
     job = BudgetJob(str(entry.file), gains, GazeTolerances(tol.camera_rotation_rad, tol.camera_offset_m, tol.servo_zero_rad),
-                    g["calibrated"], g["trials"], design.layout.calibration_distance_m)
+                    g["calibrated"], g["trials"], design.calibration_distance_m)
     note(f"{study.path}: gaze budget of {design.name}: {g['samples']} samples x {g['trials']} gazes"
          f"{', calibrated' if g['calibrated'] else ''} (seconds each)", progress)
     nominal = run_budget(replace(job, tolerances=GazeTolerances(0.0, 0.0, 0.0)), 1, tol.seed, workers=1)

@@ -2,7 +2,8 @@
 requirements, read and checked before anything runs.
 
 ``[servos]`` names servo model files; ``[designs.NAME]`` a design file, the servo of each joint
-and optionally the PID study whose gains they run; ``[motions.NAME]`` any study profile;
+(a URDF design's entry may leave them out: its design file's servos, added to ``[servos]`` under
+their file names) and optionally the PID study whose gains they run; ``[motions.NAME]`` any study profile;
 ``[tolerances]`` the Monte Carlo run (:mod:`headdesign.checks.tolerances`); ``[requirements.NAME]``
 the requirements (:mod:`headdesign.checks.requirements`). ``extends = "other.toml"`` takes every
 table the file does not give from another envelope file in the same folder. Paths are
@@ -17,12 +18,13 @@ from pathlib import Path
 from .._frozen import freeze_fields
 from .._ranges import SAMPLE_STEP_S
 from .._toml import Reader, read_toml
-from ..design import JOINTS
+from ..design import COMPONENTS, UrdfDesign, load_design
 from ..errors import StudyError
-from ..servo import shipped_gains
+from ..gaze.study import check_gaze_design
+from ..servo import load_servo_model, shipped_gains
 from ._servo_table import read_servo_models
 from .motions import read_motions
-from .requirements import Requirement, read_requirements
+from .requirements import NEEDS_GAZE, Requirement, read_requirements
 from .tolerances import Tolerances, read_tolerances
 
 
@@ -79,6 +81,19 @@ def _merged_doc(path: Path, seen=()) -> dict:
     return out
 
 
+def _servo_name(servos: dict, file: Path) -> str:
+    """The ``[servos]`` name of a servo model file, added (under its file's stem) when the file
+    names none that is that file."""
+    for n, m in servos.items():
+        if Path(m.path).resolve() == Path(file).resolve():
+            return n
+    name, k = Path(file).stem, 2
+    while name in servos:
+        name, k = f"{Path(file).stem}_{k}", k + 1
+    servos[name] = load_servo_model(file)
+    return name
+
+
 def load_envelope(path: str | Path) -> EnvelopeStudy:
     """Load and check an envelope file (see the module docstring). Raises :class:`StudyError`."""
     path = Path(path)
@@ -89,21 +104,30 @@ def load_envelope(path: str | Path) -> EnvelopeStudy:
         raise StudyError(path, "schema_version", "unsupported version; this headdesign reads 1")
     if r.str("kind") != "envelope":
         raise StudyError(path, "kind", 'must be "envelope"')
-    servos = read_servo_models(path, r)
-    motions = read_motions(path, r)
-    designs = {}
     dt = r.table("designs")
     if not dt:
         raise StudyError(path, "designs", "name at least one design")
+    loaded = {}
     for name, entry in dt.items():
-        er = Reader(path, entry if isinstance(entry, dict) else {}, f"designs.{name}.", StudyError)
         if not isinstance(entry, dict):
             raise StudyError(path, f"designs.{name}", "must be a table with file and servos")
+        loaded[name] = load_design(Reader(path, entry, f"designs.{name}.", StudyError).existing_file("file", "design file"))
+    # A URDF design's file may name its servos: a design entry without servos takes those, and
+    # then the file needs no [servos] of its own.
+    own = {name: dict(getattr(d, "servos", {})) for name, d in loaded.items()}
+    servos = read_servo_models(path, r) if "servos" in doc or not any(own.values()) else {}
+    motions = read_motions(path, r)
+    designs = {}
+    for name, entry in dt.items():
+        er = Reader(path, entry, f"designs.{name}.", StudyError)
         er.allow({"file", "servos", "tuning"})
         f = er.existing_file("file", "design file")
-        st = er.table("servos")
-        Reader(path, st, f"designs.{name}.servos.", StudyError).allow(set(JOINTS))
+        roles = loaded[name].roles
         ds = {}
+        if "servos" not in entry and own[name]:
+            ds = {j: _servo_name(servos, own[name][j]) for j in roles if j in own[name]}
+        st = er.table("servos") if not ds else {}
+        Reader(path, st, f"designs.{name}.servos.", StudyError).allow(set(roles))
         for j, sname in st.items():
             if sname not in servos:
                 raise StudyError(path, f"designs.{name}.servos.{j}", f"unknown servo {sname!r}; [servos] names {', '.join(servos)}")
@@ -117,9 +141,15 @@ def load_envelope(path: str | Path) -> EnvelopeStudy:
         elif tp is not None and tp.suffix != ".toml":
             raise StudyError(path, f"designs.{name}.tuning", f"{tp.name}: give a PID study (.toml) or a tuning or firmware JSON (.json)")
         designs[name] = DesignEntry(name, f, ds, tp)
-    tol = read_tolerances(path, r.table("tolerances", default={}))
+    # tolerances by catalogue component, or by link of a URDF design (its parts are its links)
+    links = {link for d in loaded.values() if isinstance(d, UrdfDesign) for link in d.links}
+    tol = read_tolerances(path, r.table("tolerances", default={}), set(COMPONENTS) | links)
     reqs = read_requirements(path, r.table("requirements"), {n: d.servos for n, d in designs.items()}, servos,
                              tuning={n: d.tuning for n, d in designs.items()})
+    for req in reqs:
+        if req.name in NEEDS_GAZE:
+            for dname in req.designs or designs:
+                check_gaze_design(path, f"requirements.{req.name}", designs[dname].file)
     step_dt = r.float("dt_s", 1e-3, within=SAMPLE_STEP_S)
     if step_dt <= 0:
         raise StudyError(path, "dt_s", f"must be > 0, got {step_dt}")

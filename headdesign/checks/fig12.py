@@ -23,7 +23,7 @@ from scipy.optimize import least_squares
 from .._frozen import freeze_fields
 from .. import _ranges as R
 from .._toml import Reader
-from ..design import Design, build_assembly, compose, load_design
+from ..design import Design, UrdfDesign, build_assembly, compose, load_design
 from ..dynamics import (
     ProfileSpec,
     TorqueResult,
@@ -282,9 +282,16 @@ def _apply(designs: dict[str, Design], params, x) -> dict[str, Design]:
 def run_fig12(study) -> Fig12Result:
     """Fit the study's parameters to the paper's numbers and run the torque study."""
     base = {}
-    for p in study.designs:
+    for k, p in enumerate(study.designs):
         d = load_design(p)
+        if isinstance(d, UrdfDesign):
+            raise StudyError(study.path, f"designs[{k}]", f"{Path(p).name} is a URDF design: Fig. 12 compares two catalogue assemblies "
+                                                          f"(their parts, Eq. 3); run a torque study on it")
         base[d.name] = d
+    for k, p in enumerate(study.compare):
+        if isinstance(load_design(p), UrdfDesign):
+            raise StudyError(study.path, f"compare[{k}]", f"{Path(p).name} is a URDF design: the comparison takes the fitted values "
+                                                          f"of a catalogue design of the same assembly")
     principles = sorted(d.principle for d in base.values())
     if principles != ["center_symmetric", "low_cog"]:
         raise StudyError(study.path, "designs", f"needs one center_symmetric and one low_cog design, got {principles}")

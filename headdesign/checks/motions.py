@@ -46,7 +46,13 @@ def build_motions(study, head) -> list[Motion]:
     against their ranges."""
     out = []
     for name, (prof, shift) in study.motions.items():
-        traj = prof.build(head.joint_names, head)
+        try:
+            traj = prof.build(head.joint_names, head)
+        except StudyError as e:
+            if e.file != "<memory>":  # the profile's own field, named already
+                raise
+            # a motion the model cannot make (an optimal gaze shift on a head without cameras)
+            raise StudyError(study.path, f"motions.{name}", e.reason) from None
         try:
             check_within_limits(head, traj, study.path)
         except StudyError as e:

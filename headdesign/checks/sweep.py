@@ -5,7 +5,7 @@ torques along a motion set, and which servo choices can carry it (the file:
 Axes are dotted design paths (SI, as :meth:`headdesign.design.Design.get` reads them). Two sorts:
 
 - *inertial* axes (``catalogue.<component>.mass_kg`` of a uniform-solid component, its
-  ``com_m[i]``) change the bodies' inertial parameters only: every point of them is a column
+  ``com_m[i]``; of a URDF design, ``links.<link>.mass_kg`` and ``links.<link>.com_m[i]``) change the bodies' inertial parameters only: every point of them is a column
   of the one regressor product of its kinematic variant (:mod:`headdesign.dynamics.inertial_basis`);
 - every other axis (``layout.tilt_axis_height_m`` moves the tilt joint and with it the CoM
   offset D, ``layout.pan_offset_m`` is the baseline, component sizes ...) makes a kinematic
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._frozen import freeze_fields
-from ..design import JOINTS, load_design
+from ..design import UrdfDesign, load_design
 from ..dynamics import build_inertial_basis
 from ..errors import DesignError, StudyError
 from ..parallel import map_chunks
@@ -46,6 +46,12 @@ def inertial_validity(design, axes, grid: np.ndarray) -> list[str]:
     """Per point of the inertial grid, "" or why it is not physical (as the design's own
     checks would say)."""
     reasons = [""] * grid.shape[0]
+    if isinstance(design, UrdfDesign):  # a URDF link: a mass > 0 (its range was checked on reading); any CoM
+        for k, a in enumerate(axes):
+            for n, v in enumerate(grid[:, k]):
+                if not reasons[n] and a.com_index is None and v <= 0:
+                    reasons[n] = f"{a.path}: {v:.6g} kg; a mass must be > 0"
+        return reasons
     for k, a in enumerate(axes):
         comp = getattr(design.catalogue, a.component)
         for n, v in enumerate(grid[:, k]):
@@ -175,7 +181,8 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     in_grid = np.array(list(itertools.product(*[a.values for a in ine])), float).reshape(-1, len(ine))
     M = in_grid.shape[0]
     kin_points = list(itertools.product(*[a.values for a in kin]))
-    servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in JOINTS} for s, m in study.servos.items()}
+    joints = base.roles  # a URDF design's mapped roles (a pan-tilt unit's two)
+    servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in joints} for s, m in study.servos.items()}
     evaluators, tasks, variant_info, clearance_m = {}, [], [], {}
     skipped = []
     motions = None
@@ -203,11 +210,11 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
         co = np.zeros((M, P, 3))
         for k, a in enumerate(ine):
             idx = basis.parts_of(a.component)
-            comp = getattr(d.catalogue, a.component)
+            nominal = d.get(a.path)  # the component's (or a URDF link's) mass or CoM coordinate
             if a.com_index is None:
-                scale[:, idx] = (in_grid[:, k] / comp.mass_kg)[:, None]
+                scale[:, idx] = (in_grid[:, k] / nominal)[:, None]
             else:
-                co[:, idx, a.com_index] = (in_grid[:, k] - comp.com_m[a.com_index])[:, None]
+                co[:, idx, a.com_index] = (in_grid[:, k] - nominal)[:, None]
         size = ev.designs_per_chunk()
         for i in range(0, rows.size, size):
             rr = rows[i:i + size]
@@ -237,7 +244,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
             verdicts = {s: [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
                             for req in study.requirements if req.name not in NEEDS_COLLISION
                             for j, vals, limit in requirement_values(req, finished[req.name]["design"], finished[req.name][s],
-                                                                     {jj: s for jj in JOINTS}, study.servos)]
+                                                                     {jj: s for jj in joints}, study.servos)]
                         + [(req.name, passes(np.full(idx.size, clearance_m[v]), req.absolute_limit, at_least=True))
                            for req in study.requirements if req.name in NEEDS_COLLISION]
                         for s in study.servos}
@@ -258,7 +265,7 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
                         row[f"load_mass_kg.{j}"] = float(dm.value("load_mass_kg", j)[i])
                         row[f"com_distance_m.{j}"] = float(dm.value("com_distance_m", j)[i])
                     for k in ("peak_torque_Nm", "rms_torque_Nm", "torque_speed_use"):
-                        for j in JOINTS:
+                        for j in joints:
                             row[f"{k}.{j}"] = float(sm.value(k, j)[i])
                     row["holding_power_W"] = float(sm.value("holding_power_W")[i])
                     row["gaze_shift_energy_J"] = float(sm.value("gaze_shift_energy_J")[i])

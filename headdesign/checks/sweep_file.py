@@ -18,7 +18,7 @@ import numpy as np
 from .._frozen import freeze_fields
 from .._ranges import SAMPLE_STEP_S
 from .._toml import Reader, read_toml
-from ..design import JOINTS, load_design
+from ..design import UrdfDesign, load_design
 from ..design.design_file import design_field_range
 from ..errors import DesignError, StudyError
 from ..parallel import check_memory
@@ -110,7 +110,7 @@ def load_sweep(path: str | Path) -> SweepStudy:
     if len({a.path for a in axes}) != len(axes):
         raise StudyError(path, "axes", "an axis path is given twice")
     # Each servo choice drives every joint: its requirements are checked as that assignment.
-    choices = {f"with {s}": {j: s for j in JOINTS} for s in servos}
+    choices = {f"with {s}": {j: s for j in design.roles} for s in servos}
     reqs = read_requirements(path, r.table("requirements"), choices, servos, sweep=True)
     dt = r.float("dt_s", 1e-3, within=SAMPLE_STEP_S)
     if dt <= 0:
@@ -137,9 +137,16 @@ def _check_grid_memory(path, raw_axes, n_servos: int) -> None:
 
 
 def classify_axis(design, p: str, values) -> Axis:
-    """An inertial axis (the mass or a CoM coordinate of a uniform-solid component), or a
-    kinematic one (any other field)."""
+    """An inertial axis (the mass or a CoM coordinate of a uniform-solid component; of a URDF
+    design, a link's), or a kinematic one (any other field: a URDF design's joint origins)."""
     parts = p.split(".")
+    if isinstance(design, UrdfDesign):  # a link's mass or CoM is inertial; a joint origin moves a joint
+        if len(parts) == 3 and parts[0] == "links":
+            if parts[2] == "mass_kg":
+                return Axis(p, values, parts[1])
+            if parts[2].startswith("com_m[") and parts[2].endswith("]"):
+                return Axis(p, values, parts[1], int(parts[2][6:-1]))
+        return Axis(p, values)
     if len(parts) == 3 and parts[0] == "catalogue":
         comp = getattr(design.catalogue, parts[1])
         if comp.density_kg_m3 is not None:

@@ -27,7 +27,8 @@ class Tolerances:
         samples, seed: Monte Carlo samples and the generator's seed.
         step_samples: How many of the samples (after the nominal) the step responses of the
             tuned gains are simulated for.
-        mass_rel: ``{component or "default": bound}`` relative mass tolerance (shape kept).
+        mass_rel: ``{component or "default": bound}`` relative mass tolerance (shape kept); a URDF
+            design's parts are its links, keyed by link name.
         com_offset_m: ``{component or "default": bound}`` CoM shift within the part, m.
         assembly_offset_m: ``{component or "default": bound}`` shift of the part on its link, m.
         camera_rotation_rad, camera_offset_m, servo_zero_rad: the gaze budget's bounds: each
@@ -53,8 +54,9 @@ class Tolerances:
         return table.get(component, table.get("default", 0.0))
 
 
-def read_tolerances(path, t) -> Tolerances:
-    """Parse a ``[tolerances]`` table. Raises :class:`StudyError`."""
+def read_tolerances(path, t, names=COMPONENTS) -> Tolerances:
+    """Parse a ``[tolerances]`` table; its per-part bounds are keyed by ``default`` or one of
+    ``names`` (the catalogue's components; a URDF design's links too). Raises :class:`StudyError`."""
     r = Reader(path, t, "tolerances.", StudyError)
     r.allow({"samples", "seed", "step_samples", "mass_rel", "com_offset_m", "assembly_offset_m", "camera_rotation_deg", "camera_offset_mm",
              "servo_zero_deg"})
@@ -74,7 +76,7 @@ def read_tolerances(path, t) -> Tolerances:
     for key in ("mass_rel", "com_offset_m", "assembly_offset_m"):
         tt = r.table(key, default={})
         rr = Reader(path, tt, f"tolerances.{key}.", StudyError)
-        rr.allow(set(COMPONENTS) | {"default"})
+        rr.allow(set(names) | {"default"})
         vals = {}
         for c in tt:
             v = rr.float(c) if key == "mass_rel" else rr.float(c, within=R.TOLERANCE_OFFSET_M)

@@ -386,7 +386,10 @@ def cmd_servo_emulate(args) -> int:
     if model.register_map is None:
         raise InputError(model.path, "register_map", "the servo model names no register map file")
     rmap = load_register_map(model.register_map)
-    head = build_head_model(load_design(args.design))
+    design = load_design(args.design)
+    head = build_head_model(design)
+    check_ids(args.ids, design.roles)
+    ids = {j: i for j, i in ids.items() if j in design.roles}  # a pan-tilt unit's two servos
     servos = [EmulatedServo(i, rmap, model, compute_servo_load(head, j)) for j, i in ids.items()]
     if args.duplicate_id is not None:  # a wiring mistake to test against: a second device at a servo's ID
         by_id = {i: j for j, i in ids.items()}

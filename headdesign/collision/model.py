@@ -25,16 +25,16 @@ from __future__ import annotations
 
 import itertools
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from .._io import captured_stderr
-from ..design import build_urdf
+from ..design import UrdfDesign, build_urdf
 from ..design.urdf import materialized_urdf, mesh_files
-from ..dynamics.model import _finish, check_urdf_file
+from ..dynamics.model import _finish, apply_roles, check_urdf_file
 from ..errors import StudyError
 
 CONTACT_M = 1e-6
@@ -156,12 +156,24 @@ class CollisionModel:
 
 def collision_model_for_design(design, joints: list[str] | None = None) -> CollisionModel:
     """The collision model of a head design, from its generated URDF (in memory; a design with
-    mesh parts through a copy of its URDF and meshes in a folder of this process's).
+    mesh parts through a copy of its URDF and meshes in a folder of this process's); of a
+    :class:`~headdesign.design.UrdfDesign`, from its URDF file and its own collision meshes
+    (``package://`` in its ``package_dirs``, its SRDF's pairs off), its joints named by their roles.
 
     Args:
-        design: A :class:`headdesign.design.Design`.
-        joints: Free joints (default: all); the others are locked at 0 rad.
+        design: A :class:`headdesign.design.Design` or :class:`headdesign.design.UrdfDesign`.
+        joints: Free joints (default: all; a URDF design's: its roles); the others are locked at 0 rad.
     """
+    if isinstance(design, UrdfDesign):
+        roles = list(design.roles if joints is None else joints)
+        for r in roles:
+            if r not in design.joint_map:
+                raise StudyError(None, "joints", f"no joint {r!r} in design {design.name!r}; it maps {', '.join(design.roles)}")
+        cm = collision_model_from_urdf(design.geometry_urdf(), package_dirs=design.package_dirs, srdf=design.srdf_file,
+                                       joints=[design.joint_map[r] for r in roles])
+        cm.joint_names = apply_roles(cm.model, replace(design, joint_map={r: design.joint_map[r] for r in roles}))
+        cm.data = cm.model.createData()
+        return cm
     xml = build_urdf(design)
     model = pin.buildModelFromXML(xml)
     if mesh_files(design):

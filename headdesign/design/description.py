@@ -15,7 +15,7 @@ from typing import Any
 from .._frozen import freeze_fields
 from ..errors import DesignError, InputError
 from ._validate import check_finite, check_positive
-from .assembly import check_layout
+from .assembly import build_assembly, check_layout
 from .components import Catalogue
 
 PRINCIPLES = ("center_symmetric", "low_cog")
@@ -118,6 +118,20 @@ class Design:
                 )
         # The geometry checks need the placed parts; they live with the assembly.
         check_layout(self)
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        """The joints, in :data:`JOINTS` order (every one: a catalogue design has all three)."""
+        return JOINTS
+
+    @property
+    def calibration_distance_m(self) -> float:
+        """The calibration rings in front of the tilt axis, m (``layout.calibration_distance_m``)."""
+        return self.layout.calibration_distance_m
+
+    def drive_direction(self, joint: str) -> int:
+        """+1 or -1: the servo's turn per positive joint angle, as the assembly mounts it."""
+        return build_assembly(self).joint(joint).drive_direction
 
     # -- parameter access by dotted path (used by fits and sweeps) ---------------------------
     def get(self, path: str) -> float:

@@ -24,6 +24,7 @@ from .._toml import Reader, read_toml
 from ..errors import DesignError, InputError
 from .components import COMPONENT_CLASSES, COMPONENTS, BracedFrame, Camera, Catalogue, Component, PoseModule, Servo, TransmissionFrame
 from .description import DEFAULT_JOINT_RANGE_DEG, JOINTS, Design, JointLimits, Layout
+from .urdf_design import SIDES, URDF_LINK_MASS_KG, URDF_OFFSET_M, UrdfDesign, build_urdf_design
 
 SCHEMA_VERSION = 1
 
@@ -41,16 +42,21 @@ README's tables give them beside the fields)."""
 
 def design_field_range(path: str) -> R.Range | None:
     """The range of the design's numeric field at a dotted path of :meth:`Design.get`
-    (``catalogue.camera.mass_kg``, ``catalogue.servo.range_rad[0]``, ``joints.tilt.lower_rad``),
-    in the unit the path holds (SI: rad where the file says deg); None when it has none."""
+    (``catalogue.camera.mass_kg``, ``catalogue.servo.range_rad[0]``, ``joints.tilt.lower_rad``)
+    or of :meth:`UrdfDesign.get` (``links.<link>.mass_kg``, ``joints.<role>.origin_m[i]``), in the unit the path holds (SI: rad where the file says deg); None when it has none."""
     name = path.rsplit(".", 1)[-1].split("[")[0].replace("_given", "")
+    if path.startswith("links."):  # a URDF design's (UrdfDesign.get)
+        return URDF_LINK_MASS_KG if name == "mass_kg" else URDF_OFFSET_M
+    if path.startswith("joints.") and name == "origin_m":
+        return URDF_OFFSET_M
     if name in ("range_rad", "lower_rad", "upper_rad"):
         return R.JOINT_ANGLE_RAD
     return FIELD_RANGES.get(name)
 
 
-def load_design(path: str | Path) -> Design:
-    """Load and validate a design file.
+def load_design(path: str | Path) -> Design | UrdfDesign:
+    """Load and validate a design file: a catalogue and an assembly (a :class:`Design`), or a
+    URDF with a role map (a ``[model]`` table: a :class:`~headdesign.design.urdf_design.UrdfDesign`).
 
     Raises:
         DesignError: naming the file, the field and the reason, for any malformed or
@@ -60,6 +66,8 @@ def load_design(path: str | Path) -> Design:
     doc = read_toml(path)
     if "name" not in doc and "assembly" not in doc and set(doc) & set(COMPONENTS):
         raise DesignError(path, "", "is a component catalogue, not a design file (a design names it in its catalogue field)")
+    if "model" in doc:
+        return _load_urdf_design(path, doc)
     r = Reader(path, doc)
     r.allow({"schema_version", "name", "description", "catalogue", "assembly", "layout", "joints"})
     version = r.int("schema_version")
@@ -140,6 +148,49 @@ def load_design(path: str | Path) -> Design:
         if e.file == "<memory>":
             raise DesignError(path, e.field, e.reason) from None
         raise
+
+
+def _load_urdf_design(path: Path, doc: dict) -> UrdfDesign:
+    """A design file with a ``[model]`` table: a URDF and the map from its names to the roles.
+
+    ``[model]``: ``urdf`` (the file), ``package_dirs`` (folders ``package://<pkg>/...`` resolves
+    in; default: every folder above the URDF, as in a ROS workspace), ``srdf``, ``joints = {
+    tilt = "...", left_pan = "...", right_pan = "..." }`` (a pan-tilt unit: ``tilt`` and
+    ``left_pan``), ``cameras = { left = "<link>", right = "<link>" }`` (optical frames; optional),
+    ``servos = { <role> = "<servo model file>" }``, ``drive_direction = { <role> = -1 }``
+    (default +1), ``calibration_distance_m`` (default as :class:`Layout`'s). Paths relative to
+    the design file."""
+    for other in ("catalogue", "assembly", "layout", "joints"):
+        if other in doc:
+            raise DesignError(path, other, "a URDF design ([model]) takes its parts and joints from the URDF; "
+                                           "give [model] or a catalogue and an assembly, not both")
+    r = Reader(path, doc)
+    r.allow({"schema_version", "name", "description", "model"})
+    version = r.int("schema_version")
+    if version != SCHEMA_VERSION:
+        raise DesignError(path, "schema_version", f"unsupported version {version}; this headdesign reads {SCHEMA_VERSION}")
+    name = r.str("name")
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise DesignError(path, "name", f"must be letters, digits, '_', '-' or '.' (it names the design's outputs), got {name!r}")
+    mr = Reader(path, r.table("model"), "model.")
+    mr.allow({"urdf", "package_dirs", "srdf", "joints", "cameras", "servos", "drive_direction", "calibration_distance_m"})
+
+    def names(key, what, required=False) -> dict[str, str]:
+        t = mr.table(key) if required else mr.table(key, default={})
+        tr = Reader(path, t, f"model.{key}.")
+        return {k: tr.str(k) for k in t} if what == "str" else {k: tr.int(k) for k in t}
+
+    dirs = mr.t.get("package_dirs")
+    if dirs is not None and (not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs)):
+        raise DesignError(path, "model.package_dirs", f"must be a list of folders, got {dirs!r}")
+    cameras = names("cameras", "str")
+    Reader(path, cameras, "model.cameras.").allow(set(SIDES))
+    return build_urdf_design(
+        path, name=name, description=r.str("description", default=""), urdf=mr.str("urdf"), package_dirs=dirs,
+        srdf=mr.str("srdf", default=None), joints=names("joints", "str", required=True), cameras=cameras,
+        servos=names("servos", "str"), drive_direction=names("drive_direction", "int"),
+        calibration_distance_m=mr.float("calibration_distance_m", Layout.calibration_distance_m, within=FIELD_RANGES["calibration_distance_m"]),
+    )
 
 
 def _load_component(comp: str, tbl: dict, file: Path, prefix: str, design_file: Path, overridden: set[str]) -> Component:

@@ -107,8 +107,18 @@ def build_robot(design):
 
 
 def build_urdf(design) -> str:
-    """The URDF of a design as an XML string, with a generated-file header."""
+    """The URDF of a design as an XML string, with a generated-file header.
+
+    Raises:
+        DesignError: for a :class:`~headdesign.design.UrdfDesign`: its URDF is given, not generated.
+    """
     import yourdfpy
+
+    from .urdf_design import UrdfDesign
+
+    if isinstance(design, UrdfDesign):
+        raise DesignError(design.source_file, "model.urdf", f"a URDF design: its URDF ({design.urdf_file.name}) is given, not generated "
+                                                            f"(headdesign urdf writes the URDFs of catalogue designs)")
     from lxml import etree
 
     robot = build_robot(design)

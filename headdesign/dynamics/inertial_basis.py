@@ -10,7 +10,8 @@ So N designs along K samples are one (K·nv x p) by (p x N) product instead of N
 built once (:func:`build_inertial_basis` on the varied design) and shared by every design of it.
 
 What varies per design without moving a joint (so stays inside one variant), per *part*
-(a placed catalogue component, :class:`headdesign.design.Part`):
+(a placed catalogue component, :class:`headdesign.design.Part`; of a
+:class:`~headdesign.design.UrdfDesign`, a URDF link with mass, named by the link):
 
 - its mass, by a scale factor: the shape is kept, so its whole spatial inertia scales;
 - its centre of mass, moved within the part (in the component's own frame);
@@ -29,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._frozen import freeze_fields
-from ..design import build_assembly
+from ..design import UrdfDesign, build_assembly
 from .model import RobotModel, build_head_model
 
 PARAMETERS = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
@@ -128,7 +129,9 @@ def _rows(*arrays) -> int:
 
 
 def build_inertial_basis(design, head: RobotModel | None = None, rtol: float = 1e-9) -> InertialBasis:
-    """The parts of ``design`` in the frames of the Pinocchio bodies they ride on.
+    """The parts of ``design`` in the frames of the Pinocchio bodies they ride on (of a
+    :class:`~headdesign.design.UrdfDesign`: its links with mass, each a part of its own name,
+    its CoM offsets in the link frame).
 
     Raises:
         AssertionError: if the parts do not add up to the model's body inertias (the URDF and
@@ -136,17 +139,29 @@ def build_inertial_basis(design, head: RobotModel | None = None, rtol: float = 1
     """
     head = head or build_head_model(design)
     model = head.model
-    asm = build_assembly(design)
     rows = []
-    for part in asm.parts:
-        fid = model.getFrameId(part.link)
-        if fid >= model.nframes:
-            raise AssertionError(f"link {part.link!r} of part {part.name!r} is not a frame of the model")
-        frame = model.frames[fid]
-        jMl = frame.placement
-        Y = jMl.act(part.inertia)
-        rows.append((part.name, part.component, int(frame.parentJoint), float(Y.mass), np.array(Y.lever), np.array(Y.inertia),
-                     jMl.rotation @ part.placement.rotation, np.array(jMl.rotation)))
+    if isinstance(design, UrdfDesign):
+        # What a URDF has: one part per link with mass (name and component: the link's), its
+        # CoM offsets in the link frame.
+        for name, link in design.links.items():
+            fid = model.getFrameId(name, pin.FrameType.BODY)
+            if fid >= model.nframes:
+                raise AssertionError(f"link {name!r} is not a frame of the model")
+            frame = model.frames[fid]
+            jMl = frame.placement
+            Y = jMl.act(pin.Inertia(link.mass_kg, np.array(link.com_m), np.array(link.inertia_kgm2)))
+            rows.append((name, name, int(frame.parentJoint), float(Y.mass), np.array(Y.lever), np.array(Y.inertia),
+                         np.array(jMl.rotation), np.array(jMl.rotation)))
+    else:
+        for part in build_assembly(design).parts:
+            fid = model.getFrameId(part.link)
+            if fid >= model.nframes:
+                raise AssertionError(f"link {part.link!r} of part {part.name!r} is not a frame of the model")
+            frame = model.frames[fid]
+            jMl = frame.placement
+            Y = jMl.act(part.inertia)
+            rows.append((part.name, part.component, int(frame.parentJoint), float(Y.mass), np.array(Y.lever), np.array(Y.inertia),
+                         jMl.rotation @ part.placement.rotation, np.array(jMl.rotation)))
     names, comps, body, mass, com, Ic, Rc, Rl = zip(*rows)
     basis = InertialBasis(model.njoints - 1, names, comps, np.array(body), np.array(mass), np.array(com), np.array(Ic), np.array(Rc), np.array(Rl), head)
     got, want = basis.dynamic_parameters()[0], basis.nominal_parameters()

@@ -7,8 +7,6 @@ The same :class:`RobotModel` wraps a head design's generated URDF and any foreig
 from __future__ import annotations
 
 import importlib.metadata
-import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,9 +14,10 @@ import numpy as np
 import pinocchio as pin
 
 from .._io import captured_stderr  # noqa: F401 (here since the URDF checks; the foundation's now)
-from .._ranges import Range
-from ..design import build_urdf, check_inertia_tensor
-from ..errors import InertiaError, StudyError
+from ..design import OPTICAL_FRAMES, UrdfDesign, build_urdf
+# The physical checks of foreign URDFs live with the design stage, which reads URDF designs first.
+from ..design.urdf_design import check_urdf_file  # noqa: F401 (re-exported: dynamics.check_urdf_file)
+from ..errors import StudyError
 
 
 @dataclass
@@ -125,8 +124,41 @@ def build_model_from_xml(xml: str, joints: list[str] | None = None) -> RobotMode
 
 
 def build_head_model(design) -> RobotModel:
-    """The Pinocchio model of a head design, through its generated URDF."""
+    """The Pinocchio model of a head design, through its generated URDF; of a
+    :class:`~headdesign.design.UrdfDesign`, through its URDF: every joint it does not map locked
+    at neutral, the mapped ones named by their roles, the frames ``left_camera_optical`` and
+    ``right_camera_optical`` at its cameras (:func:`apply_roles`)."""
+    if isinstance(design, UrdfDesign):
+        with captured_stderr():
+            model = pin.buildModelFromXML(design.urdf_xml)
+        head = _finish(model, design.name, list(design.joint_map.values()), file=design.urdf_file)
+        roles = apply_roles(head.model, design)
+        return RobotModel(model=head.model, data=head.model.createData(), name=design.name, joint_names=roles)
     return build_model_from_xml(build_urdf(design))
+
+
+def apply_roles(model: pin.Model, design) -> tuple[str, ...]:
+    """Name the joints of a :class:`~headdesign.design.UrdfDesign` by their roles in ``model``
+    (the joints and their frames) and add the fixed frames ``left_camera_optical`` /
+    ``right_camera_optical`` at its camera frames, so that every stage's code that indexes
+    ``tilt``, ``left_pan``, ``right_pan`` and the optical frames runs unchanged. Returns the
+    roles in configuration order (the model's free joints must be the mapped ones)."""
+    ids = {role: model.getJointId(j) for role, j in design.joint_map.items()}  # all found before any is renamed
+    frames = {role: next(i for i, f in enumerate(model.frames) if f.type == pin.FrameType.JOINT and f.name == design.joint_map[role])
+              for role in ids}
+    for role, jid in ids.items():
+        model.names[jid] = role
+        f = model.frames[frames[role]]
+        f.name = role
+        model.frames[frames[role]] = f
+    for side, link in design.cameras.items():
+        if link == OPTICAL_FRAMES[side]:
+            continue
+        fid = model.getFrameId(link, pin.FrameType.BODY)
+        parent = model.frames[fid]
+        model.addFrame(pin.Frame(OPTICAL_FRAMES[side], parent.parentJoint, fid, parent.placement, pin.FrameType.OP_FRAME))
+    model.name = design.name
+    return tuple(sorted(ids, key=lambda r: model.joints[ids[r]].idx_q))
 
 
 def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[str, float] | None = None) -> RobotModel:
@@ -144,62 +176,6 @@ def load_urdf(path: str | Path, joints: list[str] | None = None, q_lock: dict[st
             detail = " ".join((said() or str(e)).split())
             raise StudyError(path, "", f"Pinocchio cannot read it: {detail}") from None
     return _finish(model, model.name or path.stem, joints, file=path, q_lock=q_lock)
-
-
-URDF_LINK_MASS_KG = Range(0.0, 1000.0, "kg", lo_open=True)
-"""A foreign URDF's link: a humanoid's torso is 20-30 kg, an industrial arm's base a few hundred."""
-URDF_INERTIA_KGM2 = Range(-1e4, 1e4, "kg·m^2")
-"""An element of a foreign link's inertia: 1000 kg at 3 m."""
-
-
-def check_urdf_file(path: str | Path) -> None:
-    """Raise :class:`StudyError` unless a URDF file parses (yourdfpy) and is physical: every
-    link's inertial has a finite mass > 0 (or is a massless frame: mass and inertia all 0) and a finite, positive-definite inertia tensor whose
-    principal moments satisfy the triangle inequality (the checks of our own designs), and every
-    moving joint a finite unit axis. Fields are ``links.<name>.inertial.*`` and
-    ``joints.<name>.axis``."""
-    import yourdfpy
-
-    path = Path(path)
-    if not path.is_file():
-        raise StudyError(path, "", "file not found" if not path.exists() else "not a file")
-    with captured_stderr() as said:
-        try:
-            urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
-        except Exception as e:  # lxml's XMLSyntaxError, yourdfpy's own errors, ...
-            raise StudyError(path, "", f"not a URDF: {' '.join(str(e).split()) or type(e).__name__}") from None
-    robot = urdf.robot
-    if robot is None or not robot.links:
-        raise StudyError(path, "", f"not a URDF: no <robot> with links ({' '.join(said().split())[:200]})")
-    for link in robot.links:
-        inertial = link.inertial
-        if inertial is None:
-            continue
-        where = f"links.{link.name}.inertial"
-        m = inertial.mass
-        I = np.asarray(inertial.inertia, dtype=float)
-        if m == 0 and not np.any(I):
-            continue  # a massless frame (URDF convention: a link that only carries a frame)
-        if m is None or not math.isfinite(m) or m <= 0:
-            raise StudyError(path, f"{where}.mass", f"must be a finite mass > 0 kg (or 0 with a zero inertia, a frame), got {m}")
-        if m > URDF_LINK_MASS_KG.hi:
-            raise StudyError(path, f"{where}.mass", URDF_LINK_MASS_KG.reason(m))
-        for (a, b), name in zip(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)), ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")):
-            if not math.isfinite(I[a, b]):
-                raise StudyError(path, f"{where}.inertia.{name}", f"must be finite, got {I[a, b]}")
-            if I[a, b] not in URDF_INERTIA_KGM2:
-                raise StudyError(path, f"{where}.inertia.{name}", URDF_INERTIA_KGM2.reason(I[a, b]))
-        try:
-            check_inertia_tensor(I, f"{where}.inertia", path, rtol=1e-6)
-        except InertiaError as e:
-            raise StudyError(path, e.field, e.reason) from None
-    for joint in robot.joints:
-        if joint.type not in ("revolute", "continuous", "prismatic"):
-            continue
-        ax = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-        n = float(np.linalg.norm(ax)) if np.all(np.isfinite(ax)) else math.nan
-        if not abs(n - 1.0) <= 1e-6:
-            raise StudyError(path, f"joints.{joint.name}.axis", f"must be a finite unit vector, got {ax.tolist()} (norm {n:.6g})")
 
 
 def example_robot_urdf(relative: str) -> Path:

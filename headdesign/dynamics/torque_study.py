@@ -14,7 +14,7 @@ from pathlib import Path
 from .._frozen import freeze_fields
 from .._ranges import JOINT_ANGLE_DEG
 from .._toml import Reader
-from ..design import build_assembly, load_design
+from ..design import UrdfDesign, build_assembly, load_design
 from ..errors import StudyError
 from .load_properties import design_load_solids
 from .model import build_head_model, example_robot_urdf, load_urdf
@@ -80,7 +80,8 @@ def load_torque_study(path: Path, doc: dict) -> TorqueStudy:
     if "design" in mr.t and (joints or lock):
         what = ", ".join(joints or lock)
         raise StudyError(path, "model.joints" if joints else "model.lock_deg",
-                         f"{what}: applies to a URDF; a design's model always has tilt, left_pan, right_pan (hold them with profile.hold_deg)")
+                         f"{what}: applies to a URDF; a design's model has its joints (tilt, left_pan, right_pan; a URDF design the "
+                         f"roles it maps: hold them with profile.hold_deg)")
     for j in lock:
         if joints and j in joints:
             raise StudyError(path, f"model.lock_deg.{j}", "is one of model.joints: a studied joint cannot be locked")
@@ -109,8 +110,8 @@ def run_torque_study(study: TorqueStudy):
         raise StudyError(study.path, "readout.joint", f"{study.readout_joint!r} is not a studied joint ({', '.join(head.joint_names)})")
     traj = study.profile.build(head.joint_names, head)
     check_within_limits(head, traj, study.path)
-    solids_for = None
-    if design is not None:
+    solids_for = None  # a URDF design has no parts to cut: its load is split body by body
+    if design is not None and not isinstance(design, UrdfDesign):
         asm = build_assembly(design)
         solids_for = lambda j, q: design_load_solids(head, asm, j, q)  # noqa: E731
     load_joints = (study.readout_joint,) if study.readout_joint else ()

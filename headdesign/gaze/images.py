@@ -288,7 +288,7 @@ def calibrate_from_images(man: ImageManifest, progress=None) -> ImageCalibration
     say = progress or (lambda _m: None)
     design = load_design(man.design)
     model = Rig(build_head_model(design), man.intrinsics)
-    dist = man.ring_distance_m if man.ring_distance_m is not None else design.layout.calibration_distance_m
+    dist = man.ring_distance_m if man.ring_distance_m is not None else design.calibration_distance_m
 
     def image(shot):
         return read_image(man.path, shot, man.intrinsics, upside_down=not man.images_upright and model.upside_down(shot.camera))
@@ -388,7 +388,7 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
     truth = Rig(head, study.intrinsics, study.rig_errors)
     model = Rig(head, study.intrinsics)
     board = C.Board(square_m=study.board_square_m, distance_m=study.board_distance_m)
-    dist = design.layout.calibration_distance_m
+    dist = design.calibration_distance_m
     files, pose, zero, initial = {}, [], [], []
 
     def png(img) -> bytes:

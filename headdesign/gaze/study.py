@@ -102,10 +102,24 @@ def read_errors(path, table: dict, prefix: str = "errors.") -> tuple[dict, int]:
     return out, seed
 
 
+def check_gaze_design(path, field: str, design_file) -> None:
+    """Raise :class:`StudyError` naming ``field`` of ``path`` unless the design has what the rig
+    needs: a tilt, two pans and a camera on each (a URDF design maps them; a pan-tilt unit or a
+    map without cameras has no gaze)."""
+    from ..design import UrdfDesign, load_design
+
+    d = load_design(design_file)
+    if isinstance(d, UrdfDesign) and (not d.cameras or set(JOINTS) - set(d.roles)):
+        lacks = "cameras (model.cameras)" if set(JOINTS) <= set(d.roles) else f"{', '.join(j for j in JOINTS if j not in d.roles)}"
+        raise StudyError(path, field, f"design {d.name!r} ({Path(design_file).name}) has no {lacks}: the gaze turns two cameras, "
+                                      f"each on its pan, on a common tilt")
+
+
 def load_gaze_study(path: Path, doc: dict) -> GazeStudy:
     r = Reader(path, doc, "", StudyError)
     r.allow({"schema_version", "kind", "title", "figure", "design", "gains", "errors", "camera", "calibration", "matching", "gaze"})
     design = r.existing_file("design", "design file", "the study file")
+    check_gaze_design(path, "design", design)
     gains = r.existing_file("gains", "gains file", "the study file")
     errors, seed = read_errors(path, r.table("errors", default={}))
     intrinsics, (noise, blur) = read_camera(path, r.table("camera", default={}), rendering=True)
@@ -229,7 +243,7 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     head = build_head_model(design)
     truth = Rig(head, study.intrinsics, study.rig_errors)
     model = Rig(head, study.intrinsics)
-    dist = design.layout.calibration_distance_m
+    dist = design.calibration_distance_m
     eye = eye_point(model)  # the scenes ahead of this design's cameras
     t = {}
 

@@ -1,7 +1,7 @@
 """Firmware configuration export: everything each servo needs, per bus ID, in one checked file.
 
 Built from a tuning result (``headdesign tune --json``), the design (joint limits, drive
-directions) and each servo's model file (speed, acceleration and torque limits, firmware gain
+directions: a catalogue design's from its assembly, a URDF design's from its file) and each servo's model file (speed, acceleration and torque limits, firmware gain
 units, register map). Every register value is range-checked against the map before anything is
 written; the file is validated against ``headdesign/schemas/firmware.schema.json``.
 
@@ -18,7 +18,6 @@ from importlib import resources
 from pathlib import Path
 
 from .._io import read_json, relative_to_file
-from ..design import build_assembly
 from ..errors import InputError
 from .model_file import load_servo_model
 from .bus import READ_ONLY_IN_CONFIG
@@ -137,10 +136,9 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
     servos_in = tuning.get("servos")
     if not isinstance(servos_in, dict) or not servos_in:
         raise ExportError(tuning_file, "servos", "no servos in the tuning file")
-    asm = build_assembly(design)
     check_bus_ids(ids, lambda j, reason: ExportError(tuning_file, f"ids.{j}", reason))
     out = []
-    for joint in ("left_pan", "tilt", "right_pan"):
+    for joint in (j for j in ("left_pan", "tilt", "right_pan") if j in design.roles):
         if joint not in servos_in:
             raise ExportError(tuning_file, f"servos.{joint}", "missing from the tuning file")
         if joint not in ids:
@@ -158,7 +156,8 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
         if model.register_map is None:
             raise ExportError(model.path, "register_map", "the servo model names no register map file")
         rmap = load_register_map(model.register_map)
-        js = asm.joint(joint)
+        js = design.joints[joint]
+        direction = design.drive_direction(joint)
         p = model.parameters
         pos_reg = rmap.registers.get("present_position")
         if pos_reg is not None and abs(pos_reg.scale - p.resolution_rad) > 1e-12 * p.resolution_rad:
@@ -169,8 +168,8 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
         except (KeyError, TypeError, ValueError):
             raise ExportError(tuning_file, f"{field}.firmware", "needs numeric Kp, Ki, Kd") from None
         offset = float(zero.get(joint, 0.0))
-        lo_raw = joint_to_count(js.lower_rad, p, js.drive_direction, offset)
-        hi_raw = joint_to_count(js.upper_rad, p, js.drive_direction, offset)
+        lo_raw = joint_to_count(js.lower_rad, p, direction, offset)
+        hi_raw = joint_to_count(js.upper_rad, p, direction, offset)
         lo_raw, hi_raw = min(lo_raw, hi_raw), max(lo_raw, hi_raw)
         load_J = t.get("load", {}).get("inertia_kgm2")
         accel = p.max_torque_Nm / (float(load_J) + p.armature_kgm2) if load_J else None
@@ -210,7 +209,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
             "id": ids[joint],
             "model": model.model,
             "servo_model_file": str(Path(model.path).resolve()),
-            "drive_direction": js.drive_direction,
+            "drive_direction": direction,
             "gains_firmware": fw,
             "gains_si": {k: float(t[k]) for k in ("Kp", "Ki", "Kd")},
             "zero_offset_rad": offset,

@@ -1,4 +1,5 @@
-"""The PID study (``kind = "pid"``): tune the three servos of one design against their loads.
+"""The PID study (``kind = "pid"``): tune the servos of one design against their loads (its three
+joints; a URDF design's mapped roles, two for a pan-tilt unit).
 
 Each joint gets its own servo model file and its own load from the design's Pinocchio model
 (CRBA inertia, gravity). Both tuners run for every servo; the optimizer's gains are selected
@@ -54,11 +55,14 @@ class PidStudy:
     title: str
     design: Path
     servos: dict[str, Path]
+    """The servo model file of each joint the design has (its :attr:`joints`)."""
     spec: dict[str, StepSpec]
     printed_gains_firmware: dict[str, tuple[float, float, float]]
     """The gains the paper prints, per joint, in the firmware's units (``[paper_gains]``)."""
     optimizer: dict
     figure: str
+    joints: tuple[str, ...] = JOINTS
+    """The design's joints, in :data:`JOINTS` order (a pan-tilt unit's two)."""
 
     def __post_init__(self):
         freeze_fields(self)
@@ -67,9 +71,23 @@ class PidStudy:
 def load_pid_study(path: Path, doc: dict) -> PidStudy:
     r = Reader(path, doc, "", StudyError)
     r.allow({"schema_version", "kind", "title", "figure", "design", "servos", "spec", "paper_gains", "optimizer"})
-    sv = Reader(path, r.table("servos"), "servos.", StudyError)
-    sv.allow(set(JOINTS))
-    servos = {j: path.parent / sv.str(j) for j in JOINTS}
+    design_file = r.existing_file("design", "design file")
+    design = load_design(design_file)
+    joints = tuple(j for j in JOINTS if j in design.roles)
+    # A joint the study names no servo for takes the one its design file names (a URDF design's
+    # [model] servos); a catalogue design names none.
+    own = dict(getattr(design, "servos", {}))
+    sv = Reader(path, r.table("servos") if not own else r.table("servos", default={}), "servos.", StudyError)
+    sv.allow(set(joints))
+    servos = {}
+    for j in joints:
+        if j in sv.t:
+            servos[j] = path.parent / sv.str(j)
+        elif j in own:
+            servos[j] = own[j]
+        else:
+            raise StudyError(path, f"servos.{j}", "missing: name the servo model file of every joint"
+                                                  + (" (the design file names none for it)" if own else ""))
     for j, p in servos.items():
         if not p.is_file():
             raise StudyError(path, f"servos.{j}", f"servo model file {p} not found")
@@ -87,15 +105,15 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
     if base["hold_s"] >= base["duration_s"] - 0.01:
         raise StudyError(path, "spec.hold_s", "must leave time to settle before the hold window")
     pt = sr.table("postures_deg", default={})
-    Reader(path, pt, "spec.postures_deg.", StudyError).allow(set(JOINTS))
+    Reader(path, pt, "spec.postures_deg.", StudyError).allow(set(joints))
     spec = {}
-    for j in JOINTS:
+    for j in joints:
         post = Reader(path, pt, "spec.postures_deg.", StudyError).vector(j, None, default=(0.0,), within=R.JOINT_ANGLE_DEG, max_len=100)
         if not post:
             raise StudyError(path, f"spec.postures_deg.{j}", "give at least one start angle")
         spec[j] = StepSpec(**base, postures_rad=tuple(math.radians(a) for a in post))
     pg = r.table("paper_gains", default={})
-    Reader(path, pg, "paper_gains.", StudyError).allow(set(JOINTS))
+    Reader(path, pg, "paper_gains.", StudyError).allow(set(joints))
     printed = {}
     for j, g in pg.items():
         gr = Reader(path, g, f"paper_gains.{j}.", StudyError)
@@ -110,8 +128,8 @@ def load_pid_study(path: Path, doc: dict) -> PidStudy:
     # differential evolution: popsize x 3 gains x (maxiter + 1) simulated steps per servo
     optimizer = {"seed": opt.int("seed", 0, within=R.SEED), "maxiter": opt.int("maxiter", 25, within=R.Range(1, 1000)),
                  "popsize": opt.int("popsize", 10, within=R.Range(1, 100))}
-    return PidStudy(path, r.str("title", default=path.stem), path.parent / r.str("design"), servos, spec, printed, optimizer,
-                    r.str("figure", default=f"{path.stem}.png"))
+    return PidStudy(path, r.str("title", default=path.stem), design_file, servos, spec, printed, optimizer,
+                    r.str("figure", default=f"{path.stem}.png"), joints)
 
 
 def _miss_score(o: TuneOutcome) -> float:
@@ -297,7 +315,7 @@ def run_pid_study(study: PidStudy, progress=None) -> PidResult:
     res = PidResult(study.title, design.name, design.principle)
     # The joints before the first with a bad spec are tuned (side by side); that one raises below, as it always has.
     servos, ready = {}, []
-    for j in JOINTS:
+    for j in study.joints:
         servos[j] = (load_servo_model(study.servos[j]), compute_servo_load(head, j, source=f"design {design.name}"))
         if _spec_problem(study, design, j, servos[j][0]) is not None:
             break
@@ -306,7 +324,7 @@ def run_pid_study(study: PidStudy, progress=None) -> PidResult:
         for j in ready:
             progress(f"tuning {design.name}/{j}")
     _tune_side_by_side([(*servos[j], study.spec[j], study.optimizer) for j in ready])
-    for j in JOINTS:
+    for j in study.joints:
         model, load = servos[j]
         spec = study.spec[j]
         problem = _spec_problem(study, design, j, model)
@@ -338,9 +356,9 @@ def tuned_gains(study: PidStudy) -> dict:
     design = load_design(study.design)
     head = build_head_model(design)
     out = {}
-    servos = {j: (load_servo_model(study.servos[j]), compute_servo_load(head, j, source=f"design {design.name}")) for j in JOINTS}
-    _tune_side_by_side([(*servos[j], study.spec[j], study.optimizer) for j in JOINTS])
-    for j in JOINTS:
+    servos = {j: (load_servo_model(study.servos[j]), compute_servo_load(head, j, source=f"design {design.name}")) for j in study.joints}
+    _tune_side_by_side([(*servos[j], study.spec[j], study.optimizer) for j in study.joints])
+    for j in study.joints:
         model, load = servos[j]
         procedure, opt = _tune_cached(model, load, study.spec[j], study.optimizer)
         out[j] = (ServoTuning(j, model, load, procedure, opt).selected.gains, study.spec[j], Path(study.servos[j]).resolve())
