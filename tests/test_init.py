@@ -316,3 +316,60 @@ def test_the_wheel_in_a_fresh_venv_ships_the_studies_and_runs_outside_the_checko
     finally:
         print("; ".join(f"{k} {v:.1f} s" for k, v in seconds.items()))
         shutil.rmtree(venv, ignore_errors=True)  # 1.5 GB of dependencies
+
+
+def _renamed_package(tmp_path: Path) -> Path:
+    """The CAD BBCPD's URDF as an exporter's ROS package: joints and optical frames renamed,
+    meshes by package:// (the truth of the role map: the names given here)."""
+    from headdesign.design import load_design
+    from headdesign.design.urdf import write_urdf
+
+    out = tmp_path / "gen"
+    write_urdf(load_design(STUDIES / "designs" / "bbcpd_cad.toml"), out)
+    pkg = tmp_path / "ws" / "eyes_description"
+    (pkg / "urdf").mkdir(parents=True)
+    shutil.copytree(out / "meshes" / "bbcpd_cad", pkg / "meshes")
+    xml = (out / "bbcpd_cad.urdf").read_text(encoding="utf-8").replace('filename="meshes/bbcpd_cad/', 'filename="package://eyes_description/meshes/')
+    for old, new in (("tilt", "neck_pitch"), ("left_pan", "eye_l_yaw"), ("right_pan", "eye_r_yaw"),
+                     ("left_camera_optical", "cam_l_optical"), ("right_camera_optical", "cam_r_optical")):
+        xml = xml.replace(f'"{old}"', f'"{new}"')
+    (pkg / "urdf" / "head.urdf").write_text(xml, encoding="utf-8")
+    return pkg
+
+
+def test_init_urdf_maps_an_exported_package_and_its_studies_load(tmp_path, capsys, monkeypatch):
+    from headdesign.checks import load_study
+    from headdesign.design import load_design
+
+    pkg = _renamed_package(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(["init", "p", "--urdf", str(pkg), "--name", "eyes"]) == 0
+    out = capsys.readouterr().out
+    studies = tmp_path / "p" / "studies"
+    d = load_design(studies / "designs" / "eyes.toml")
+    assert set(d.roles) == {"tilt", "left_pan", "right_pan"}
+    text = (studies / "designs" / "eyes.toml").read_text(encoding="utf-8")
+    assert 'joints = { tilt = "neck_pitch", left_pan = "eye_l_yaw", right_pan = "eye_r_yaw" }' in text
+    assert 'cameras = { left = "cam_l_optical", right = "cam_r_optical" }' in text
+    assert "tilt = neck_pitch" in out and "check it" in out  # the map printed, with its reasons
+    assert (studies / "designs" / "eyes_description" / "meshes" / "camera.stl").is_file()
+    assert load_study(studies / "pid_eyes.toml") and load_study(studies / "envelope_eyes.toml")
+
+
+def test_init_urdf_refusals_write_nothing(tmp_path, capsys, monkeypatch):
+    pkg = _renamed_package(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(pkg / "urdf" / "head.urdf", pkg / "urdf" / "other.urdf")
+    assert main(["init", "p", "--urdf", str(pkg), "--name", "eyes"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "eyes_description" in err[0] and "2 URDF files" in err[0]
+    assert main(["init", "p", "--urdf", str(tmp_path / "nope")]) == 2
+    assert "not found" in capsys.readouterr().err
+    (pkg / "urdf" / "other.urdf").unlink()
+    # a URDF with no joint about the lateral axis: no tilt to map
+    xml = (pkg / "urdf" / "head.urdf").read_text(encoding="utf-8").replace('<axis xyz="0.0 -1.0 0.0"/>', '<axis xyz="1.0 0.0 0.0"/>')
+    (pkg / "urdf" / "head.urdf").write_text(xml, encoding="utf-8")
+    assert main(["init", "p", "--urdf", str(pkg), "--name", "eyes"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lateral" in err[0] and "head.urdf" in err[0]
+    assert not (tmp_path / "p").exists()

@@ -19,11 +19,11 @@ BIN = Path(sys.executable).parent
 
 
 def readme_examples() -> list[str]:
-    """The commands of the README block marked ``<!-- readme-example -->`` (continuations joined)."""
+    """The commands of every README block marked ``<!-- readme-example -->`` (continuations joined)."""
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    m = re.search(r"<!-- readme-example -->\s*```sh\n(.*?)```", text, re.S)
-    assert m, "README.md has no <!-- readme-example --> block"
-    return [c.strip() for c in m.group(1).replace("\\\n", " ").splitlines() if c.strip() and not c.startswith("#")]
+    blocks = re.findall(r"<!-- readme-example -->\s*```sh\n(.*?)```", text, re.S)
+    assert blocks, "README.md has no <!-- readme-example --> block"
+    return [c.strip() for b in blocks for c in b.replace("\\\n", " ").splitlines() if c.strip() and not c.startswith("#")]
 
 
 def _tree(d: Path) -> dict:
@@ -92,7 +92,9 @@ def test_the_readme_examples_run_from_a_folder_outside_the_checkout(tmp_path):
     assert not failures, "\n\n".join(failures)
     for out in ("urdf/bbcpd.urdf", "urdf/low_cog.urdf", "fig12.json", "fig12_tilt_torque.png", "romeo.json", "run.json",
                 "logs/tilt_step_10deg.csv", "identified.json", "identified.toml", "firmware.json", "envelope.xml", "envelope.json",
-                "sweep.csv", "sweep_bbcpd.png"):
+                "sweep.csv", "sweep_bbcpd.png", "my_head/urdf/bbcpd_cad.urdf", "my_head/urdf/meshes/bbcpd_cad/camera.stl",
+                "byoh/studies/designs/my_head.toml", "byoh/studies/designs/my_head/urdf/bbcpd_cad.urdf", "byoh/tuning.json",
+                "byoh/envelope.xml"):
         assert (project / out).is_file(), f"{out} was not written"
     assert not (project / "report").exists(), "an ad-hoc run wrote into report/"
     assert {d: _tree(ROOT / d) for d in ("report", "urdf", "studies")} == checkout, "a README example wrote into the checkout"

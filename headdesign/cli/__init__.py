@@ -61,7 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
                                      "byte for byte (every path inside them is relative to its file). Then run "
                                      "`headdesign run` in DIR. Refused (exit 2, nothing written) when DIR/studies exists or DIR is a file.")
     ini.add_argument("dir", metavar="DIR", help="the project folder (made if missing)")
-    # --urdf PACKAGE (to come): a design file for a URDF package, added by init_commands.project_files
+    ini.add_argument("--urdf", metavar="PACKAGE", help="also a head from a URDF package (its folder, or its .urdf file): the package "
+                                                       "copied into DIR/studies/designs/, a design file with the role map guessed from "
+                                                       "its kinematics (printed: check it), a PID study and an envelope file for it")
+    ini.add_argument("--name", help="the design's name with --urdf (default: the URDF's robot name)")
     common(ini)
     ini.set_defaults(func=cmd_init)
 
