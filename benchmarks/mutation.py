@@ -50,6 +50,9 @@ GROUPS = {
               ["tests/test_servo_model.py", "tests/test_servo_independent.py", "tests/test_servo_move_bound.py",
                "tests/test_servo_identify.py", "tests/test_servo_identify_units.py", "tests/test_servo_tune_units.py",
                "tests/test_frozen.py"]),
+    "geometry": (["headdesign/design/mesh.py", "headdesign/collision/model.py", "headdesign/collision/clearance.py",
+                  "headdesign/checks/clearance.py"],
+                 ["tests/test_mesh.py", "tests/test_collision.py", "tests/test_clearance_checks.py", "tests/test_cad_design.py"]),
 }
 """The review's physics and servo modules (model, torque, batch, inertia, assembly, servo model,
 tune, identify) in the package's layout by stage, each group with the tests of its stage that
