@@ -134,6 +134,21 @@ def _check_writable(path: Path) -> None:
         raise OutputError(path, "", f"cannot write: no permission to write in {parent}")
 
 
+def make_folders(folder: Path) -> list[Path]:
+    """Make ``folder`` and the folders above it that are missing; returns those made, outermost
+    first (for the caller to remove again, innermost first, if what it writes fails)."""
+    missing = []
+    parent = Path(folder)
+    while not parent.exists():
+        missing.append(parent)
+        parent = parent.parent
+    made = []
+    for d in reversed(missing):
+        d.mkdir()
+        made.append(d)
+    return made
+
+
 class Outputs:
     """Every output of one command, staged in memory and moved into place together.
 
@@ -183,14 +198,7 @@ class Outputs:
         try:
             for path, data in self._items.items():
                 current = path
-                missing = []
-                parent = path.parent
-                while not parent.exists():
-                    missing.append(parent)
-                    parent = parent.parent
-                for d in reversed(missing):
-                    d.mkdir()
-                    created.append(d)
+                created += make_folders(path.parent)
                 tmp = _fresh_temp(path)
                 temps.append((tmp, path))
                 with open(tmp, "wb") as f:

@@ -193,7 +193,7 @@ def _limits_deg(urdf: Path, joints: dict) -> dict:
 
 
 def cmd_init(args) -> int:
-    from .._io import Outputs, check_writable
+    from .._io import Outputs, check_writable, make_folders
 
     project = Path(args.dir)
     target = project / "studies"
@@ -208,14 +208,7 @@ def cmd_init(args) -> int:
     staging = None
     done = False
     try:
-        missing = []
-        parent = project
-        while not parent.exists():
-            missing.append(parent)
-            parent = parent.parent
-        for d in reversed(missing):
-            d.mkdir()
-            created.append(d)
+        created += make_folders(project)
         staging = _fresh_folder(target)
         outputs = Outputs()
         for rel, data in files.items():

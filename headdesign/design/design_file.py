@@ -68,15 +68,7 @@ def load_design(path: str | Path) -> Design | UrdfDesign:
         raise DesignError(path, "", "is a component catalogue, not a design file (a design names it in its catalogue field)")
     if "model" in doc:
         return _load_urdf_design(path, doc)
-    r = Reader(path, doc)
-    r.allow({"schema_version", "name", "description", "catalogue", "assembly", "layout", "joints"})
-    version = r.int("schema_version")
-    if version != SCHEMA_VERSION:
-        raise DesignError(path, "schema_version", f"unsupported version {version}; this headdesign reads {SCHEMA_VERSION}")
-    name = r.str("name")
-    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
-        raise DesignError(path, "name", f"must be letters, digits, '_', '-' or '.' (it names the URDF file), got {name!r}")
-    description = r.str("description", default="")
+    r, name, description = _header(path, doc, {"catalogue", "assembly", "layout", "joints"}, "it names the URDF file")
 
     # The catalogue: a file name, a table {file = ..., <component> = {overrides}}, or inline tables.
     cat_ref = doc.get("catalogue")
@@ -150,6 +142,20 @@ def load_design(path: str | Path) -> Design | UrdfDesign:
         raise
 
 
+def _header(path: Path, doc: dict, tables: set, what_name_is: str):
+    """The fields every design file has (``schema_version``, ``name``, ``description``), the
+    file's other top-level keys limited to ``tables``: ``(reader, name, description)``."""
+    r = Reader(path, doc)
+    r.allow({"schema_version", "name", "description", *tables})
+    version = r.int("schema_version")
+    if version != SCHEMA_VERSION:
+        raise DesignError(path, "schema_version", f"unsupported version {version}; this headdesign reads {SCHEMA_VERSION}")
+    name = r.str("name")
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise DesignError(path, "name", f"must be letters, digits, '_', '-' or '.' ({what_name_is}), got {name!r}")
+    return r, name, r.str("description", default="")
+
+
 def _load_urdf_design(path: Path, doc: dict) -> UrdfDesign:
     """A design file with a ``[model]`` table: a URDF and the map from its names to the roles.
 
@@ -164,14 +170,7 @@ def _load_urdf_design(path: Path, doc: dict) -> UrdfDesign:
         if other in doc:
             raise DesignError(path, other, "a URDF design ([model]) takes its parts and joints from the URDF; "
                                            "give [model] or a catalogue and an assembly, not both")
-    r = Reader(path, doc)
-    r.allow({"schema_version", "name", "description", "model"})
-    version = r.int("schema_version")
-    if version != SCHEMA_VERSION:
-        raise DesignError(path, "schema_version", f"unsupported version {version}; this headdesign reads {SCHEMA_VERSION}")
-    name = r.str("name")
-    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
-        raise DesignError(path, "name", f"must be letters, digits, '_', '-' or '.' (it names the design's outputs), got {name!r}")
+    r, name, description = _header(path, doc, {"model"}, "it names the design's outputs")
     mr = Reader(path, r.table("model"), "model.")
     mr.allow({"urdf", "package_dirs", "srdf", "joints", "cameras", "servos", "drive_direction", "calibration_distance_m"})
 
@@ -186,7 +185,7 @@ def _load_urdf_design(path: Path, doc: dict) -> UrdfDesign:
     cameras = names("cameras", "str")
     Reader(path, cameras, "model.cameras.").allow(set(SIDES))
     return build_urdf_design(
-        path, name=name, description=r.str("description", default=""), urdf=mr.str("urdf"), package_dirs=dirs,
+        path, name=name, description=description, urdf=mr.str("urdf"), package_dirs=dirs,
         srdf=mr.str("srdf", default=None), joints=names("joints", "str", required=True), cameras=cameras,
         servos=names("servos", "str"), drive_direction=names("drive_direction", "int"),
         calibration_distance_m=mr.float("calibration_distance_m", Layout.calibration_distance_m, within=FIELD_RANGES["calibration_distance_m"]),
