@@ -373,3 +373,21 @@ def test_init_urdf_refusals_write_nothing(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lateral" in err[0] and "head.urdf" in err[0]
     assert not (tmp_path / "p").exists()
+
+
+def test_init_urdf_keeps_package_uris_resolving_and_finds_the_srdf(tmp_path, capsys, monkeypatch):
+    """Romeo from example-robot-data names its meshes package://example-robot-data/robots/...:
+    the copy goes where those names still resolve, and its SRDF is named. A neck: its yaw above
+    its pitch, a pan-tilt unit (no cameras: none is an optical frame)."""
+    from headdesign.design import load_design
+    from headdesign.dynamics.model import example_robot_urdf
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["init", "r", "--urdf", str(example_robot_urdf("romeo_description/urdf/romeo.urdf"))]) == 0
+    d = tmp_path / "r" / "studies" / "designs"
+    text = (d / "romeo.toml").read_text(encoding="utf-8")
+    assert 'urdf = "example-robot-data/robots/romeo_description/urdf/romeo.urdf"' in text
+    assert 'srdf = "example-robot-data/robots/romeo_description/srdf/romeo.srdf"' in text
+    assert 'joints = { tilt = "HeadPitch", left_pan = "NeckYaw" }' in text
+    design = load_design(d / "romeo.toml")  # every collision mesh resolves in the copy
+    assert set(design.roles) == {"tilt", "left_pan"}

@@ -105,6 +105,27 @@ def _package_of(given: Path) -> tuple[Path, Path]:
     return given, found[0]
 
 
+def _package_place(package: Path, urdf: Path) -> PurePosixPath:
+    """Where below ``designs/`` the package goes so that its ``package://NAME/...`` filenames
+    resolve there as they do where it is now (the folders above the URDF are where the design
+    looks): for a ROS package ``package://my_head/meshes/...`` that is ``my_head/``; for
+    example-robot-data's ``package://example-robot-data/robots/romeo_description/...``,
+    ``example-robot-data/robots/romeo_description/``. Without ``package://`` filenames, the
+    package's own name."""
+    import re
+
+    text = urdf.read_text(encoding="utf-8", errors="replace")
+    for name, rest in re.findall(r'package://([^/"\s]+)/([^"\s]+)', text):
+        for root in [*urdf.parents]:
+            if (root / name / rest).exists():
+                try:
+                    return PurePosixPath(*package.relative_to(root).parts)
+                except ValueError:
+                    break
+        break
+    return PurePosixPath(re.sub(r"[^A-Za-z0-9_.-]", "_", package.name) or "head")
+
+
 def urdf_head_files(given: Path, name: str | None, shipped: dict) -> dict[PurePosixPath, bytes]:
     """The files ``init --urdf`` adds to ``studies/``: the package copied to ``designs/<package>/``,
     a design file with the role map guessed from the URDF's kinematics
@@ -119,18 +140,22 @@ def urdf_head_files(given: Path, name: str | None, shipped: dict) -> dict[PurePo
         raise InputError(shipped_studies(), "", f"the shipped studies have no servos/{SERVO}")
     files: dict[PurePosixPath, bytes] = {}
     total = 0
-    pkg = re.sub(r"[^A-Za-z0-9_.-]", "_", package.name) or "head"
+    where = _package_place(package, urdf)
     for p in sorted(package.rglob("*")):
         if p.is_file() and not any(part.startswith(".") or part == "__pycache__" for part in p.relative_to(package).parts):
             total += p.stat().st_size
             if total > MAX_PACKAGE_BYTES:
                 raise InputError(package, "", f"is over {MAX_PACKAGE_BYTES >> 20} MB: copy the head's package alone")
-            files[PurePosixPath("designs", pkg, *p.relative_to(package).parts)] = p.read_bytes()
+            files[PurePosixPath("designs", *where.parts, *p.relative_to(package).parts)] = p.read_bytes()
+    pkg = str(where)
     guess = guess_roles(urdf)
     name = name or re.sub(r"[^A-Za-z0-9_.-]", "_", guess.robot).strip("_.-") or "head"
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
         raise InputError(None, "--name", f"must be letters, digits, '_', '-' or '.', starting with a letter or digit, got {name!r}")
     rel_urdf = PurePosixPath(pkg, *urdf.relative_to(package).parts)
+    srdfs = sorted(package.rglob("*.srdf"))
+    same = [p for p in srdfs if p.stem == urdf.stem]
+    srdf = PurePosixPath(pkg, *(same or srdfs)[0].relative_to(package).parts) if (same or len(srdfs) == 1) else None
     for taken in (f"{name}.toml",):
         if PurePosixPath("designs", taken) in shipped:
             raise InputError(None, "--name", f"{name!r} is a shipped design's name: give another (--name)")
@@ -144,7 +169,9 @@ def urdf_head_files(given: Path, name: str | None, shipped: dict) -> dict[PurePo
               f"# its neutral posture (check it; see headdesign/design/role_map.py for the rule):\n{why}\n"
               f"schema_version = 1\nname = \"{name}\"\n"
               f"description = \"{guess.robot} from the URDF package {pkg}, roles guessed by headdesign init\"\n\n"
-              f"[model]\nurdf = \"{rel_urdf}\"\njoints = {table(guess.joints)}\n"
+              f"[model]\nurdf = \"{rel_urdf}\"\n"
+              + (f"srdf = \"{srdf}\"                # the pairs it disables are not checked for collision\n" if srdf else "")
+              + f"joints = {table(guess.joints)}\n"
               + (f"cameras = {table(guess.cameras)}\n" if guess.cameras else "# cameras = { left = \"<optical frame>\", right = \"...\" }   (none found: no gaze)\n")
               + f"servos = {table({r: f'../servos/{SERVO}' for r in roles})}\n")
     pid = (f"# Written by `headdesign init --urdf`: the servos of {name} tuned as studies/pid.toml tunes the BBCPD's.\n"
@@ -266,9 +293,11 @@ def _check_project(staging: Path, target: Path, name: str) -> None:
         load_study(staging / f"pid_{name}.toml")
         load_study(staging / f"envelope_{name}.toml")
     except InputError as e:
-        f = Path(e.file) if e.file and e.file != "<memory>" else None
-        where = target / f.relative_to(staging) if f is not None and f.is_relative_to(staging) else e.file
-        raise type(e)(where, e.field, f"the written design does not load ({e.reason}): fix the URDF or write the map by hand") from None
+        staged, final = staging.resolve(), target.resolve()
+        f = Path(e.file).resolve() if e.file and e.file != "<memory>" else None
+        where = final / f.relative_to(staged) if f is not None and f.is_relative_to(staged) else e.file
+        reason = e.reason.replace(str(staged), str(final))
+        raise type(e)(where, e.field, f"the written design does not load ({reason}): fix the URDF or write the map by hand") from None
 
 
 def _fresh_folder(target: Path) -> Path:
