@@ -391,3 +391,26 @@ def test_init_urdf_keeps_package_uris_resolving_and_finds_the_srdf(tmp_path, cap
     assert 'joints = { tilt = "HeadPitch", left_pan = "NeckYaw" }' in text
     design = load_design(d / "romeo.toml")  # every collision mesh resolves in the copy
     assert set(design.roles) == {"tilt", "left_pan"}
+
+
+def test_the_report_lists_a_projects_urdf_head(tmp_path, monkeypatch, capsys):
+    """A project made with --urdf: the report's designs section names the URDF head, its roles
+    (the names the exported URDF gave them) and its links' total mass (the URDF's own masses)."""
+    import yourdfpy
+
+    from headdesign.design import find_design_files
+    from headdesign.design.design_file import find_urdf_design_files
+    from headdesign.design.report_section import design_section
+
+    pkg = _renamed_package(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(["init", "p", "--urdf", str(pkg), "--name", "eyes", "-q"]) == 0
+    d = tmp_path / "p" / "studies" / "designs"
+    assert [p.name for p in find_urdf_design_files(d)] == ["eyes.toml"]
+    assert "eyes.toml" not in [p.name for p in find_design_files(d)]  # its URDF is given, never generated
+    md = design_section(find_design_files(d) + find_urdf_design_files(d)).markdown
+    block = md[md.index("### `eyes` — a URDF head"):]
+    urdf = yourdfpy.URDF.load(str(pkg / "urdf" / "head.urdf"), build_scene_graph=False, load_meshes=False)
+    total = sum(link.inertial.mass for link in urdf.robot.links if link.inertial is not None and link.inertial.mass)
+    assert f"{total:.4g} kg in all" in block
+    assert "tilt = `neck_pitch`, left_pan = `eye_l_yaw`, right_pan = `eye_r_yaw`" in block

@@ -39,7 +39,8 @@ def cmd_report(args, with_urdfs: bool = False) -> int:
 
     from .._io import Outputs
     from ..checks import Fig12Study
-    from ..design import find_design_files, load_designs
+    from ..design import find_design_files, load_design, load_designs
+    from ..design.design_file import find_urdf_design_files
     from ..report import compare_reports, load_studies, run_loaded_studies, stage_report
     from ..servo import IdentifyStudy
 
@@ -51,6 +52,9 @@ def cmd_report(args, with_urdfs: bool = False) -> int:
         raise InputError(committed, "--check", "no committed report to compare with")
     design_files = find_design_files(studies / "designs")
     designs = load_designs(design_files)  # every input validated before anything runs
+    urdf_design_files = find_urdf_design_files(studies / "designs")  # given as URDFs: none generated
+    for p in urdf_design_files:
+        load_design(p)
     loaded = load_studies(studies)
     outputs = Outputs()
     t0 = time.perf_counter()
@@ -69,11 +73,11 @@ def cmd_report(args, with_urdfs: bool = False) -> int:
         pieces = {k: r.piece for k, r in enumerate(runs) if r.piece is not None}
         if check:
             with tempfile.TemporaryDirectory(prefix="headdesign-check-") as tmp:
-                readme = stage_report(results, design_files, Path(tmp) / report.name, outputs, pieces)
+                readme = stage_report(results, design_files + urdf_design_files, Path(tmp) / report.name, outputs, pieces)
                 differences = compare_reports(outputs.staged_text(readme), committed.read_text(encoding="utf-8"))
             outputs.discard()
         else:
-            readme = stage_report(results, design_files, report, outputs, pieces)
+            readme = stage_report(results, design_files + urdf_design_files, report, outputs, pieces)
             outputs.commit()
         stages.append(("report/", time.perf_counter() - t, "compared" if check else f"{len(outputs)} files"))
     _closing_table(runs, stages, time.perf_counter() - t0, args.quiet)

@@ -322,6 +322,20 @@ def find_design_files(directory: str | Path) -> list[Path]:
     return out
 
 
+def find_urdf_design_files(directory: str | Path) -> list[Path]:
+    """URDF design files in a folder: TOML files with a ``[model]`` table (their URDFs are given,
+    not generated)."""
+    out = []
+    for p in sorted(Path(directory).glob("*.toml")):
+        try:
+            with open(p, "rb") as f:
+                if "model" in tomllib.loads(f.read().decode("utf-8-sig")):
+                    out.append(p)
+        except (OSError, ValueError):  # unreadable or not TOML: find_design_files reports it
+            continue
+    return out
+
+
 def load_designs(paths) -> list[Design]:
     """Load several design files; each must have its own ``name`` (it names the URDF)."""
     designs, seen = [], {}

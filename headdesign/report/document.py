@@ -60,7 +60,9 @@ def render_section(study, result, explain: bool = True, others=()) -> ReportPiec
     if isinstance(study, Fig12Study):
         return fig12_section(result, study.figure)
     if isinstance(study, PidStudy):
-        mine = [o for o in others if o is not result and o.principle != result.principle]
+        # The BBCPD's gains beside the low-CoG device's (Sec. 6): the two assembly principles.
+        pair = {"center_symmetric": "low_cog", "low_cog": "center_symmetric"}.get(result.principle)
+        mine = [o for o in others if o is not result and o.principle == pair]
         return pid_section(result, study.figure, mine[0] if mine else None)
     if isinstance(study, IdentifyStudy):
         return identify_section(result, study.figure)
