@@ -193,4 +193,21 @@ max_kg = 6.0
     up = res.clearances["bbcpd"]["usable_ranges"]["tilt"]["upper"]
     assert up["kind"] == "contact" and up["angle_deg"] == pytest.approx(69.398870, abs=1e-4)
     assert not res.passed and "no_self_collision" in res.table()
+    cl = res.clearances["bbcpd"]
+    # 18 collision boxes: 8 on the base, 6 on the tilt link (4 bars, 2 pan servos), 2 on each pan
+    # link: C(8,2) + C(6,2) + 2 C(2,2) = 45 on one body; 3 mating faces (the tilt servo on its bar,
+    # each pan servo under its pose module); the rest of the C(18,2) = 153 are checked.
+    assert cl["pairs_excluded"] == {"same body": 45, "adjacent, in contact when assembled": 3}
+    assert cl["pairs_checked"] == 153 - 48
+    u = cl["usable_ranges"]["tilt"]
+    lim = load_design(d).joints["tilt"]
+    assert (u["start_rad"], u["lower_limit_rad"], u["upper_limit_rad"]) == (0.0, lim.lower_rad, lim.upper_rad)
+    # Looking down, the frame's top bar (its second box) swings forward into the rings too.
+    assert u["lower"]["kind"] == "contact" and lim.lower_rad < u["lower"]["angle_rad"] < 0 and "transmission_frame_1" in u["lower"]["pair"]
+    # The frame keeps swinging into the rings past the contact: deepest at the motion's end.
+    pm = cl["per_motion"]["up"]
+    assert pm["min_m"] == by["no_self_collision"].nominal == cl["nominal_min_m"]
+    assert pm["time_s"] == pytest.approx(res.motions["up"]["duration_s"], abs=0.01)
+    assert cl["nominal_motion"] == "up" and cl["monte_carlo_samples"] == 8
+    assert cl["worst_m"] == by["min_clearance"].worst
     assert res.to_dict()["designs"]["bbcpd"]["requirements"][0]["sense"] in ("at_least", "at_most")

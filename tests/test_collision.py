@@ -388,3 +388,34 @@ def test_romeo_head_clearance_on_its_meshes(romeo):
     print(f"romeo: vertex-to-surface bound {bound * 1e3:.6f} mm")
     # coal reads the meshes in single precision (assimp): agree to 1e-6 m
     assert bound - 5e-3 < value <= bound + 1e-6
+
+
+def test_pair_levers_bound_how_fast_every_distance_changes(cms):
+    """The levers are a bound (conservative advancement rests on it): between any two
+    configurations no checked pair's distance changes by more than sum_j L[k, j] |dq_j|; a joint
+    that carries both objects of a pair has lever 0 (it moves them together); and the bound is
+    not vacuous (some pair comes within a factor 4 of it on a single-joint move)."""
+    _, cm = cms["bbcpd"]
+    L = cm.pair_levers()
+    assert L.shape == (len(cm.pairs), cm.model.nq) and np.all(L >= 0) and np.all(np.isfinite(L))
+    objs = {o.name: o for o in cm.geom_model.geometryObjects}
+    tilt = cm.q_index("tilt")
+    for k, (a, b) in enumerate(cm.pairs):
+        if objs[a].parentJoint != 0 and objs[b].parentJoint != 0:  # both ride on the tilt: it moves them together
+            assert L[k, tilt] == 0.0, (a, b)
+    rng = np.random.default_rng(7)
+    lo, hi = cm.model.lowerPositionLimit, cm.model.upperPositionLimit
+    ratio = 0.0
+    for _ in range(60):
+        q, q2 = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        if rng.random() < 0.5:  # a single-joint move, where the bound is tightest
+            q2 = q.copy()
+            j = rng.integers(cm.model.nq)
+            q2[j] = q[j] + rng.uniform(-0.05, 0.05)
+        d, d2 = cm.distances(q), cm.distances(q2)
+        bound = L @ np.abs(q2 - q)
+        assert np.all(np.abs(d2 - d) <= bound + 1e-9)
+        moved = bound > 1e-9
+        if moved.any():
+            ratio = max(ratio, float(np.max(np.abs(d2 - d)[moved] / bound[moved])))
+    assert ratio > 0.25
