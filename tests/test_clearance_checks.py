@@ -136,6 +136,11 @@ def test_contact_angle_by_hand_fails_no_self_collision_past_it():
         if touches:
             assert set(c.pair[0]) == {"left_calibration_object", "transmission_frame_0"} or \
                 set(c.pair[0]) == {"right_calibration_object", "transmission_frame_0"}
+    # Back from the deepest posture: the smallest distance is at the start (t = 0), and where the
+    # motion passes the contact angle its clearance crosses zero.
+    back = build_saccade({"tilt": (theta + r(4), 0.0)}, r(60), r(240), None, joints=("tilt", "left_pan", "right_pan"))
+    c = motion_set_clearance(design, [Motion("back", back)], cm=cm)
+    assert c.time_s[0] == pytest.approx(0.0, abs=1e-12) and c.motion[0] == "back" and c.per_motion["back"][2] == c.time_s[0]
 
 
 def test_part_of_object_names():
