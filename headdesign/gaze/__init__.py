@@ -6,8 +6,9 @@ servos' static error, through :mod:`headdesign.servo.simulate`) and injected ass
 Gives out rendered views of textured scenes (:mod:`.scene`), the camera-pose and servo-zero
 calibration (:mod:`.calibrate`), interest points by frequency-tuned saliency and template
 matching (:mod:`.interest`), cooperative gaze (:mod:`.cooperative`), the gaze study
-(:mod:`.study`, ``kind = "gaze"``) and the same calibration from real images with a manifest
-of their joint angles (:mod:`.images`, ``kind = "calibration_images"``).
+(:mod:`.study`, ``kind = "gaze"``), the same calibration from real images with a manifest
+of their joint angles (:mod:`.images`, ``kind = "calibration_images"``), and the sources a real
+head's frames come from (:mod:`.sources`: a device, a stream URL, a video or a folder).
 """
 
 from .camera import Intrinsics

@@ -1,0 +1,178 @@
+"""Camera sources: where a real head's images come from, on one code path for every kind.
+
+A source is what a user names on the command line (``--left SOURCE``):
+
+- a device index (``0``, ``/dev/video2``): a USB camera, through ``cv2.VideoCapture``;
+- a stream URL (``http://...``, ``https://...``, ``rtsp://...``): an IP camera, or the emulator's
+  virtual cameras, through ``cv2.VideoCapture`` (OpenCV's FFmpeg backend reads MJPEG over HTTP);
+- a video file (``.avi``, ``.mp4``, ``.mkv`` ...): through ``cv2.VideoCapture``;
+- a folder of images (PNG, JPG), taken in the order of their names: a session recorded earlier.
+
+Each gives RGB ``uint8`` frames of the camera's size (:class:`~headdesign.gaze.camera.Intrinsics`:
+the study's ``[camera]``). A source is checked when it is opened: it must open, give a first
+frame within ``timeout_s``, of the camera's size, and the camera's principal point must lie in it;
+each failure is one line naming the source and the reason (:class:`SourceError`, bad input).
+A frame that stops coming later (a stream that dies mid-session, a folder used up) is the same
+error, at :meth:`CameraSource.grab`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .camera import Intrinsics
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+VIDEO_SUFFIXES = (".avi", ".mp4", ".mkv", ".mov", ".mjpg", ".mjpeg", ".webm")
+URL_SCHEMES = ("http://", "https://", "rtsp://", "rtmp://", "udp://", "tcp://")
+DEFAULT_TIMEOUT_S = 5.0
+"""How long a source may take to give a frame: a USB camera starts in about a second, a stream
+over a network in a few."""
+
+
+class SourceError(InputError):
+    """A camera source that cannot be opened or stops giving frames of the camera's size."""
+
+
+@dataclass
+class CameraSource:
+    """Frames from one camera (see the module docstring for the kinds).
+
+    Attributes:
+        spec: What the user named (for messages).
+        field: The flag or field that named it (``--left``), for messages.
+        intrinsics: The camera the frames must fit.
+        kind: ``device``, ``stream``, ``video`` or ``folder``.
+        frames: How many frames :meth:`grab` has given.
+    """
+
+    spec: str
+    field: str
+    intrinsics: Intrinsics
+    kind: str
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    frames: int = 0
+    _capture: object = field(default=None, repr=False)
+    _files: list = field(default_factory=list, repr=False)
+    _first: np.ndarray | None = field(default=None, repr=False)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._capture is not None:
+            self._capture.release()
+            self._capture = None
+
+    def grab(self) -> np.ndarray:
+        """The next frame, RGB ``uint8`` (H, W, 3), of the camera's size.
+
+        Raises:
+            SourceError: the source gave no frame within ``timeout_s`` (a stream that stopped, a
+                video or folder at its end), or one of another size.
+        """
+        if self._first is not None:
+            img, self._first = self._first, None
+        elif self.kind == "folder":
+            img = self._next_file()
+        else:
+            img = self._read()
+        self.frames += 1
+        return img
+
+    # -- the kinds -----------------------------------------------------------------------------
+    def _read(self) -> np.ndarray:
+        import cv2
+
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            ok, bgr = self._capture.read() if self._capture is not None else (False, None)
+            if ok and bgr is not None:
+                break
+            if self.kind in ("video",) or time.monotonic() > deadline:
+                what = "the video has no more frames" if self.kind == "video" else f"no frame within {self.timeout_s:g} s"
+                raise SourceError(self.spec, self.field, f"{what} (after {self.frames} frame(s))")
+            time.sleep(0.01)
+        return self._checked(cv2.cvtColor(bgr if bgr.ndim == 3 else cv2.cvtColor(bgr, cv2.COLOR_GRAY2BGR), cv2.COLOR_BGR2RGB))
+
+    def _next_file(self) -> np.ndarray:
+        import cv2
+
+        from .._io import captured_stderr
+
+        if self.frames >= len(self._files):
+            raise SourceError(self.spec, self.field, f"no more images: the folder's {len(self._files)} are used up")
+        p = self._files[self.frames]
+        with captured_stderr():  # libpng and libjpeg write their complaints straight to fd 2
+            bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise SourceError(p, self.field, f"{p.name}: not an image OpenCV can read")
+        return self._checked(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), p)
+
+    def _checked(self, rgb: np.ndarray, where=None) -> np.ndarray:
+        h, w = rgb.shape[:2]
+        if (w, h) != self.intrinsics.size:
+            raise SourceError(where or self.spec, self.field,
+                              f"frames are {w} x {h} px; the camera's is {self.intrinsics.width_px} x {self.intrinsics.height_px} "
+                              "(camera.width_px, camera.height_px)")
+        return np.ascontiguousarray(rgb)
+
+
+def open_source(spec, intrinsics: Intrinsics, field: str = "--camera", timeout_s: float = DEFAULT_TIMEOUT_S) -> CameraSource:
+    """Open a camera source and take its first frame (kept for the first :meth:`~CameraSource.grab`).
+
+    Raises:
+        SourceError: one line naming the source and why it gives no frames of this camera.
+    """
+    import cv2
+
+    spec = str(spec)
+    cx, cy = intrinsics.principal_point
+    if not (0 <= cx < intrinsics.width_px and 0 <= cy < intrinsics.height_px):
+        raise SourceError(spec, field, f"the camera's principal point ({cx:g}, {cy:g}) px lies outside its "
+                                       f"{intrinsics.width_px} x {intrinsics.height_px} frame (camera.cx_px, camera.cy_px)")
+    path = Path(spec)
+    if spec.isdigit() or spec.startswith("/dev/video"):
+        kind, target = "device", int(spec) if spec.isdigit() else spec
+    elif spec.lower().startswith(URL_SCHEMES):
+        kind, target = "stream", spec
+    elif path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise SourceError(spec, field, f"a folder with no images ({', '.join(IMAGE_SUFFIXES)})")
+        src = CameraSource(spec, field, intrinsics, "folder", timeout_s, _files=files)
+        src._first = src._next_file()
+        src.frames = 0
+        return src
+    elif path.is_file():
+        if path.suffix.lower() not in VIDEO_SUFFIXES:
+            raise SourceError(spec, field, f"not a video ({', '.join(VIDEO_SUFFIXES)}), a folder of images, a device or a URL")
+        kind, target = "video", spec
+    else:
+        raise SourceError(spec, field, "not found: give a device index (0), a stream URL (http://...), a video file or a folder of images")
+    from .._io import captured_stderr
+
+    with captured_stderr():  # the backends report a missing device or an unreachable host on fd 2
+        params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(timeout_s * 1000), cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(timeout_s * 1000)]
+        cap = cv2.VideoCapture(target, cv2.CAP_ANY, params) if kind != "device" else cv2.VideoCapture(target)
+        if not cap.isOpened():
+            cap.release()
+            raise SourceError(spec, field, {"device": "no camera at this device", "stream": "cannot open the stream",
+                                            "video": "not a video OpenCV can read"}[kind])
+        src = CameraSource(spec, field, intrinsics, kind, timeout_s, _capture=cap)
+        try:
+            src._first = src._read()
+        except SourceError as e:
+            src.close()
+            if kind == "video" and "no more frames" in e.reason:
+                raise SourceError(spec, field, "opens but gives no frame") from None
+            raise
+    return src

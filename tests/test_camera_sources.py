@@ -1,0 +1,98 @@
+"""Camera sources (headdesign/gaze/sources.py): folders of images and videos through the same
+code path as a USB or IP camera, checked against the camera's size.
+
+Truths: the frames the test writes (exact for PNG; within the codec's loss for a Motion-JPEG
+video, told apart by their distinct levels), and the sizes it chooses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from headdesign.gaze.camera import Intrinsics
+from headdesign.gaze.sources import SourceError, open_source
+
+CAM = Intrinsics()  # the paper's 640 x 480 camera
+
+
+def _frames(n, w=640, h=480, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        img = np.full((h, w, 3), 30 + 40 * k, np.uint8)
+        img[100:200, 100:300] = rng.integers(0, 255, (100, 200, 3), dtype=np.uint8)  # texture
+        out.append(img)
+    return out
+
+
+def _write_folder(folder, frames):
+    import cv2
+
+    folder.mkdir()
+    for k, f in enumerate(frames):
+        cv2.imwrite(str(folder / f"shot_{k:03d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+
+
+def test_a_folder_gives_its_images_in_name_order_then_stops(tmp_path):
+    frames = _frames(3)
+    _write_folder(tmp_path / "left", frames)
+    (tmp_path / "left" / "notes.txt").write_text("not an image")
+    with open_source(tmp_path / "left", CAM, "--left") as src:
+        assert src.kind == "folder"
+        for f in frames:
+            np.testing.assert_array_equal(src.grab(), f)
+        with pytest.raises(SourceError) as e:
+            src.grab()
+    assert e.value.field == "--left" and "no more images" in e.value.reason and "3" in e.value.reason
+
+
+def test_a_video_file_gives_its_frames_in_order_through_videocapture(tmp_path):
+    import cv2
+
+    frames = _frames(5)
+    path = tmp_path / "left.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, CAM.size)
+    assert w.isOpened()
+    for f in frames:
+        w.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    w.release()
+    with open_source(path, CAM, "--left") as src:
+        assert src.kind == "video"
+        for f in frames:
+            got = src.grab()
+            assert got.shape == (480, 640, 3) and got.dtype == np.uint8
+            # Motion-JPEG is lossy: the flat level within a few grey levels, the texture close.
+            assert abs(float(got[400:, 400:].mean()) - float(f[400:, 400:].mean())) < 3
+            assert np.mean(np.abs(got.astype(int) - f.astype(int))) < 12
+        with pytest.raises(SourceError) as e:
+            src.grab()
+    assert "no more frames" in e.value.reason and "5 frame" in e.value.reason
+
+
+def test_frames_of_another_size_are_one_line(tmp_path):
+    _write_folder(tmp_path / "small", _frames(2, w=320, h=240))
+    with pytest.raises(SourceError) as e:
+        open_source(tmp_path / "small", CAM, "--right")
+    assert "320 x 240" in e.value.reason and "640 x 480" in e.value.reason and e.value.field == "--right"
+    assert e.value.file.endswith("shot_000.png") and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda p: p / "nowhere", "not found"),
+    (lambda p: (p / "empty").mkdir() or p / "empty", "no images"),
+    (lambda p: (p / "x.txt").write_text("hi") and p / "x.txt", "not a video"),
+    (lambda p: (p / "broken.avi").write_bytes(b"\x00" * 1000) and p / "broken.avi", "video"),
+    (lambda p: "57", "no camera at this device"),
+])
+def test_a_source_that_gives_nothing_is_one_line(tmp_path, make, words):
+    spec = make(tmp_path)
+    with pytest.raises(SourceError) as e:
+        open_source(spec, CAM, "--left", timeout_s=0.5)
+    assert words in e.value.reason and "\n" not in str(e.value) and e.value.field == "--left"
+
+
+def test_a_principal_point_outside_the_frame_is_refused(tmp_path):
+    _write_folder(tmp_path / "left", _frames(1))
+    with pytest.raises(SourceError) as e:
+        open_source(tmp_path / "left", Intrinsics(cx_px=700.0), "--left")
+    assert "principal point" in e.value.reason and "camera.cx_px" in e.value.reason
