@@ -96,3 +96,53 @@ def test_a_principal_point_outside_the_frame_is_refused(tmp_path):
     with pytest.raises(SourceError) as e:
         open_source(tmp_path / "left", Intrinsics(cx_px=700.0), "--left")
     assert "principal point" in e.value.reason and "camera.cx_px" in e.value.reason
+
+
+def test_a_virtual_camera_stream_opens_as_an_ip_camera_and_shows_what_is_true_when_sent():
+    """FrameStream serves MJPEG over HTTP on loopback; open_source reads it by URL through
+    cv2.VideoCapture as it reads an IP camera. Frames are made when sent: after the state the
+    renderer reads changes, the frames show the new state (within the stream's few-frame lag)."""
+    from headdesign.gaze.stream import FrameStream
+
+    state = {"level": 60}
+
+    def render():
+        img = np.full((480, 640, 3), state["level"], np.uint8)
+        img[200:280, 280:360] = 255 - state["level"]
+        return img
+
+    with FrameStream({"left": render}, fps=60.0) as stream:
+        url = stream.urls["left"]
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/left.mjpg")
+        with open_source(url, CAM, "--left", timeout_s=5.0) as src:
+            assert src.kind == "stream"
+            first = src.grab()
+            assert abs(float(first[:100, :100].mean()) - 60) < 3 and abs(float(first[220:260, 300:340].mean()) - 195) < 4
+            state["level"] = 180
+            levels = [float(src.grab()[:100, :100].mean()) for _ in range(40)]
+            assert abs(levels[-1] - 180) < 3, levels
+        assert stream.sent["left"] >= 41
+
+
+def test_a_stream_that_stops_mid_session_is_one_line():
+    from headdesign.gaze.stream import FrameStream
+
+    stream = FrameStream({"left": lambda: np.full((480, 640, 3), 90, np.uint8)}, fps=60.0).start()
+    src = open_source(stream.urls["left"], CAM, "--left", timeout_s=1.0)
+    src.grab()
+    stream.stop()
+    with pytest.raises(SourceError) as e:
+        for _ in range(200):  # frames already buffered come first
+            src.grab()
+    src.close()
+    assert e.value.field == "--left" and ("no frame within" in e.value.reason or "no more frames" in e.value.reason)
+    assert "\n" not in str(e.value)
+
+
+def test_an_unknown_camera_on_the_stream_is_one_line():
+    from headdesign.gaze.stream import FrameStream
+
+    with FrameStream({"left": lambda: np.zeros((480, 640, 3), np.uint8)}) as stream:
+        with pytest.raises(SourceError) as e:
+            open_source(stream.urls["left"].replace("left", "middle"), CAM, "--right", timeout_s=1.0)
+    assert "stream" in e.value.reason and e.value.field == "--right"

@@ -92,9 +92,12 @@ class CameraSource:
     def _read(self) -> np.ndarray:
         import cv2
 
+        from .._io import captured_stderr
+
         deadline = time.monotonic() + self.timeout_s
         while True:
-            ok, bgr = self._capture.read() if self._capture is not None else (False, None)
+            with captured_stderr():  # FFmpeg reports a dropped stream on fd 2: the line below says it once
+                ok, bgr = self._capture.read() if self._capture is not None else (False, None)
             if ok and bgr is not None:
                 break
             if self.kind in ("video",) or time.monotonic() > deadline:
