@@ -168,6 +168,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "twin_bits=...,lost=... (probabilities per request; twin_bits: two bit errors the checksum cannot see; "
                          "lost: a request that never reaches the servo)")
     se.add_argument("--duplicate-id", type=int, metavar="ID", help="a second device answering at this servo's ID (a wiring mistake)")
+    se.add_argument("--cameras", metavar="GAZE_STUDY.toml",
+                    help="also the gaze study's two cameras as built (its [errors]: pose errors and servo zeros the encoders do "
+                         "not see), served as MJPEG over HTTP on 127.0.0.1 and rendered at the servos' true angles when each frame "
+                         "is taken; their URLs are printed after the pty's path")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
     se.add_argument("--virtual-dt-s", type=float, default=0.0,

@@ -396,16 +396,44 @@ def cmd_servo_emulate(args) -> int:
         if args.duplicate_id not in by_id:
             raise InputError(None, "--duplicate-id", f"{args.duplicate_id} is not one of the emulated IDs ({', '.join(map(str, sorted(by_id)))})")
         servos.append(EmulatedServo(args.duplicate_id, rmap, model, compute_servo_load(head, by_id[args.duplicate_id])))
+    bench = _bench(args, design, head, dict(zip(ids, servos))) if args.cameras else None
     with PtyServer(Emulator(servos, faults, virtual_dt_s=args.virtual_dt_s or None)) as srv:
-        print(srv.path, flush=True)
-        deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf
+        stream = None
         try:
+            if bench is not None:
+                from ..gaze.stream import FrameStream
+
+                stream = FrameStream(bench.cameras(), controls=bench.controls()).start()
+            print(srv.path, flush=True)
+            for side, url in (stream.urls.items() if stream else ()):
+                print(f"{side} camera: {url}", flush=True)
+            if stream is not None:
+                base = next(iter(stream.urls.values())).rsplit("/", 1)[0]
+                print(f"the bench shows the board; GET {base}/show/rings (or /show/board) to change it", flush=True)
+            deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf
             while srv.alive and time.monotonic() < deadline:
                 time.sleep(0.05)
         except KeyboardInterrupt:
             pass
+        finally:
+            if stream is not None:
+                stream.stop()
     # The server thread said why it stopped on stderr; the command fails with it.
     return EXIT_FAILED if srv.error is not None else EXIT_OK
+
+
+def _bench(args, design, head, servos):
+    """The ``--cameras`` gaze study's cameras on the emulated servos (its design must be ``--design``'s)."""
+    from ..gaze.bench import VirtualBench
+
+    path = Path(args.cameras)
+    study = study_of_kind(path, ("gaze",), "servo emulate --cameras")
+    if Path(study.design).resolve() != Path(args.design).resolve():
+        raise InputError(None, "--cameras", f"{path.name} studies {study.design}, not --design {args.design}: give the same design")
+    missing = [j for j in ("tilt", "left_pan", "right_pan") if j not in servos]
+    if missing:
+        raise InputError(None, "--cameras", f"the cameras need the servos of {', '.join(missing)} (a head with two pans)")
+    return VirtualBench(study, servos, head, {j: design.drive_direction(j) for j in servos}, design.calibration_distance_m, args.seed)
 
 
 def cmd_servo_record(args) -> int:

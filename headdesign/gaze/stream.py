@@ -26,18 +26,21 @@ class FrameStream:
 
     Args:
         cameras: ``{name: callable}``, each returning the camera's next frame, RGB ``uint8``.
+        controls: ``{path: callable}``: a GET of ``/<path>`` calls it (the bench's ``show/rings``).
         port: 0 picks a free port (see :attr:`urls`).
         fps: The most frames per second sent on each connection.
         quality: JPEG quality (OpenCV's 0..100).
     """
 
-    def __init__(self, cameras: dict[str, Callable[[], np.ndarray]], port: int = 0, fps: float = 30.0, quality: int = 95):
+    def __init__(self, cameras: dict[str, Callable[[], np.ndarray]], port: int = 0, fps: float = 30.0, quality: int = 95,
+                 controls: dict[str, Callable[[], None]] | None = None):
         from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
         import cv2
 
         stream = self
         self.cameras = dict(cameras)
+        self.controls = dict(controls or {})
         self.fps = float(fps)
         self.sent = {name: 0 for name in self.cameras}
         self._stop = threading.Event()
@@ -47,6 +50,15 @@ class FrameStream:
                 pass
 
             def do_GET(self):
+                if self.path.strip("/") in stream.controls:
+                    stream.controls[self.path.strip("/")]()
+                    body = b"ok\n"
+                    self.send_response(200)
+                    self.send_header("Content-Type", "text/plain")
+                    self.send_header("Content-Length", str(len(body)))
+                    self.end_headers()
+                    self.wfile.write(body)
+                    return
                 name = self.path.strip("/").removesuffix(".mjpg")
                 if name not in stream.cameras:
                     self.send_error(404, f"no camera {name!r}; this server has {', '.join(stream.cameras)}")

@@ -1,0 +1,86 @@
+"""The bench in emulation: a gaze study's two cameras as built (its ``[errors]``) on emulated
+servos, rendered at the angles the servos really stand at when each frame is taken.
+
+The emulator (:mod:`headdesign.servo.emulator`) moves each servo by the firmware loop; its shaft
+angle is the servo's truth, which the bus reports through the encoder. The joint then stands at
+``direction · shaft angle`` plus the servo's zero error (the study's ``servo_zero_deg``, which the
+encoder does not see: :meth:`headdesign.gaze.rig.Rig.physical`), and each camera is where its
+pose error puts it on that joint. What the cameras see is the calibration bench of Sec. 4, one
+scene at a time (:meth:`VirtualBench.show`): the checkerboard held where each camera looks at its
+initial position (:func:`headdesign.gaze.calibrate._in_view`), or the rings
+``calibration_distance_m`` in front of the head.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..design import JOINTS
+from . import calibrate as C
+from . import scene as S
+from .rig import Rig
+
+SIDES = ("left", "right")
+
+
+class VirtualBench:
+    """Two virtual cameras on a head of emulated servos.
+
+    Args:
+        study: A :class:`~headdesign.gaze.study.GazeStudy` (its design, cameras, errors, board).
+        servos: ``{joint: EmulatedServo}`` of the design's joints.
+        head: The design's :class:`~headdesign.dynamics.model.RobotModel`.
+        directions: ``{joint: +1 or -1}``, each servo's drive direction (the design's).
+        seed: The rendering noise's generator seed.
+    """
+
+    def __init__(self, study, servos: dict, head, directions: dict, calibration_distance_m: float, seed: int = 0):
+        self.study = study
+        self.servos = dict(servos)
+        self.directions = {j: int(directions.get(j, 1)) for j in JOINTS}
+        self.truth = Rig(head, study.intrinsics, study.rig_errors)
+        self._rng = np.random.default_rng(seed)
+        board = C.Board(square_m=study.board_square_m, distance_m=study.board_distance_m)
+        rings = C.ring_planes(self.truth, calibration_distance_m)
+        self.scenes = {"board": {side: [board.plane(C._in_view(self.truth, side, board.distance_m))] for side in SIDES},
+                       "rings": {side: rings for side in SIDES}}
+        """What the bench can show, as in Sec. 4: the checkerboard held in front of each camera
+        (4.1, the cameras' poses), the rings on their posts (4.2, the servos' zeros)."""
+        self.showing = "board"
+
+    def reported_q(self) -> np.ndarray:
+        """(tilt, left_pan, right_pan), rad: the joint angles the servos' shafts stand at, as the
+        encoders see them (a servo the design does not have stays at 0)."""
+        q = np.zeros(len(JOINTS))
+        for k, j in enumerate(JOINTS):
+            s = self.servos.get(j)
+            if s is not None:
+                s.advance()
+                with s.lock:
+                    q[k] = self.directions[j] * s._theta
+        return q
+
+    def true_q(self) -> np.ndarray:
+        """The physical joint angles: the reported ones plus the servos' hidden zero errors."""
+        return self.truth.physical(self.reported_q())
+
+    def show(self, scene: str) -> None:
+        """Put up ``board`` or ``rings`` (what a person at the bench does between Sec. 4.1 and 4.2)."""
+        if scene not in self.scenes:
+            raise ValueError(f"the bench shows {' or '.join(self.scenes)}, not {scene!r}")
+        self.showing = scene
+
+    def render(self, side: str) -> np.ndarray:
+        """The ``side`` camera's frame now, RGB ``uint8``: the bench seen from where the head stands."""
+        kw = self.study.render_kw(self._rng)
+        planes = self.scenes[self.showing][side]
+        return S.render(planes, self.truth.intrinsics, *self.truth.world_to_camera(side, self.true_q()), **kw)
+
+    def cameras(self) -> dict:
+        """``{side: callable}`` for :class:`~headdesign.gaze.stream.FrameStream`."""
+        return {side: (lambda side=side: self.render(side)) for side in SIDES}
+
+    def controls(self) -> dict:
+        """``{path: callable}`` for :class:`~headdesign.gaze.stream.FrameStream`: ``show/board`` and
+        ``show/rings`` put up the scene (a GET on the stream's server, from any process)."""
+        return {f"show/{name}": (lambda name=name: self.show(name)) for name in self.scenes}
