@@ -159,7 +159,7 @@ def envelope_section(res, explain: bool = True) -> ReportPiece:
     L = [f"## {res.title}", ""]
     figures = {}
     L.append(f"`headdesign envelope {display_path(res.path)}`: {res.samples} Monte Carlo samples (seed {res.seed}, uniform within "
-             "each ± tolerance, every placed part drawn independently) and the nominal design, over the motion set "
+             "each ± tolerance, every placed part, or a URDF head's every link with mass, drawn independently) and the nominal design, over the motion set "
              + ", ".join(f"`{n}` ({m['kind']}, {fmt(m['duration_s'], 3)} s{', a gaze shift' if m['gaze_shift'] else ''})"
                          for n, m in res.motions.items()) + ". A requirement passes when its worst case does. What the counts "
              "support, at 95 % confidence: the fraction of builds passing lies in the exact (Clopper-Pearson) interval "
