@@ -134,6 +134,31 @@ def _check_writable(path: Path) -> None:
         raise OutputError(path, "", f"cannot write: no permission to write in {parent}")
 
 
+_PROCESS_COPIES: dict[str, Path] = {}
+
+
+def process_copy(files: dict[str, bytes]) -> Path:
+    """A folder of this process's own holding ``files`` (path relative to the folder -> bytes),
+    made once per content and process and removed at exit: for readers that take files, not
+    text (Pinocchio's and MuJoCo's mesh loaders). Returns the folder."""
+    import atexit
+    import hashlib
+    import shutil
+
+    digest = hashlib.sha256()
+    for name, data in sorted(files.items()):
+        digest.update(name.encode("utf-8") + b"\0" + hashlib.sha256(data).digest())
+    key = digest.hexdigest()
+    if key not in _PROCESS_COPIES:
+        folder = Path(tempfile.mkdtemp(prefix="headdesign-"))
+        atexit.register(shutil.rmtree, folder, True)
+        for name, data in files.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_bytes(data)
+        _PROCESS_COPIES[key] = folder
+    return _PROCESS_COPIES[key]
+
+
 def make_folders(folder: Path) -> list[Path]:
     """Make ``folder`` and the folders above it that are missing; returns those made, outermost
     first (for the caller to remove again, innermost first, if what it writes fails)."""

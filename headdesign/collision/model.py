@@ -33,6 +33,7 @@ import pinocchio as pin
 
 from .._io import captured_stderr
 from ..design import UrdfDesign, build_urdf
+from ..design.role_map import REVOLUTE
 from ..design.urdf import materialized_urdf, mesh_files
 from ..dynamics.model import _finish, apply_roles, check_urdf_file
 from ..errors import StudyError
@@ -44,8 +45,6 @@ GJK_TOLERANCE_M = 1e-9
 """coal's GJK and EPA tolerance, m. Its default (1e-6 m) reports two shapes closer than about a
 micrometre as touching (distance 0), which puts a refined contact angle microradians early."""
 
-REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
-"""Pinocchio's one-angle revolute joints (a continuous joint is two numbers, cos and sin)."""
 
 SAME_BODY = "same body"
 MATING = "adjacent, in contact when assembled"
@@ -176,9 +175,10 @@ def collision_model_for_design(design, joints: list[str] | None = None) -> Colli
         return cm
     xml = build_urdf(design)
     model = pin.buildModelFromXML(xml)
-    if mesh_files(design):
+    meshes = mesh_files(design)
+    if meshes:
         # Mesh parts: the URDF and its meshes as files (Pinocchio loads meshes from files only).
-        path = materialized_urdf(design)
+        path = materialized_urdf(design, xml, meshes)
         geom = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, package_dirs=[str(path.parent)])
     else:
         geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)

@@ -78,8 +78,7 @@ class Component:
             check_finite(f"com_m[{i}]", c)
             if abs(c) > self.size_m[i] / 2 + 1e-12:
                 raise DesignError(None, f"com_m[{i}]", f"centre of mass {c} m lies outside the part's box (half-size {self.size_m[i] / 2} m)")
-        if not self.source.strip():
-            raise DesignError(None, "source", "say where the mass properties come from (a datasheet, a measurement, or 'assumed ...')")
+        self._check_source()
         if (self.density_kg_m3 is None) == (self.inertia_kgm2 is None):
             raise DesignError(None, "density_kg_m3", "give exactly one of density_kg_m3 (uniform solid) or inertia_kgm2 (explicit tensor about the CoM)")
         if self.density_kg_m3 is not None:
@@ -96,12 +95,15 @@ class Component:
                 check_finite(f"inertia_kgm2[{i}]", v)
             check_inertia_tensor(self.inertia_matrix(), field_name="inertia_kgm2")
 
+    def _check_source(self) -> None:
+        if not self.source.strip():
+            raise DesignError(None, "source", "say where the mass properties come from (a datasheet, a measurement, or 'assumed ...')")
+
     def _check_mesh(self) -> None:
         """The checks of a mesh part: its box holds the mesh, the stated mass fits in a solid of
         the mesh's volume at the density, the CoM is the mesh's, no second inertia."""
         mesh = self.mesh
-        if not self.source.strip():
-            raise DesignError(None, "source", "say where the mass properties come from (a datasheet, a measurement, or 'assumed ...')")
+        self._check_source()
         if self.inertia_kgm2 is not None:
             raise DesignError(None, "inertia_kgm2", "the mesh gives the inertia; give mass_kg or density_kg_m3, not a tensor")
         half = np.asarray(self.size_m, dtype=float) / 2

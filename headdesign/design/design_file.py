@@ -311,28 +311,27 @@ def _construct(cls, kwargs, file, prefix):
 
 def find_design_files(directory: str | Path) -> list[Path]:
     """Design files in a folder: TOML files with an ``[assembly]`` table (not catalogues)."""
-    out = []
-    for p in sorted(Path(directory).glob("*.toml")):
-        try:
-            with open(p, "rb") as f:
-                if "assembly" in tomllib.loads(f.read().decode("utf-8-sig")):
-                    out.append(p)
-        except (OSError, ValueError):  # unreadable, not UTF-8, not TOML
-            out.append(p)  # let load_design report it properly
-    return out
+    return _files_with(directory, "assembly", unreadable=True)  # an unreadable one: load_design reports it properly
 
 
 def find_urdf_design_files(directory: str | Path) -> list[Path]:
     """URDF design files in a folder: TOML files with a ``[model]`` table (their URDFs are given,
     not generated)."""
+    return _files_with(directory, "model", unreadable=False)  # find_design_files reports an unreadable one
+
+
+def _files_with(directory, table: str, unreadable: bool) -> list[Path]:
+    """The TOML files of a folder with a top-level ``table``, in name order; ``unreadable``: and
+    those that are not UTF-8 TOML."""
     out = []
     for p in sorted(Path(directory).glob("*.toml")):
         try:
             with open(p, "rb") as f:
-                if "model" in tomllib.loads(f.read().decode("utf-8-sig")):
+                if table in tomllib.loads(f.read().decode("utf-8-sig")):
                     out.append(p)
-        except (OSError, ValueError):  # unreadable or not TOML: find_design_files reports it
-            continue
+        except (OSError, ValueError):  # unreadable, not UTF-8, not TOML
+            if unreadable:
+                out.append(p)
     return out
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import __version__
-from .._io import Outputs
+from .._io import Outputs, process_copy
 from ..errors import DesignError
 from .assembly import COLORS, LINKS, build_assembly
 from .components import COMPONENTS
@@ -158,30 +158,14 @@ def stage_urdf(design, out_dir: str | Path, outputs) -> None:
         outputs.add_bytes(Path(out_dir) / name, data)
 
 
-_MATERIALIZED: dict[str, Path] = {}
-
-
-def materialized_urdf(design) -> Path:
-    """A design's URDF with its meshes as files in a folder of this process's own (made once per
-    design and process, removed at exit): for readers that load geometry from files (Pinocchio's
-    geometry models, MuJoCo)."""
-    import atexit
-    import hashlib
-    import shutil
-    import tempfile
-
-    xml = build_urdf(design)
-    meshes = mesh_files(design)
-    key = hashlib.sha256(xml.encode() + b"".join(k.encode() + v for k, v in sorted(meshes.items()))).hexdigest()
-    if key not in _MATERIALIZED:
-        folder = Path(tempfile.mkdtemp(prefix="headdesign-urdf-"))
-        atexit.register(shutil.rmtree, folder, True)
-        for name, data in meshes.items():
-            (folder / name).parent.mkdir(parents=True, exist_ok=True)
-            (folder / name).write_bytes(data)
-        (folder / f"{design.name}.urdf").write_text(xml, encoding="utf-8")
-        _MATERIALIZED[key] = folder / f"{design.name}.urdf"
-    return _MATERIALIZED[key]
+def materialized_urdf(design, xml: str | None = None, meshes: dict[str, bytes] | None = None) -> Path:
+    """A design's URDF with its meshes as files in a folder of this process's own
+    (:func:`headdesign._io.process_copy`): for readers that load geometry from files (Pinocchio's
+    geometry models, MuJoCo). ``xml`` and ``meshes``: the design's :func:`build_urdf` and
+    :func:`mesh_files`, when the caller has them already."""
+    xml = build_urdf(design) if xml is None else xml
+    meshes = mesh_files(design) if meshes is None else meshes
+    return process_copy({**meshes, f"{design.name}.urdf": xml.encode("utf-8")}) / f"{design.name}.urdf"
 
 
 def check_urdf_round_trip(design, xml: str, meshes: dict[str, bytes] | None = None) -> None:

@@ -23,12 +23,8 @@ physical checks of our own designs held against any URDF (the dynamics stage re-
 
 from __future__ import annotations
 
-import atexit
-import hashlib
 import math
 import os
-import shutil
-import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -36,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .._frozen import freeze_fields
-from .._io import captured_stderr
+from .._io import captured_stderr, process_copy
 from .._ranges import JOINT_ANGLE_RAD, Range
 from ..errors import DesignError, InertiaError, InputError, StudyError
 from .description import JOINTS, JointLimits, _split_path
@@ -295,16 +291,7 @@ class UrdfDesign:
             if name and "://" not in name and not Path(name).is_absolute():
                 mesh.set("filename", str((self.urdf_file.parent / name).resolve()))
         text = ET.tostring(root, encoding="unicode")
-        key = hashlib.sha256(text.encode("utf-8")).hexdigest()
-        if key not in _MATERIALIZED:
-            folder = Path(tempfile.mkdtemp(prefix="headdesign-urdf-design-"))
-            atexit.register(shutil.rmtree, folder, True)
-            (folder / self.urdf_file.name).write_text(text, encoding="utf-8")
-            _MATERIALIZED[key] = folder / self.urdf_file.name
-        return _MATERIALIZED[key]
-
-
-_MATERIALIZED: dict[str, Path] = {}
+        return process_copy({self.urdf_file.name: text.encode("utf-8")}) / self.urdf_file.name
 
 
 def _link(root: ET.Element, name: str) -> ET.Element:
