@@ -350,13 +350,13 @@ def clearance_of_variants(cm: CollisionModel, Q: np.ndarray, offsets_m: np.ndarr
     D = np.empty((n, K))
     best_nominal = math.inf
     evaluated = 0
-    D[0] = [exact(None, k, 0) for k in range(K)]
-    evaluated += K
-    for k in np.argsort(D[0], kind="stable"):
+    for k in np.argsort([exact(None, k, 0) for k in range(K)], kind="stable"):
         lever = L[k]
         P = np.cumsum(steps @ np.where(lever > 0, lever, 0.0)) if np.all(np.isfinite(lever)) else np.cumsum(np.where(steps.sum(1) > 0, np.inf, 0.0))
         i = 0
-        d = D[0, k]
+        d = exact(None, k, 0)
+        D[0, k] = d
+        evaluated += 1
         while True:
             best_nominal = min(best_nominal, d)
             threshold = best_nominal + worst_shift[k] + worst_shift.max()
