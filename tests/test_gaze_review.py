@@ -342,7 +342,8 @@ def test_the_manifest_parses_whatever_the_title_and_paths_hold(tmp_path):
     pose = [("left", "img/a.png", (0.0, 0.0, 0.0)), ("right", "img/a.png", (0.0, 0.0, 0.0)),
             ("left", "img/a.png", (math.radians(4.0), math.radians(5.0), 0.0))]
     zero = [(s, "img/a.png", (math.radians(10.0), 0.0, math.radians(-10.0))) for s in ("left", "right")]
-    text = _manifest_text(st, folder / "manifest.toml", "bbcpd", Board(), True, pose, zero)
+    text = _manifest_text(folder / "manifest.toml", st.design, st.intrinsics, Board(), True, pose, zero,
+                          title=f"rendered from {st.path.name}", comments=[f"from {st.path.name}", 'a "quoted" \\ line'])
     (folder / "manifest.toml").write_text(text, encoding="utf-8")
     doc = tomllib.loads(text)
     assert doc["title"] == 'rendered from my "rig" \\ v2.toml'

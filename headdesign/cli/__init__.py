@@ -22,6 +22,7 @@ from .optimal_gaze_commands import cmd_optimal_gaze
 from .design_commands import cmd_urdf
 from .init_commands import cmd_init
 from .report_commands import cmd_report, cmd_run
+from .calibrate_commands import cmd_calibrate
 from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_servo_recover, cmd_tune
 from .torque_commands import cmd_torque
 
@@ -131,6 +132,37 @@ def build_parser() -> argparse.ArgumentParser:
                                                                 "pose modules first (adjusted_before_zero = false)")
     common(gz)
     gz.set_defaults(func=cmd_gaze)
+
+    ca = sub.add_parser("calibrate", help="calibrate the head on the bench: the servos over the bus, both cameras (Sec. 4)",
+                        description="Drive the servos through every pose of Sec. 4.1 and 4.2 (the virtual procedure's plan), "
+                                    "grab both cameras once every servo reports it has stopped, record the positions the servos "
+                                    "report with each image into a calibration_images session (-o: a manifest and the images, "
+                                    "re-run offline by headdesign gaze SESSION/manifest.toml), calibrate, and print the pose "
+                                    "modules' adjustment and the servo zeros. The head must be at its ideal initial position when "
+                                    "asked (by hand, torque off, or on a jig). Exit 1 when the bus fails, a board or ring is not "
+                                    "found, or the calibration's reprojection RMS is above 1 px; 2 on bad input; 130 on Ctrl-C "
+                                    "(nothing written).")
+    ca.add_argument("--port", required=True, help="the servos' bus (pyserial URL: /dev/ttyUSB0, a pty)")
+    ca.add_argument("--left", required=True, metavar="SOURCE", help="the left camera: a device index, a stream URL, a video, a folder")
+    ca.add_argument("--right", required=True, metavar="SOURCE", help="the right camera")
+    ca.add_argument("--design", required=True, metavar="DESIGN.toml")
+    ca.add_argument("--model", required=True, metavar="SERVO.toml", help="the servos' model file (encoder, register map)")
+    ca.add_argument("-o", "--output", required=True, metavar="SESSION_DIR", help="a new folder for the session's manifest and images")
+    ca.add_argument("--json", metavar="OUT.json", help="the calibration (the manifest route's JSON, with the bench's readings)")
+    ca.add_argument("--camera", metavar="FILE.toml", help="a file whose [camera] table gives the intrinsics (a gaze study, a manifest; "
+                                                          "default: Sec. 6.1's 640 x 480, f = 532 px)")
+    ca.add_argument("--intrinsics", action="store_true", help="first fit the intrinsics and distortion from 15 board views per "
+                                                              "camera (cv2.calibrateCamera), written into the manifest's [camera]")
+    ca.add_argument("--write-zeros", action="store_true", help="write the estimated zeros into each servo's position_offset "
+                                                               "(the export's transaction: journal, verify, lock)")
+    ca.add_argument("--board-square-mm", type=float, default=15.0, help="the checkerboard's square (8 x 11 squares), mm")
+    ca.add_argument("--bench", metavar="URL", help="the emulated bench's controls (servo emulate --cameras prints it); without "
+                                                   "it calibrate asks at the terminal for each step")
+    ca.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="bus IDs, e.g. left_pan=1,tilt=2,right_pan=3 (the default)")
+    ca.add_argument("--baud", type=int, default=1_000_000)
+    ca.add_argument("--journal", metavar="FILE", help="with --write-zeros: the bus's journal (as export's)")
+    common(ca)
+    ca.set_defaults(func=cmd_calibrate)
 
     og = sub.add_parser("optimal-gaze", help="minimum-energy binocular gaze shifts (seed 002), the pyramid lookup table "
                                              "(a kind = \"optimal_gaze\" study); exit 1 when the BVP and the independent method disagree",

@@ -409,7 +409,8 @@ def cmd_servo_emulate(args) -> int:
                 print(f"{side} camera: {url}", flush=True)
             if stream is not None:
                 base = next(iter(stream.urls.values())).rsplit("/", 1)[0]
-                print(f"the bench shows the board; GET {base}/show/rings (or /show/board) to change it", flush=True)
+                print(f"bench: {base} (it shows the board; GET {base}/show/rings or /show/board to change it, "
+                      f"{base}/place/initial to put the head at its ideal initial position; calibrate --bench {base})", flush=True)
             deadline = time.monotonic() + args.duration_s if args.duration_s else math.inf
             while srv.alive and time.monotonic() < deadline:
                 time.sleep(0.05)

@@ -50,7 +50,8 @@ class VirtualBench:
 
     def reported_q(self) -> np.ndarray:
         """(tilt, left_pan, right_pan), rad: the joint angles the servos' shafts stand at, as the
-        encoders see them (a servo the design does not have stays at 0)."""
+        encoders see them before any ``position_offset`` (a servo the design does not have stays
+        at 0)."""
         q = np.zeros(len(JOINTS))
         for k, j in enumerate(JOINTS):
             s = self.servos.get(j)
@@ -63,6 +64,31 @@ class VirtualBench:
     def true_q(self) -> np.ndarray:
         """The physical joint angles: the reported ones plus the servos' hidden zero errors."""
         return self.truth.physical(self.reported_q())
+
+    def place_at_initial(self) -> None:
+        """Put the head at its ideal initial position by hand (Sec. 4.1's "other means": the
+        joints at 0, the cameras square to the base), each servo left holding there."""
+        zeros = self.truth.physical(np.zeros(len(JOINTS)))  # where the joints stand when the shafts read 0
+        for k, j in enumerate(JOINTS):
+            s = self.servos.get(j)
+            if s is not None:
+                s.place(-self.directions[j] * zeros[k])
+
+    def adjust(self, estimates: dict) -> None:
+        """Turn and move the pose modules by what a calibration estimated (``{side:
+        CameraError}``), in the modules' steps: what the person at the bench does with the
+        adjustment ``headdesign calibrate`` prints."""
+        self.truth = self.truth.adjusted(estimates)
+
+    def optical_axes(self) -> dict:
+        """``{side: unit vector}``: each camera's optical axis in the base frame, now."""
+        q = self.true_q()
+        return {side: self.truth.camera_pose(side, q)[0][:, 2] for side in SIDES}
+
+    def forward(self) -> dict:
+        """``{side: unit vector}``: the optical axes of the design's cameras at the ideal initial position."""
+        model = Rig(self.truth.head, self.truth.intrinsics)
+        return {side: model.camera_pose(side, np.zeros(len(JOINTS)))[0][:, 2] for side in SIDES}
 
     def show(self, scene: str) -> None:
         """Put up ``board`` or ``rings`` (what a person at the bench does between Sec. 4.1 and 4.2)."""
@@ -82,5 +108,8 @@ class VirtualBench:
 
     def controls(self) -> dict:
         """``{path: callable}`` for :class:`~headdesign.gaze.stream.FrameStream`: ``show/board`` and
-        ``show/rings`` put up the scene (a GET on the stream's server, from any process)."""
-        return {f"show/{name}": (lambda name=name: self.show(name)) for name in self.scenes}
+        ``show/rings`` put up the scene, ``place/initial`` puts the head at its ideal initial
+        position (a GET on the stream's server, from any process)."""
+        out = {f"show/{name}": (lambda name=name: self.show(name)) for name in self.scenes}
+        out["place/initial"] = self.place_at_initial
+        return out

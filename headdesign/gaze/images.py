@@ -431,33 +431,36 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
             name = f"zero/{side}_{k:02d}.png"
             files[name] = png(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw))
             zero.append((side, name, cmd))
-    files["manifest.toml"] = _manifest_text(study, Path(folder) / "manifest.toml", design.name, board, adjusted, pose, zero,
-                                            initial).encode()
+    e = study.errors
+    comments = ["Calibration images rendered by headdesign from the virtual rig of",
+                f"{study.path.name} ({design.name}), built with:"]
+    comments += [f"  {s} camera: rotation {list(e[f'{s}_camera_rotation_deg'])} deg, offset {list(e[f'{s}_camera_offset_mm'])} mm"
+                 for s in SIDES]
+    comments += ["  servo zeros " + ", ".join(f"{j} {v:g}" for j, v in e["servo_zero_deg"].items()) + " deg",
+                 "Run: headdesign gaze manifest.toml --json calibration.json"]
+    files["manifest.toml"] = _manifest_text(Path(folder) / "manifest.toml", study.design, study.intrinsics, board, adjusted, pose,
+                                            zero, initial, title=f"rendered from {study.path.name}", comments=comments).encode()
     return files
 
 
-def _manifest_text(study, manifest: Path, design_name, board, adjusted, pose, zero, initial=()) -> str:
-    """The manifest of :func:`write_calibration_images`, written by tomlkit (a title or a path
-    with quotes or backslashes is escaped as TOML wants, never pasted into a string)."""
+def _manifest_text(manifest: Path, design, intrinsics, board, adjusted, pose, zero, initial=(), title: str = "", comments=()) -> str:
+    """A manifest (the module docstring's) written by tomlkit (a title or a path with quotes or
+    backslashes is escaped as TOML wants, never pasted into a string); ``design`` is a path,
+    written relative to ``manifest``; ``comments`` head the file."""
     import tomlkit
 
     from .._io import relative_to_file
 
-    e = study.errors
     doc = tomlkit.document()
-    doc.add(tomlkit.comment("Calibration images rendered by headdesign from the virtual rig of"))
-    doc.add(tomlkit.comment(f"{study.path.name} ({design_name}), built with:".replace("\n", " ").replace("\r", " ")))
-    for s in SIDES:
-        doc.add(tomlkit.comment(f"  {s} camera: rotation {list(e[f'{s}_camera_rotation_deg'])} deg, offset {list(e[f'{s}_camera_offset_mm'])} mm"))
-    doc.add(tomlkit.comment("  servo zeros " + ", ".join(f"{j} {v:g}" for j, v in e["servo_zero_deg"].items()) + " deg"))
-    doc.add(tomlkit.comment("Run: headdesign gaze manifest.toml --json calibration.json"))
+    for line in comments:
+        doc.add(tomlkit.comment(str(line).replace("\n", " ").replace("\r", " ")))
     doc["schema_version"] = 1
     doc["kind"] = "calibration_images"
-    doc["title"] = f"rendered from {study.path.name}"
-    doc["design"] = str(relative_to_file(study.design, manifest))
+    doc["title"] = title or manifest.parent.name
+    doc["design"] = str(relative_to_file(design, manifest))
     doc["images_upright"] = True
     doc["adjusted_before_zero"] = bool(adjusted)
-    K = study.intrinsics
+    K = intrinsics
     cam = tomlkit.table()
     cam["width_px"], cam["height_px"], cam["focal_px"] = int(K.width_px), int(K.height_px), float(K.fx_px)
     cam["principal_px"] = [float(K.cx_px), float(K.cy_px)]

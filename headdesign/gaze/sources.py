@@ -14,17 +14,30 @@ frame within ``timeout_s``, of the camera's size, and the camera's principal poi
 each failure is one line naming the source and the reason (:class:`SourceError`, bad input).
 A frame that stops coming later (a stream that dies mid-session, a folder used up) is the same
 error, at :meth:`CameraSource.grab`.
+
+A live source (a device or a stream) is read all the time by a thread of its own, as a live
+camera must be: a stream not read piles frames up in the network's buffers, and the next read
+would give one from seconds ago. :meth:`CameraSource.grab` gives the next frame that arrives;
+``grab(settled=True)`` the first whose capture began after the call (the one in flight when it
+was called may show the head still moving): what a calibration takes after the servos stop.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import os
+
 import numpy as np
 
 from ..errors import InputError
+
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+"""QUIET_FFMPEG: FFmpeg's AV_LOG_QUIET (read when OpenCV first opens a capture through it): a
+stream that drops is said once, by :class:`SourceError`, not by FFmpeg on every read."""
 from .camera import Intrinsics
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -60,6 +73,7 @@ class CameraSource:
     _capture: object = field(default=None, repr=False)
     _files: list = field(default_factory=list, repr=False)
     _first: np.ndarray | None = field(default=None, repr=False)
+    _live: "_LiveReader | None" = field(default=None, repr=False)
 
     def __enter__(self):
         return self
@@ -68,18 +82,25 @@ class CameraSource:
         self.close()
 
     def close(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
         if self._capture is not None:
             self._capture.release()
             self._capture = None
 
-    def grab(self) -> np.ndarray:
-        """The next frame, RGB ``uint8`` (H, W, 3), of the camera's size.
+    def grab(self, settled: bool = False) -> np.ndarray:
+        """The next frame, RGB ``uint8`` (H, W, 3), of the camera's size. ``settled``: of a live
+        source, the first frame whose capture began after this call (of a video or a folder,
+        the next one: they are not live).
 
         Raises:
             SourceError: the source gave no frame within ``timeout_s`` (a stream that stopped, a
                 video or folder at its end), or one of another size.
         """
-        if self._first is not None:
+        if self._live is not None:
+            img = self._live.next(2 if settled else 1)
+        elif self._first is not None:
             img, self._first = self._first, None
         elif self.kind == "folder":
             img = self._next_file()
@@ -92,12 +113,11 @@ class CameraSource:
     def _read(self) -> np.ndarray:
         import cv2
 
-        from .._io import captured_stderr
-
         deadline = time.monotonic() + self.timeout_s
         while True:
-            with captured_stderr():  # FFmpeg reports a dropped stream on fd 2: the line below says it once
-                ok, bgr = self._capture.read() if self._capture is not None else (False, None)
+            # No fd-2 capture here: a live source is read on a thread of its own, and swapping
+            # the process's stderr from two threads loses it. FFmpeg is quiet (QUIET_FFMPEG).
+            ok, bgr = self._capture.read() if self._capture is not None else (False, None)
             if ok and bgr is not None:
                 break
             if self.kind in ("video",) or time.monotonic() > deadline:
@@ -178,4 +198,56 @@ def open_source(spec, intrinsics: Intrinsics, field: str = "--camera", timeout_s
             if kind == "video" and "no more frames" in e.reason:
                 raise SourceError(spec, field, "opens but gives no frame") from None
             raise
+    if kind in ("device", "stream"):
+        src._live = _LiveReader(src)
     return src
+
+
+class _LiveReader:
+    """Reads a live source all the time in a thread; :meth:`next` hands out frames that arrive
+    after it is called (see the module docstring)."""
+
+    def __init__(self, src: CameraSource):
+        self.src = src
+        self.count = 0
+        self.frame = src._first
+        self.error: SourceError | None = None
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        src._first = None
+        self._thread = threading.Thread(target=self._run, daemon=True, name=f"camera {src.spec}")
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                img = self.src._read()
+            except SourceError as e:
+                with self._cond:
+                    self.error = e
+                    self._cond.notify_all()
+                return
+            with self._cond:
+                self.frame, self.count = img, self.count + 1
+                self._cond.notify_all()
+
+    def next(self, frames: int) -> np.ndarray:
+        """The ``frames``-th frame to arrive from now (the first one already taken: handed out once)."""
+        with self._cond:
+            if self.frame is not None and self.count == 0 and self.src.frames == 0:
+                return self.frame  # the frame open_source checked: the first grab's
+            target = self.count + frames
+            deadline = time.monotonic() + self.src.timeout_s * frames
+            while self.count < target and self.error is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise SourceError(self.src.spec, self.src.field, f"no frame within {self.src.timeout_s:g} s "
+                                                                     f"(after {self.src.frames} frame(s))")
+                self._cond.wait(left)
+            if self.count < target:
+                raise self.error
+            return self.frame
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=self.src.timeout_s + 1.0)

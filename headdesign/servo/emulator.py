@@ -6,6 +6,10 @@ not. When torque is enabled it moves: the servo model of :mod:`headdesign.servo.
 firmware loop the tuning uses) runs with the gains in its registers, advanced by wall-clock time
 in firmware samples. Faults are injected on request (:class:`Faults`), seeded.
 
+Positions are the STS's: the ``position_offset`` register (the zero calibration's) is subtracted
+from the encoder's count in ``present_position`` and added to ``goal_position`` before the loop
+sees it, and the angle limits hold the goal in that corrected count.
+
 ``headdesign servo emulate --pty`` prints the pty path; tests talk to it through pyserial.
 """
 
@@ -28,6 +32,16 @@ from .servo_load import ServoLoad
 from .simulate import Gains
 
 
+_DEVICE_DECODE = P.Register.decode
+"""The servo's own reading of its memory, fixed at import: a test that makes the host's decoding
+fail (a corrupted reply) does not reach into the device's firmware."""
+
+MOVING_WINDOW_S = 0.05
+"""The ``moving`` register says 1 while the shaft turns faster than one encoder count in this
+long (a servo knows its speed from its encoder's counts): a shaft that creeps by less, held by
+friction while the integrator winds, is at rest for the flag, as on a real servo."""
+
+
 @dataclass
 class Faults:
     """Probabilities per request (0..1) and switches for injected faults."""
@@ -42,6 +56,9 @@ class Faults:
     twin_bits: float = 0.0       # two reply bits changed so that the checksum still holds
     lost: float = 0.0            # the request never reaches the servo (not executed, no reply)
     missing_ids: tuple[int, ...] = ()
+    never_stops: tuple[int, ...] = ()
+    """IDs whose ``moving`` register says moving for ever (a servo hunting about its goal, a
+    broken flag): a host that waits for it to stop must give up and say so."""
     schedule: tuple[tuple[int, str], ...] = ()
     """Faults at given requests: ``(n, kind)`` hits the emulator's ``n``-th request (from 1)
     with ``kind`` — ``"lost"``, ``"drop"`` or ``"late"`` (by ``late_s``) — on top of the
@@ -93,6 +110,8 @@ class EmulatedServo:
         self._integ = 0.0
         self._e_prev = 0.0
         self._t_last = None
+        self.stuck_moving = False
+        """The ``never_stops`` fault: ``moving`` reads 1 whatever the shaft does."""
         self.lock = threading.RLock()
         """Held by every method that reads or changes the servo: the pty server's thread and
         a test (or a power cycle) may call at the same time."""
@@ -105,7 +124,7 @@ class EmulatedServo:
     def peek(self, name: str) -> int:
         reg = self.rmap.registers[name]
         with self.lock:
-            return reg.decode(bytes(self.memory[reg.address:reg.address + reg.size]))
+            return _DEVICE_DECODE(reg, bytes(self.memory[reg.address:reg.address + reg.size]))
 
     @property
     def servo_id(self) -> int:
@@ -132,6 +151,8 @@ class EmulatedServo:
                 reg = self.rmap.registers[name]
                 self.memory[reg.address:reg.address + reg.size] = old
             self._clamp_goal()
+            if "present_position" in self.rmap.registers:
+                self._sync_position()  # a new position_offset moves the count at once
             unlocked = self.peek("lock") == 0
             for reg in self.rmap.registers.values():
                 if reg.area == "eeprom" and address <= reg.address < address + n and unlocked:
@@ -201,10 +222,24 @@ class EmulatedServo:
         regs = self.rmap.registers
         return Gains(*(regs[n].from_raw(self.peek(n)) for n in ("p_gain", "i_gain", "d_gain")))
 
+    def _offset(self) -> int:
+        """The ``position_offset`` register's count (0 for a map without one)."""
+        return self.peek("position_offset") if "position_offset" in self.rmap.registers else 0
+
     def _sync_position(self):
         reg = self.rmap.registers["present_position"]
-        raw = int(np.clip(joint_to_count(self._theta, self.model.parameters), reg.min, reg.max))
+        raw = int(np.clip(joint_to_count(self._theta, self.model.parameters) - self._offset(), reg.min, reg.max))
         self._poke(reg, raw)
+
+    def place(self, theta_rad: float) -> None:
+        """Turn the shaft to ``theta_rad`` by hand (torque off, or overpowered) and let go: at
+        rest there, the goal where it stands (a servo holds where it is put)."""
+        with self.lock:
+            self.advance()
+            self._theta, self._omega, self._integ, self._e_prev = float(theta_rad), 0.0, 0.0, 0.0
+            self._sync_position()
+            if "goal_position" in self.rmap.registers:
+                self._poke(self.rmap.registers["goal_position"], self.peek("present_position"))
 
     def advance(self, now: float | None = None) -> None:
         """Run the firmware loop up to ``now`` (its clock's time, in whole samples), every
@@ -224,7 +259,7 @@ class EmulatedServo:
                 return
             g = self._gains_si()
             c = make_loop(self.model.parameters, self.load, (g.kp, g.ki, g.kd), 1)
-            goal = count_to_joint(self.peek("goal_position"), self.model.parameters)
+            goal = count_to_joint(self.peek("goal_position") + self._offset(), self.model.parameters)
             state = tuple(np.array([v]) for v in (self._theta, self._omega, self._integ, self._e_prev))
             r = np.array([goal])
             for _ in range(n):
@@ -235,7 +270,9 @@ class EmulatedServo:
             self._theta, self._omega, self._integ, self._e_prev = (float(x[0]) for x in state)
             self._sync_position()
             if "moving" in self.rmap.registers:
-                self._poke(self.rmap.registers["moving"], int(abs(self._omega) > 1e-6))
+                # as a servo measures it: by its encoder — faster than a count per MOVING_WINDOW_S
+                still = abs(self._omega) * MOVING_WINDOW_S < self.model.parameters.resolution_rad
+                self._poke(self.rmap.registers["moving"], int(not still or self.stuck_moving))
 
 
 class Emulator:
@@ -265,6 +302,9 @@ class Emulator:
         if virtual_dt_s:
             for s in servos:
                 s.clock = lambda: self.vclock
+        for s in servos:
+            if s.servo_id in self.faults.never_stops:
+                s.stuck_moving = True
 
     def _devices(self, sid) -> list[EmulatedServo]:
         """The devices that answer to ``sid`` (all of them for the broadcast ID)."""

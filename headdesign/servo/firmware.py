@@ -5,9 +5,13 @@ directions: a catalogue design's from its assembly, a URDF design's from its fil
 units, register map). Every register value is range-checked against the map before anything is
 written; the file is validated against ``headdesign/schemas/firmware.schema.json``.
 
-Positions: the encoder's mid-range count is the joint's zero (0 until the zero-position
-calibration of Sec. 4.2 sets ``zero_offset_rad``); a servo mounted reversed
-(``drive_direction = -1``, the BBCPD's upside-down right pan servo) counts the other way.
+Positions: the encoder's mid-range count is the joint's zero; a servo mounted reversed
+(``drive_direction = -1``, the BBCPD's upside-down right pan servo) counts the other way. The
+zero-position calibration of Sec. 4.2 finds each servo's zero offset (the joint stands at the
+angle the servo reports plus it: ``zero_offset_rad``); the ``position_offset`` register holds
+it as the STS firmware uses it (:func:`offset_count`): subtracted from the encoder's count in
+every position the servo reports and added to every goal, so that the servo counts from the
+joint's true zero. The angle limits are in that corrected count: the joint's limits as they are.
 """
 
 from __future__ import annotations
@@ -97,14 +101,23 @@ def encoder_center(params) -> int:
     return int(params.encoder_counts) // 2
 
 
-def joint_to_count(angle_rad: float, params, direction: int = 1, offset_rad: float = 0.0) -> int:
-    """Encoder count of a joint angle: centre + direction·(angle + zero offset)/count."""
-    return encoder_center(params) + direction * int(round((angle_rad + offset_rad) / params.resolution_rad))
+def joint_to_count(angle_rad: float, params, direction: int = 1) -> int:
+    """Encoder count of a joint angle: centre + direction·angle/count."""
+    return encoder_center(params) + direction * int(round(angle_rad / params.resolution_rad))
 
 
-def count_to_joint(count: int, params, direction: int = 1, offset_rad: float = 0.0) -> float:
+def count_to_joint(count: int, params, direction: int = 1) -> float:
     """Inverse of :func:`joint_to_count`, in rad."""
-    return direction * (count - encoder_center(params)) * params.resolution_rad - offset_rad
+    return direction * (count - encoder_center(params)) * params.resolution_rad
+
+
+def offset_count(zero_rad: float, params, direction: int = 1, present: int = 0) -> int:
+    """The ``position_offset`` register (counts) that makes a servo count from its joint's true
+    zero: the joint stands at the angle the servo reports plus ``zero_rad`` (Sec. 4.2's zero
+    offset, measured while the register held ``present``). The firmware subtracts the register
+    from the encoder's count, so a reading that is ``zero_rad`` short asks for ``direction ·
+    zero / count`` fewer."""
+    return int(present) - direction * int(round(zero_rad / params.resolution_rad))
 
 
 def _check_firmware_gains(fw: dict, t: dict, model, rmap, registers: dict, tuning_file, field: str) -> None:
@@ -125,6 +138,8 @@ def _check_firmware_gains(fw: dict, t: dict, model, rmap, registers: dict, tunin
 def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | None = None, baud_rate: int = 1_000_000,
                           zero_offsets_rad: dict | None = None) -> dict:
     """The firmware configuration of every servo of ``design`` from a tuning result.
+    ``zero_offsets_rad``: ``{joint: zero}``, Sec. 4.2's zero offsets (rad; the joint stands at
+    the servo's reported angle plus it), written to ``position_offset`` (:func:`offset_count`).
 
     Raises:
         ExportError: naming the tuning file and the servo/field for anything out of range.
@@ -168,8 +183,8 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
         except (KeyError, TypeError, ValueError):
             raise ExportError(tuning_file, f"{field}.firmware", "needs numeric Kp, Ki, Kd") from None
         offset = float(zero.get(joint, 0.0))
-        lo_raw = joint_to_count(js.lower_rad, p, direction, offset)
-        hi_raw = joint_to_count(js.upper_rad, p, direction, offset)
+        lo_raw = joint_to_count(js.lower_rad, p, direction)  # in the count the offset corrects
+        hi_raw = joint_to_count(js.upper_rad, p, direction)
         lo_raw, hi_raw = min(lo_raw, hi_raw), max(lo_raw, hi_raw)
         load_J = t.get("load", {}).get("inertia_kgm2")
         accel = p.max_torque_Nm / (float(load_J) + p.armature_kgm2) if load_J else None
@@ -182,7 +197,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
             "d_gain": float(t["Kd"]),
             "min_angle_limit": lo_raw,
             "max_angle_limit": hi_raw,
-            "position_offset": offset,
+            "position_offset": offset_count(offset, p, direction),
             "max_torque": p.max_torque_Nm / p.stall_torque_Nm,
             "torque_limit": p.max_torque_Nm / p.stall_torque_Nm,
         }
@@ -196,7 +211,7 @@ def build_firmware_config(tuning: dict, design, tuning_file=None, ids: dict | No
                 raise ExportError(rmap.path, f"registers.{name}.access",
                                   f"{reg.access!r}: read-only in the map, but the export writes {name}")
             try:
-                raw = int(v) if name in ("id", "min_angle_limit", "max_angle_limit") else (
+                raw = int(v) if name in ("id", "min_angle_limit", "max_angle_limit", "position_offset") else (
                     rmap.encode_baud(v) if name == "baud_rate" else reg.to_raw(v))
                 if not reg.min <= raw <= reg.max:
                     raise ValueError(f"register {name} holds {reg.min}..{reg.max}, got {raw}")

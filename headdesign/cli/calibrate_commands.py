@@ -1,0 +1,239 @@
+"""``headdesign calibrate``: Sec. 4 on the bench, over the bus, with the head's two cameras
+(:mod:`headdesign.gaze.bench_session`), then the manifest route's calibration of the session it
+recorded; ``--write-zeros`` puts the zeros into the servos through the export's transaction.
+
+What is written: the session folder (``-o``: the manifest and every image, a session that
+calibrates offline as it did here) and ``--json``, whole or not at all; the zeros, with
+``--write-zeros``, only after both, each servo verified (journal, verify, lock: what ``export
+--port`` does; a kill mid-write is completed by ``headdesign servo recover``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+from ._common import EXIT_FAILED, EXIT_OK, say
+
+STEP_PROMPTS = {
+    "initial": "Put the head at its ideal initial position (Sec. 4.1: the torque is off; turn it by hand or set it on its jig)",
+    "board": "Hold the checkerboard up, square to the head, where both cameras see it",
+    "rings": "Put up the two calibration rings in front of the head (Sec. 4.2)",
+}
+
+
+def _bench_steps(url: str | None, quiet: bool):
+    """What the person at the bench does between the phases: a GET on the emulated bench's
+    controls (``--bench``), or a prompt answered with Enter on a terminal."""
+    if url:
+        from urllib.error import URLError
+        from urllib.request import urlopen
+
+        paths = {"initial": "place/initial", "board": "show/board", "rings": "show/rings"}
+
+        def step(name):
+            try:
+                with urlopen(f"{url.rstrip('/')}/{paths[name]}", timeout=10) as r:
+                    r.read()
+            except (URLError, OSError) as e:
+                raise InputError(None, "--bench", f"{url}/{paths[name]}: {getattr(e, 'reason', e)}") from None
+        return step
+    if not sys.stdin.isatty():
+        raise InputError(None, "--bench", "no terminal to ask at: give the emulated bench's URL (servo emulate --cameras prints it), "
+                                          "or run calibrate on a terminal, which asks for each step")
+
+    def ask(name):
+        input(f"{STEP_PROMPTS[name]}, then press Enter: ")
+    return ask
+
+
+def _session_folder(path: Path) -> None:
+    """The session folder must not hold anything yet (a session is written whole)."""
+    from .._io import check_writable
+
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise InputError(None, "-o", f"{path}: exists and is not an empty folder (a session is written whole, into a new folder)")
+    check_writable(path / "manifest.toml")
+
+
+def _write_folder(path: Path, files: dict) -> Path:
+    """``files`` into a hidden folder beside ``path``; returned (renamed onto ``path`` by the caller)."""
+    for old in path.parent.glob(f".{path.name}.partial-*"):  # left by a killed run (its process gone)
+        pid = old.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not Path(f"/proc/{pid}").exists():
+            shutil.rmtree(old, ignore_errors=True)
+    stage = path.parent / f".{path.name}.partial-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    for name, data in files.items():
+        p = stage / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(data)
+    return stage
+
+
+def _intrinsics(args):
+    """The cameras' intrinsics: ``--camera``'s ``[camera]`` table (a gaze study's or a
+    manifest's), else Sec. 6.1's."""
+    from .._toml import read_toml
+    from ..errors import StudyError
+    from ..gaze.camera import Intrinsics, read_camera
+
+    if not args.camera:
+        return Intrinsics()
+    p = Path(args.camera)
+    table = read_toml(p, StudyError).get("camera", {})
+    if not isinstance(table, dict):
+        raise StudyError(p, "camera", f"a table ([camera]), got {type(table).__name__}")
+    return read_camera(p, table, rendering=True)[0]
+
+
+def cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from .._io import Outputs, check_writable
+    from ..design import JOINTS, load_design
+    from ..gaze.bench_session import capture_session, zeros_from_reading
+    from ..gaze.bus_head import BusHead
+    from ..gaze.calibrate import Board, CalibrationError
+    from ..gaze.images import calibrate_from_images, load_image_manifest
+    from ..gaze.sources import open_source
+    from ..servo import BusError, load_register_map, load_servo_model
+    from .gaze_commands import _v, validate_output
+    from .servo_commands import _bus, check_census, check_ids
+
+    session = Path(args.output).absolute()
+    _session_folder(session)
+    check_writable(args.json)
+    design = load_design(args.design)
+    missing = [j for j in JOINTS if j not in design.roles]
+    if missing:
+        raise InputError(args.design, "joints", f"the calibration needs the servos of {', '.join(missing)} (a head with two pans)")
+    model = load_servo_model(args.model)
+    if model.register_map is None:
+        raise InputError(model.path, "register_map", "the servo model names no register map file")
+    rmap = load_register_map(model.register_map)
+    ids = check_ids(args.ids, JOINTS)
+    intrinsics = _intrinsics(args)
+    if not 1.0 <= args.board_square_mm <= 100.0:
+        raise InputError(None, "--board-square-mm", f"a checkerboard square of 1..100 mm, got {args.board_square_mm:g}")
+    board = Board(square_m=args.board_square_mm * 1e-3)
+    bench = _bench_steps(args.bench, args.quiet)
+    cams = {}
+    try:
+        for side in ("left", "right"):
+            cams[side] = open_source(getattr(args, side), intrinsics, f"--{side}")
+        with _bus(args.port, rmap, args.baud) as bus:
+            check_census(bus, list(ids.values()), args.port)
+            head = BusHead(bus, ids, {j: model.parameters for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+            rec = capture_session(head, cams, Path(args.design).absolute(), intrinsics, board, session / "manifest.toml", bench,
+                                  say=None if args.quiet else print, intrinsics_views=args.intrinsics)
+    except BusError as e:
+        print(f"headdesign: {args.port}: {e}; nothing written", file=sys.stderr)
+        return EXIT_FAILED
+    except CalibrationError as e:
+        print(f"headdesign: calibrate: {e}; nothing written", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        for c in cams.values():
+            c.close()
+    stage = _write_folder(session, rec.files)
+    try:
+        res = calibrate_from_images(load_image_manifest(stage / "manifest.toml", _read(stage / "manifest.toml")))
+        d = res.to_dict()
+        r0 = rec.initial_reading_rad
+        d["bench"] = {"port": args.port, "moves": rec.moves, "images": len(rec.files) - 1,
+                      "initial_reading_deg": {j: math.degrees(v) for j, v in zip(JOINTS, r0)},
+                      "zero_from_reading_deg": {j: math.degrees(v) for j, v in zeros_from_reading(r0).items()},
+                      "intrinsics": rec.intrinsics_fit}
+        validate_output(d, args.json, "calibration_images")
+        outputs = Outputs()
+        if args.json:
+            outputs.add_json(args.json, d)
+        if session.exists():
+            session.rmdir()  # empty (checked): the staged folder takes its place
+        os.rename(stage, session)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    outputs.commit()
+    cal = d["calibration"]
+    if not args.quiet:
+        for s in ("left", "right"):
+            c = cal[s]
+            print(f"  {s} camera: rotation {_v(c['rotation_deg'])} deg, offset {_v(c['offset_mm'])} mm (reprojection RMS "
+                  f"{c['reprojection_rms_px']:.2f} px); adjust its pose module by {_v(c['adjustment']['rotation_deg'])} deg, "
+                  f"{_v(c['adjustment']['offset_mm'])} mm")
+        print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f}" for j, v in cal["servo_zero_deg"].items())
+              + " from the rings; from the reading at the initial position: "
+              + ", ".join(f"{j} {v:.3f}" for j, v in d["bench"]["zero_from_reading_deg"].items()))
+    say(f"wrote {session} ({len(rec.files) - 1} images and manifest.toml; offline: headdesign gaze {session / 'manifest.toml'})"
+        + (f" and {args.json}" if args.json else ""), args.quiet)
+    if res.inconsistent:
+        rms = ", ".join(f"{s} camera {v:.2f} px" for s, v in res.inconsistent.items())
+        print(f"{session / 'manifest.toml'}: pose: reprojection RMS {rms}: the calibration is not to be used"
+              + ("; the zeros were not written" if args.write_zeros else ""), file=sys.stderr)
+        return EXIT_FAILED
+    if not args.write_zeros:
+        return EXIT_OK
+    zeros = {j: math.radians(v["estimated"]) for j, v in cal["servo_zero_deg"].items()}
+    return write_zeros(args, rmap, model, design, ids, zeros, np)
+
+
+def _read(path: Path) -> dict:
+    from .._toml import read_toml
+    from ..errors import StudyError
+
+    return read_toml(path, StudyError)
+
+
+def write_zeros(args, rmap, model, design, ids, zeros, np) -> int:
+    """The zero offsets into each servo's ``position_offset`` through the export's transaction:
+    every register an export writes read back from the servo (confirmed), the new offset in its
+    place (:func:`~headdesign.servo.firmware.offset_count`), the torque off meanwhile (a new
+    offset moves the goal's meaning), then :func:`~.servo_commands.write_to_port` (journal,
+    census, verify, lock); after it, each servo's reading must have moved by its zero."""
+    from ..design import JOINTS
+    from ..servo import BusError
+    from ..servo.firmware import EXPORT_REGISTERS, offset_count
+    from ..gaze.bus_head import BusHead
+    from .servo_commands import _bus, write_to_port
+
+    params = model.parameters
+    try:
+        with _bus(args.port, rmap, args.baud) as bus:
+            head = BusHead(bus, ids, {j: params for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+            head.torque(False)
+            before = head.reading()
+            servos = []
+            for j in JOINTS:
+                regs = bus.read_confirmed(ids[j], list(EXPORT_REGISTERS))
+                regs["position_offset"] = offset_count(zeros[j], params, design.drive_direction(j), regs["position_offset"])
+                servos.append({"id": ids[j], "joint": j, "registers": regs})
+    except BusError as e:
+        print(f"headdesign: {args.port}: {e}; the zeros were not written", file=sys.stderr)
+        return EXIT_FAILED
+    doc = {"design": design.name, "bus": {"register_map": str(Path(rmap.path).resolve()), "baud_rate": args.baud}, "servos": servos}
+    code = write_to_port(doc, args.port, args.quiet, journal_path=args.journal)
+    if code != EXIT_OK:
+        return code
+    try:
+        with _bus(args.port, rmap, args.baud) as bus:
+            head = BusHead(bus, ids, {j: params for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+            after = head.reading()
+            head.torque(True)
+    except BusError as e:
+        print(f"headdesign: {args.port}: {e}; the zeros are written and verified, the torque is off", file=sys.stderr)
+        return EXIT_FAILED
+    want = before + np.array([zeros[j] for j in JOINTS])
+    off = np.abs(after - want) > 1.5 * params.resolution_rad
+    if off.any():
+        bad = ", ".join(f"{j} reads {math.degrees(a):.3f} deg, expected {math.degrees(w):.3f}"
+                        for j, a, w, o in zip(JOINTS, after, want, off) if o)
+        print(f"headdesign: {args.port}: the zeros are written, but the servos do not count from them: {bad}", file=sys.stderr)
+        return EXIT_FAILED
+    say("zeros written: the servos now read " + ", ".join(f"{j} {math.degrees(v):.3f}" for j, v in zip(JOINTS, after))
+        + " deg where they read " + ", ".join(f"{math.degrees(v):.3f}" for v in before), args.quiet)
+    return EXIT_OK
