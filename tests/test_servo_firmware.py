@@ -172,3 +172,36 @@ def test_firmware_gains_that_contradict_the_si_gains_are_refused(root, bbcpd, ga
     t = load_tuning(tf)  # within half a register count: the same register, taken
     t["servos"]["tilt"]["firmware"]["Kp"] += 0.004
     build_firmware_config(t, bbcpd, tf)
+
+
+def test_an_exported_zero_offset_makes_the_servo_count_from_the_joints_true_zero(root, bbcpd):
+    """The shipped gains exported with Sec. 4.2's zeros (the joint stands at the reported angle
+    plus the zero), written to emulated servos: each then reports the joint's true angle —
+    its shaft's angle in the joint's sense plus the zero — for a servo mounted either way
+    round, and a goal of 0 puts the joint at 0. Truth: the emulator's shaft."""
+    import math
+
+    from headdesign.servo import Bus, EmulatedServo, Emulator, PtyServer, ServoLoad, load_register_map, load_servo_model
+    from headdesign.servo.bus import write_configuration
+    from headdesign.servo.firmware import load_tuning
+
+    tuning_file = root / "studies" / "gains" / "bbcpd_tuning.json"
+    zeros = {"tilt": math.radians(3.7), "left_pan": math.radians(-12.4), "right_pan": math.radians(8.9)}
+    doc = build_firmware_config(load_tuning(tuning_file), bbcpd, tuning_file, zero_offsets_rad=zeros)
+    model = load_servo_model(root / "studies" / "servos" / "ht_s_4315.toml")
+    rmap = load_register_map(model.register_map)
+    res = model.parameters.resolution_rad
+    servos = {s["joint"]: EmulatedServo(s["id"], rmap, model, ServoLoad(s["joint"], 0.02, 0.0, 0.0)) for s in doc["servos"]}
+    with PtyServer(Emulator(list(servos.values()))) as srv, Bus(srv.path, rmap) as bus:
+        for s in doc["servos"]:
+            assert write_configuration(bus, s).status == "configured"
+        for s in doc["servos"]:
+            j, d = s["joint"], s["drive_direction"]
+            theta = 0.31 * d  # the shaft, turned by hand
+            servos[j].place(theta)
+            reported = count_to_joint(bus.read(s["id"], "present_position"), model.parameters, d)
+            assert reported == pytest.approx(d * theta + zeros[j], abs=res)
+            # a goal of 0: the firmware's loop aims the shaft where the joint stands at 0 (d·θ + zero = 0)
+            bus.write(s["id"], "goal_position", joint_to_count(0.0, model.parameters, d))
+            aim = count_to_joint(servos[j].peek("goal_position") + servos[j].peek("position_offset"), model.parameters)
+            assert aim == pytest.approx(-d * zeros[j], abs=res)
