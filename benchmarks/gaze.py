@@ -12,7 +12,16 @@ the w_t template in the right image with the sub-pixel fit.
 Pairs are scikit-image pictures (scaled to cover 640 x 480, centre crop) and the same picture
 shifted by a sub-pixel disparity (``cv2.warpAffine``, bilinear). Prints pairs per second both
 ways, their ratio (target: >= 60 pairs/s for the OpenCV path) and how far the two paths' points
-are apart. Usage: python benchmarks/gaze.py [--w-t 30] [--seconds 3] [--quick]
+are apart.
+
+Then the live gaze loop's own work per step (``headdesign gaze --live``,
+:func:`headdesign.gaze.cooperative.gaze_loop`), on a 640 x 480 pair rendered from the BBCPD's
+rig (a random scene of the bench): the first step (Algorithm 1 with its checks, triangulation,
+the aim solve) and a re-detection step (the template tracked warped and plain, the right match
+refined, the visual servo's increments); steps per second of each and of a typical gaze (one
+first step, two re-detections) against the target of 30 frames per second — the servos' moving
+and the frames' transport are not in it (the live command prints those).
+Usage: python benchmarks/gaze.py [--w-t 30] [--seconds 3] [--quick]
 """
 
 from __future__ import annotations
@@ -118,7 +127,60 @@ def main(argv=None) -> int:
               f"(max |map difference| {np.abs(s_cv - s_np).max():.2f}) | |p_r - p_l - shift| OpenCV {err_cv:.3f} px, "
               f"numpy {err_np:.3f} px | same p_l: p_r differ by "
               f"{math.hypot(ip.p_r[0] - same[0], ip.p_r[1] - same[1]):.1e} px")
+    loop_rates(seconds)
     return 0
+
+
+def loop_rates(seconds: float) -> None:
+    """The live loop's steps per second (see the module docstring), printed."""
+    from headdesign.checks import load_study
+    from headdesign.design import load_design
+    from headdesign.dynamics import build_head_model
+    from headdesign.gaze import cooperative as G
+    from headdesign.gaze import interest as I2
+    from headdesign.gaze import scene as S
+    from headdesign.gaze.rig import Rig
+    from headdesign.gaze.study import eye_point, random_scene
+
+    root = Path(__file__).resolve().parents[1]
+    study = load_study(root / "studies" / "gaze.toml")
+    rig = Rig(build_head_model(load_design(study.design)), study.intrinsics)
+    rng = np.random.default_rng(7)
+    planes = random_scene(rng, eye_point(rig), study.depth_m, 0)
+    q0 = np.zeros(3)
+    img = {s: S.render(planes, rig.intrinsics, *rig.world_to_camera(s, q0), noise_std=1.0, rng=rng) for s in ("left", "right")}
+    w_t = study.gaze_template_px
+
+    def first():
+        p_l, p_r = G.interest_point(img["left"], img["right"], w_t, G.epipolar_check(rig, q0))
+        return G.aim(rig, G.triangulate(rig, q0, p_l, p_r), q0), p_l
+
+    cmd, p_l = first()
+    after = {s: S.render(planes, rig.intrinsics, *rig.world_to_camera(s, cmd), noise_std=1.0, rng=rng) for s in ("left", "right")}
+    c = rig.intrinsics.principal_point
+    Kc = rig.intrinsics.K
+    H = Kc @ rig.camera_pose("left", cmd)[0].T @ rig.camera_pose("left", q0)[0] @ np.linalg.inv(Kc)
+
+    def redetect():
+        new_l = G.track(img["left"], p_l, after["left"], c, w_t, H)
+        G.track(img["left"], p_l, after["left"], c, w_t)
+        coarse = np.array(I2.match_in_band(after["left"], after["right"], np.round(new_l), w_t)[:2]) + (new_l - np.round(new_l))
+        new_r = G.refine_match(after["left"], after["right"], new_l, coarse, w_t)
+        return cmd + G.exact_far(new_l, new_r, rig.intrinsics, rig.joint_signs)
+
+    def per_second(fn):
+        fn()
+        n, t0 = 0, time.perf_counter()
+        while (dt := time.perf_counter() - t0) < seconds or n < 2:
+            fn()
+            n += 1
+        return n / dt
+
+    a, b = per_second(first), per_second(redetect)
+    typical = 3 / (1 / a + 2 / b)
+    print(f"live gaze loop, {rig.intrinsics.width_px} x {rig.intrinsics.height_px}, w_t = {w_t} px, one core: first step "
+          f"{a:6.1f} steps/s, re-detection step {b:6.1f} steps/s; a typical gaze (1 + 2 steps) {typical:6.1f} steps/s = "
+          f"{typical / 30:.2f} x the 30 frames/s target")
 
 
 if __name__ == "__main__":

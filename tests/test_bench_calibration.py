@@ -80,7 +80,7 @@ def calibrated(tmp_path_factory):
             s.power_cycle()
             saved[j] = s.peek("position_offset")
         yield {"code": code, "json": d, "tmp": tmp, "reading": reading, "axes": axes, "forward": forward, "before": before,
-               "saved": saved, "model": b.model, "design": b.design}
+               "saved": saved, "model": b.model, "design": b.design, "bench": b}
     os.environ.pop("HEADDESIGN_STATE_DIR", None)
 
 
@@ -121,6 +121,60 @@ def test_the_session_run_offline_gives_the_same_calibration(calibrated, tmp_path
     assert _numbers_differ(calibrated["json"]["calibration"], offline["calibration"]) <= 1e-9
     # 22 board views, 2 ring images at the initial position, 6 at the zero search's command
     assert len(list((tmp / "session").rglob("*.png"))) == 30
+
+
+def test_live_gaze_on_the_calibrated_bench_brings_random_scenes_to_both_principal_points(calibrated, capsys):
+    """After the calibration (zeros written, modules turned), 20 random scenes of the bench, each
+    gazed at from q = 0 through the bus and the streams. Truth: the E_g of the point the interest
+    point truly is (the true left camera's ray at the shafts' true angles, on the scene's plane),
+    at the true joints after the last move — not the re-detected one the loop measures."""
+    from headdesign.dynamics import build_head_model
+    from headdesign.gaze.bus_head import BusHead
+    from headdesign.gaze.cooperative import gaze_error, scene_point
+    from headdesign.gaze.live import live_gaze
+    from headdesign.gaze.rig import Rig
+    from headdesign.gaze.sources import open_source
+    from headdesign.servo import Bus
+
+    b = calibrated["bench"]
+    bench = b.bench
+    rig = Rig(build_head_model(b.design), b.study.intrinsics)
+
+    def locate(p_l, _state):
+        R, p = bench.truth.camera_pose("left", bench.true_q())
+        return scene_point(bench.scenes[bench.showing]["left"], p, R @ bench.truth.intrinsics.rays(p_l[None])[0])
+
+    def score(_state, target):
+        return gaze_error(bench.truth, bench.true_q(), target)
+
+    finals, measured = [], []
+    with Bus(b.port, b.rmap) as bus:
+        head = BusHead(bus, IDS, {j: b.model.parameters for j in IDS}, {j: b.design.drive_direction(j) for j in IDS})
+        with pytest.raises(Exception, match="is its torque on"):  # the fixture power-cycled the servos: torque off
+            head.move(np.radians([5.0, 0.0, 0.0]))
+        head.torque(True)
+        cams = {s: open_source(b.urls[s], b.study.intrinsics, f"--{s}") for s in ("left", "right")}
+        try:
+            for k in range(20):
+                head.move(np.zeros(3))
+                bench.show(f"scene/{k}")
+                g = live_gaze(head, cams, rig, locate=locate, score=score)
+                finals.append(g.result.E_g_px[-1])
+                measured += g.result.measured_E_g_px[-1:]  # none when the re-detection is not trusted (a far corner's patch)
+        finally:
+            for c in cams.values():
+                c.close()
+    finals = np.array(finals)
+    with capsys.disabled():
+        print(f"\nlive gaze, 20 scenes: true E_g mean {finals.mean():.3f} px, max {finals.max():.3f} px; "
+              f"re-detected mean {np.mean(measured):.3f} px")
+    assert finals.mean() < 1.0 and finals.max() < 2.0, finals
+    # the command: two scenes through the CLI, E_g per step and the loop rate printed
+    argv = ["gaze", "--live", "--port", b.port, "--left", b.urls["left"], "--right", b.urls["right"], "--design",
+            str(b.design_path), "--model", str(b.model_path), "--camera", str(b.study.path), "--bench", b.control, "--scenes", "2"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "scene 1 move 1: E_g" in out and "steps/s" in out and "live gaze: 2 scene(s)" in out, out
 
 
 def test_intrinsics_are_recovered_from_fifteen_board_views_per_camera(tmp_path):

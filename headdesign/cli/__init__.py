@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "Given a kind = \"calibration_images\" manifest (real images and the joint angles each was "
                                     "taken at), run the same calibration on those images and print the pose modules' adjustment "
                                     "and the servo zeros.")
-    gz.add_argument("study", metavar="STUDY.toml", help="a gaze study, or a calibration_images manifest")
+    gz.add_argument("study", metavar="STUDY.toml", nargs="?", help="a gaze study, or a calibration_images manifest (not with --live)")
     gz.add_argument("--json", metavar="OUT.json")
     gz.add_argument("--figure-dir", help="folder for the views and errors figures (default: beside --json; none without it)")
     gz.add_argument("--no-figures", action="store_true")
@@ -130,6 +130,21 @@ def build_parser() -> argparse.ArgumentParser:
                                                          "nothing else is run")
     gz.add_argument("--not-adjusted", action="store_true", help="with --save-images: the ring images without adjusting the "
                                                                 "pose modules first (adjusted_before_zero = false)")
+    gz.add_argument("--live", action="store_true", help="gaze with the head on the bench: the cameras --left, --right and the servos "
+                                                        "on --port (calibrated: headdesign calibrate --write-zeros, the modules "
+                                                        "adjusted); prints E_g per step and the loop rate")
+    for flag, kw in (("--port", {"help": "--live: the servos' bus"}),
+                     ("--left", {"metavar": "SOURCE", "help": "--live: the left camera (device, stream URL, video, folder)"}),
+                     ("--right", {"metavar": "SOURCE", "help": "--live: the right camera"}),
+                     ("--design", {"metavar": "DESIGN.toml", "help": "--live: the head's design"}),
+                     ("--model", {"metavar": "SERVO.toml", "help": "--live: the servos' model file"}),
+                     ("--camera", {"metavar": "FILE.toml", "help": "--live: a file whose [camera] gives the intrinsics (a gaze study, a "
+                                                                  "calibrate session's manifest; default: Sec. 6.1's)"}),
+                     ("--bench", {"metavar": "URL", "help": "--live: the emulated bench's controls: put up --scenes random scenes "
+                                                           "in turn, the head back at 0 before each"})):
+        gz.add_argument(flag, **kw)
+    gz.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="--live: bus IDs (default left_pan=1,tilt=2,right_pan=3)")
+    gz.add_argument("--baud", type=int, default=1_000_000, help="--live: the bus's baud rate")
     common(gz)
     gz.set_defaults(func=cmd_gaze)
 

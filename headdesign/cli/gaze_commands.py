@@ -29,6 +29,14 @@ def cmd_gaze(args) -> int:
     from ..errors import InputError
     from ..gaze import ImageManifest
 
+    live_flags = ("port", "left", "right", "design", "model", "camera", "bench", "ids")
+    if args.live:
+        return _live(args)
+    given = [f"--{f}" for f in live_flags if getattr(args, f)]
+    if given:
+        raise InputError(None, given[0], "only with --live")
+    if args.study is None:
+        raise InputError(None, "STUDY.toml", "missing: a gaze study or a calibration_images manifest (or --live)")
     study = study_of_kind(args.study, ("gaze", "calibration_images"), "gaze")
     if isinstance(study, ImageManifest):
         for flag, given in (("--save-images", args.save_images), ("--scenes", args.scenes), ("--not-adjusted", args.not_adjusted)):
@@ -129,5 +137,92 @@ def _calibrate_images(man, args) -> int:
         print(f"{man.path}: pose: reprojection RMS {rms}, above the {MAX_REPROJECTION_RMS_PX:g} px a detected corner allows "
               "(about 0.1 px): check each image's joints_deg, the design and [camera]; the calibration is not to be used",
               file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _live(args) -> int:
+    """``gaze --live``: the cooperative gaze with the head on the bench (:mod:`headdesign.gaze.live`)."""
+    import math
+    from urllib.error import URLError
+    from urllib.request import urlopen
+
+    import numpy as np
+
+    from ..design import JOINTS, load_design
+    from ..dynamics import build_head_model
+    from ..errors import InputError
+    from ..gaze.bus_head import BusHead
+    from ..gaze.live import live_gaze
+    from ..gaze.rig import Rig
+    from ..gaze.sources import open_source
+    from ..servo import BusError, load_register_map, load_servo_model
+    from .calibrate_commands import _intrinsics
+    from .servo_commands import _bus, check_census, check_ids
+
+    if args.study is not None:
+        raise InputError(None, "--live", f"takes no study ({args.study}): the head on --port is gazed with")
+    for f in ("port", "left", "right", "design", "model"):
+        if not getattr(args, f):
+            raise InputError(None, f"--{f}", "missing: --live needs --port, --left, --right, --design and --model")
+    for f in ("json", "save_images", "not_adjusted"):
+        if getattr(args, f):
+            raise InputError(None, "--" + f.replace("_", "-"), "not with --live")
+    scenes = args.scenes or 1
+    if scenes > 1 and not args.bench:
+        raise InputError(None, "--scenes", "more than one live scene needs --bench (the emulated bench puts each up)")
+    design = load_design(args.design)
+    model_file = load_servo_model(args.model)
+    if model_file.register_map is None:
+        raise InputError(model_file.path, "register_map", "the servo model names no register map file")
+    rmap = load_register_map(model_file.register_map)
+    ids = check_ids(args.ids, JOINTS)
+    intrinsics = _intrinsics(args)
+    rig = Rig(build_head_model(design), intrinsics)
+    cams = {}
+    rates, finals = [], []
+    try:
+        for side in ("left", "right"):
+            cams[side] = open_source(getattr(args, side), intrinsics, f"--{side}")
+        with _bus(args.port, rmap, args.baud) as bus:
+            check_census(bus, list(ids.values()), args.port)
+            head = BusHead(bus, ids, {j: model_file.parameters for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+            head.torque(True)
+            for k in range(scenes):
+                if args.bench:
+                    head.move(np.zeros(3))
+                    try:
+                        with urlopen(f"{args.bench.rstrip('/')}/show/scene/{k}", timeout=10) as r:
+                            r.read()
+                    except (URLError, OSError) as e:
+                        raise InputError(None, "--bench", f"{args.bench}/show/scene/{k}: {getattr(e, 'reason', e)}") from None
+
+                def step(res, k=k):
+                    if not args.quiet:
+                        print(f"  scene {k} move {len(res.commands_rad)}: E_g {res.measured_E_g_px[-1]:.2f} px (re-detected)")
+                g = live_gaze(head, cams, rig, max_iterations=5, on_step=step)
+                r = g.result
+                final = r.measured_E_g_px[-1] if r.measured_E_g_px else math.nan
+                finals.append(final)
+                rates.append((g.steps, g.seconds, g.moving_s))
+                got = f"E_g {final:.2f} px" if math.isfinite(final) else "E_g not measured (its re-detection not trusted)"
+                say(f"scene {k}: {g.steps} move(s) to {got}; {g.loop_hz:.2f} steps/s ({g.vision_hz:.1f} steps/s "
+                    "without the servos' moving)", args.quiet)
+    except BusError as e:
+        print(f"headdesign: {args.port}: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    except ValueError as e:  # no interest point with a match (a template off the image)
+        print(f"headdesign: gaze --live: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        for c in cams.values():
+            c.close()
+    steps, secs, mov = (sum(x) for x in zip(*rates))
+    seen = [f for f in finals if math.isfinite(f)]
+    print(f"live gaze: {len(finals)} scene(s), E_g mean {np.mean(seen) if seen else math.nan:.2f} px, max "
+          f"{max(seen) if seen else math.nan:.2f} px (re-detected in {len(seen)}); "
+          f"loop {steps / secs:.2f} steps/s, {steps / (secs - mov):.1f} steps/s without the servos' moving")
+    if np.nanmax(finals + [0.0]) >= 3.0:
+        print(f"headdesign: gaze --live: E_g up to {max(seen):.2f} px, not under the paper's 3 px", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK

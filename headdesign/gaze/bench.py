@@ -47,6 +47,23 @@ class VirtualBench:
         """What the bench can show, as in Sec. 4: the checkerboard held in front of each camera
         (4.1, the cameras' poses), the rings on their posts (4.2, the servos' zeros)."""
         self.showing = "board"
+        self._eye = None
+
+    RANDOM_SCENES = 100
+    """How many random scenes the bench can put up (``show/scene/0`` ... ``show/scene/99``)."""
+
+    def scene(self, k: int) -> dict:
+        """The bench's random scene ``k`` (:func:`~headdesign.gaze.study.random_scene`, seeded by
+        ``k``): one natural image on a plane 0.8-3 m ahead, ``{side: planes}``."""
+        from .study import eye_point, random_scene
+
+        name = f"scene/{int(k)}"
+        if name not in self.scenes:
+            if self._eye is None:
+                self._eye = eye_point(Rig(self.truth.head, self.truth.intrinsics))
+            planes = random_scene(np.random.default_rng(1000 + int(k)), self._eye, self.study.depth_m, int(k))
+            self.scenes[name] = {side: planes for side in SIDES}
+        return self.scenes[name]
 
     def reported_q(self) -> np.ndarray:
         """(tilt, left_pan, right_pan), rad: the joint angles the servos' shafts stand at, as the
@@ -92,6 +109,8 @@ class VirtualBench:
 
     def show(self, scene: str) -> None:
         """Put up ``board`` or ``rings`` (what a person at the bench does between Sec. 4.1 and 4.2)."""
+        if scene.startswith("scene/") and scene[6:].isdigit() and int(scene[6:]) < self.RANDOM_SCENES:
+            self.scene(int(scene[6:]))
         if scene not in self.scenes:
             raise ValueError(f"the bench shows {' or '.join(self.scenes)}, not {scene!r}")
         self.showing = scene
@@ -110,6 +129,7 @@ class VirtualBench:
         """``{path: callable}`` for :class:`~headdesign.gaze.stream.FrameStream`: ``show/board`` and
         ``show/rings`` put up the scene, ``place/initial`` puts the head at its ideal initial
         position (a GET on the stream's server, from any process)."""
-        out = {f"show/{name}": (lambda name=name: self.show(name)) for name in self.scenes}
+        out = {f"show/{name}": (lambda name=name: self.show(name)) for name in ("board", "rings")}
+        out |= {f"show/scene/{k}": (lambda k=k: self.show(f"scene/{k}")) for k in range(self.RANDOM_SCENES)}
         out["place/initial"] = self.place_at_initial
         return out

@@ -31,6 +31,12 @@ STOP_TIMEOUT_S = 5.0
 servo's no-load speed; five seconds is a servo that is not going to stop."""
 
 
+GOAL_TOLERANCE_RAD = 0.0174533
+"""How far from its goal a servo may stop (1 deg): the static error of Sec. 6.2.4 is hundredths of
+a degree with the shipped gains; a servo that stops farther off has its torque off, is blocked,
+or clamps the goal, and a move that ends there is not the move that was asked for."""
+
+
 class NotStopped(BusError):
     """A servo that did not report that it had stopped."""
 
@@ -112,8 +118,20 @@ class BusHead:
             time.sleep(0.002)
 
     def move(self, q, timeout_s: float = STOP_TIMEOUT_S) -> np.ndarray:
-        """Command ``q`` (rad), wait until the servos stop; the reading then (rad)."""
+        """Command ``q`` (rad), wait until the servos stop; the reading then (rad).
+
+        Raises:
+            BusError: a servo that stopped more than :data:`GOAL_TOLERANCE_RAD` from its goal.
+        """
+        q = np.asarray(q, float)
         self.command(q)
         time.sleep(QUIET_S)  # the command is on its way: a servo that has not started reads "stopped"
         self.moves += 1
-        return self.wait_stopped(timeout_s)
+        reached = self.wait_stopped(timeout_s)
+        off = [k for k in range(len(JOINTS)) if abs(reached[k] - q[k]) > GOAL_TOLERANCE_RAD]
+        if off:
+            k = off[0]
+            j = JOINTS[k]
+            raise BusError(self.ids[j], "present_position", f"{j} stopped at {np.degrees(reached[k]):.2f} deg, its goal "
+                                                            f"{np.degrees(q[k]):.2f} deg: is its torque on? is it blocked?")
+        return reached

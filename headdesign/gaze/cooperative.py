@@ -100,6 +100,9 @@ class GazeResult:
     """(δx_l, δy_l, δx_r, δy_r) after each move (Fig. 20a)."""
     commands_rad: list = field(default_factory=list)
     images: dict = field(default_factory=dict)
+    measured_E_g_px: list = field(default_factory=list)
+    """Eq. 19 with the interest point as re-detected after each move (what a real head can
+    measure: it does not know the true point)."""
 
     @property
     def iterations(self) -> int:
@@ -129,26 +132,40 @@ def gaze(truth: Rig, model: Rig, drive, planes, method: str = "exact", depth: bo
             ``max_iterations`` moves.
     """
     kw = render_kw or {}
-    cmd = drive.command.copy()
 
     def images(q):
         return {s: S.render(planes, truth.intrinsics, *truth.world_to_camera(s, q), **kw) for s in SIDES}
 
-    q = cmd + drive.zeros
-    img = images(q)
+    def locate(p_l, q):  # the true 3D point the interest point is: the true left camera's ray through p_l, on the scene
+        R, p = truth.camera_pose("left", q)
+        return scene_point(planes, p, R @ truth.intrinsics.rays(p_l[None])[0])
+
+    return gaze_loop(model, drive.command.copy(), drive.command + drive.zeros, images, drive, method, depth, closed_loop, w_t,
+                     max_iterations, tol_px, keep_images, locate=locate, score=lambda q, target: gaze_error(truth, q, target))
+
+
+def gaze_loop(model: Rig, cmd, state, images, move, method: str = "exact", depth: bool = True, closed_loop: bool = True,
+              w_t: int = 30, max_iterations: int = 5, tol_px: float = 1.0, keep_images: bool = False, locate=None, score=None,
+              measure_last: bool = False, on_step=None) -> GazeResult:
+    """The gaze of :func:`gaze` on any head: ``images(state)`` gives ``{side: RGB}`` as the
+    cameras see it now, ``move(command)`` sends the command (rad, the servos' frame) and returns
+    the new state (the joints reached, or anything ``images`` and ``score`` take); ``cmd`` is
+    the command the servos stand at, ``state`` what ``images`` takes there. ``locate(p_l,
+    state)`` and ``score(state, target)``, when given, say where the interest point truly is
+    and its E_g after each move (a simulation knows; a real head does not). ``measure_last``:
+    grab and re-detect after the last move too (the measured E_g of every move,
+    :attr:`GazeResult.measured_E_g_px`). ``on_step(result)`` after each move."""
+    img = images(state)
     p_l, p_r = interest_point(img["left"], img["right"], w_t, epipolar_check(model, cmd))
-    # the true 3D point the interest point is: the true left camera's ray through p_l, on the scene
-    R, p = truth.camera_pose("left", q)
-    ray = R @ truth.intrinsics.rays(p_l[None])[0]
-    target = scene_point(planes, p, ray)
-    res = GazeResult(target, p_l, p_r)
+    res = GazeResult(locate(p_l, state) if locate else None, p_l, p_r)
     if keep_images:
         res.images["before"] = img
     template, t_at, start_cmd = img["left"], p_l, cmd.copy()
     seen_l, seen_r = p_l, p_r
     c = model.intrinsics.principal_point
     signs = model.joint_signs  # the drive directions, from the model (a flipped drive turns the other way)
-    for it in range(max_iterations if closed_loop else 1):
+    moves = max_iterations if closed_loop else 1
+    for it in range(moves):
         believed = cmd  # the controller knows its commands, not the zeros' or the servos' errors
         if method == "eq16":
             new = cmd + eq16(seen_l, seen_r, model.intrinsics, signs)
@@ -166,14 +183,16 @@ def gaze(truth: Rig, model: Rig, drive, planes, method: str = "exact", depth: bo
                     X = Xt
             new = aim(model, X, believed)
         cmd = new
-        q = drive(cmd)
+        state = move(cmd)
         res.commands_rad.append(cmd.copy())
-        e, d = gaze_error(truth, q, target)
-        res.E_g_px.append(e)
-        res.offsets_px.append(d)
-        if not closed_loop or it == max_iterations - 1:
+        if score is not None:
+            e, d = score(state, res.target_world)
+            res.E_g_px.append(e)
+            res.offsets_px.append(d)
+        last = not closed_loop or it == moves - 1
+        if last and not measure_last:
             break
-        img = images(q)
+        img = images(state)
         # the point again: its first template, seen as the camera now sees it (warped by the
         # rotation since, K·R·K⁻¹: a patch far off the axis is foreshortened there and not here),
         # searched near the principal points, where the move should have brought it
@@ -195,10 +214,13 @@ def gaze(truth: Rig, model: Rig, drive, planes, method: str = "exact", depth: bo
         if any(f is None for f in found) or max(np.linalg.norm(f - c) for f in found) > MAX_CORRECTION_PX:
             break  # lost, or a jump no calibrated move leaves: keep the move made
         seen_l, seen_r = found
-        if max(np.linalg.norm(seen_l - c), np.linalg.norm(seen_r - c)) < tol_px:
+        res.measured_E_g_px.append(float(np.linalg.norm(seen_l - c) + np.linalg.norm(seen_r - c)))
+        if on_step is not None:
+            on_step(res)
+        if last or max(np.linalg.norm(seen_l - c), np.linalg.norm(seen_r - c)) < tol_px:
             break
     if keep_images:
-        res.images["after"] = images(q)
+        res.images["after"] = images(state)
     return res
 
 

@@ -149,6 +149,21 @@ class CameraSource:
         return np.ascontiguousarray(rgb)
 
 
+def grab_all(sources: dict, settled: bool = False) -> dict:
+    """``{name: frame}`` of several sources at once: of live ones, frames whose capture began
+    after the call when ``settled`` (each source's wait runs beside the others', not after
+    them: two cameras at 30 frames/s give a settled pair in two frame periods, not four)."""
+    marks = {k: s._live.mark(2 if settled else 1) for k, s in sources.items() if s._live is not None}
+    out = {}
+    for k, s in sources.items():
+        if k in marks:
+            out[k] = s._live.next(2 if settled else 1, marks[k])
+            s.frames += 1
+        else:
+            out[k] = s.grab(settled)
+    return out
+
+
 def open_source(spec, intrinsics: Intrinsics, field: str = "--camera", timeout_s: float = DEFAULT_TIMEOUT_S) -> CameraSource:
     """Open a camera source and take its first frame (kept for the first :meth:`~CameraSource.grab`).
 
@@ -231,12 +246,18 @@ class _LiveReader:
                 self.frame, self.count = img, self.count + 1
                 self._cond.notify_all()
 
-    def next(self, frames: int) -> np.ndarray:
-        """The ``frames``-th frame to arrive from now (the first one already taken: handed out once)."""
+    def mark(self, frames: int) -> int:
+        """The count the ``frames``-th frame to arrive from now will have."""
+        with self._cond:
+            return self.count + frames
+
+    def next(self, frames: int, target: int | None = None) -> np.ndarray:
+        """The ``frames``-th frame to arrive from now, or the one of count ``target`` (:meth:`mark`)
+        or later (the first one already taken: handed out once)."""
         with self._cond:
             if self.frame is not None and self.count == 0 and self.src.frames == 0:
                 return self.frame  # the frame open_source checked: the first grab's
-            target = self.count + frames
+            target = self.count + frames if target is None else target
             deadline = time.monotonic() + self.src.timeout_s * frames
             while self.count < target and self.error is None:
                 left = deadline - time.monotonic()
