@@ -143,6 +143,15 @@ def build_parser() -> argparse.ArgumentParser:
                      ("--bench", {"metavar": "URL", "help": "--live: the emulated bench's controls: put up --scenes random scenes "
                                                            "in turn, the head back at 0 before each"})):
         gz.add_argument(flag, **kw)
+    gz.add_argument("--track-shift", action="store_true", help="stream seed 002's optimal gaze shift --from C --to D (the lookup "
+                                                               "table's) and a straight-line saccade to the servos on --port; print "
+                                                               "the tracking errors side by side and the false torsion's cost")
+    gz.add_argument("--from", dest="shift_from", type=numbers, metavar="X,Y,Z", help="--track-shift: the start fixation point, "
+                                                                                         "eye separations in seed 002's frame (x up, y "
+                                                                                         "left eye to right, z forward; default 1,0.5,8)")
+    gz.add_argument("--to", dest="shift_to", type=numbers, metavar="X,Y,Z", help="--track-shift: the target (default 2.4,-1.2,6.3)")
+    gz.add_argument("--duration-s", type=float, default=0.5, help="--track-shift: the shift's duration, s (default 0.5)")
+    gz.add_argument("--rate-hz", type=float, default=100.0, help="--track-shift: the command rate, Hz (default 100; the bus may give less)")
     gz.add_argument("--ids", type=pairs(int, "JOINT=ID"), help="--live: bus IDs (default left_pan=1,tilt=2,right_pan=3)")
     gz.add_argument("--baud", type=int, default=1_000_000, help="--live: the bus's baud rate")
     common(gz)

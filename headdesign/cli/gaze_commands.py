@@ -29,9 +29,13 @@ def cmd_gaze(args) -> int:
     from ..errors import InputError
     from ..gaze import ImageManifest
 
-    live_flags = ("port", "left", "right", "design", "model", "camera", "bench", "ids")
+    live_flags = ("port", "left", "right", "design", "model", "camera", "bench", "ids", "shift_from", "shift_to")
+    if args.live and args.track_shift:
+        raise InputError(None, "--track-shift", "not with --live: one or the other")
     if args.live:
         return _live(args)
+    if args.track_shift:
+        return _track_shift(args)
     given = [f"--{f}" for f in live_flags if getattr(args, f)]
     if given:
         raise InputError(None, given[0], "only with --live")
@@ -226,3 +230,110 @@ def _live(args) -> int:
         print(f"headdesign: gaze --live: E_g up to {max(seen):.2f} px, not under the paper's 3 px", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
+
+
+SHIFT_FROM, SHIFT_TO = (1.0, 0.5, 8.0), (2.4, -1.2, 6.3)
+"""``--track-shift``'s default shift (eye separations, seed 002's frame): from 8 ahead and a little
+up, between the eyes, to 20 deg up and left — within the BBCPD's joint range (seed 002's own
+examples look 60-70 deg up, beyond its tilt's reach)."""
+TABLE_EDGE = 0.5
+"""The lookup table's cube around the target, eye separations: one cube, its 8 corners solved."""
+
+
+def _track_shift(args) -> int:
+    """``gaze --track-shift``: seed 002's shift and a straight-line saccade streamed to the servos."""
+    import math
+
+    import numpy as np
+
+    from .._io import Outputs, check_writable
+    from ..design import JOINTS, load_design
+    from ..dynamics import build_head_model
+    from ..errors import InputError
+    from ..gaze import shift_tracking as T
+    from ..gaze.bus_head import BusHead
+    from ..gaze.rig import Rig
+    from ..optimal_gaze.lut import build_table, lut_gaze_error_rad
+    from ..servo import BusError, load_register_map, load_servo_model
+    from .calibrate_commands import _intrinsics
+    from .servo_commands import _bus, check_census, check_ids
+
+    for f in ("port", "design", "model"):
+        if not getattr(args, f):
+            raise InputError(None, f"--{f}", "missing: --track-shift needs --port, --design and --model")
+    if args.study is not None:
+        raise InputError(None, "--track-shift", f"takes no study ({args.study})")
+    C = np.array(args.shift_from or SHIFT_FROM, float)
+    D = np.array(args.shift_to or SHIFT_TO, float)
+    for flag, P in (("--from", C), ("--to", D)):
+        if P.shape != (3,) or P[2] <= 0.5 or np.linalg.norm(P) > 100:
+            raise InputError(None, flag, f"a point x,y,z ahead of the eyes (z > 0.5, within 100 eye separations), got {P.tolist()}")
+    if not 0.05 <= args.duration_s <= 10.0:
+        raise InputError(None, "--duration-s", f"0.05..10 s, got {args.duration_s:g}")
+    if not 1.0 <= args.rate_hz <= 1000.0:
+        raise InputError(None, "--rate-hz", f"1..1000 Hz, got {args.rate_hz:g}")
+    check_writable(args.json)
+    design = load_design(args.design)
+    model_file = load_servo_model(args.model)
+    if model_file.register_map is None:
+        raise InputError(model_file.path, "register_map", "the servo model names no register map file")
+    rmap = load_register_map(model_file.register_map)
+    ids = check_ids(args.ids, JOINTS)
+    rig = Rig(build_head_model(design), _intrinsics(args))
+    lower = np.floor(D / TABLE_EDGE) * TABLE_EDGE
+    say(f"lookup table: the cube {lower.tolist()} .. {(lower + TABLE_EDGE).tolist()} (8 BVP corners)", args.quiet)
+    try:
+        table = build_table(C, lower, lower + TABLE_EDGE, TABLE_EDGE, workers=1)
+    except ValueError as e:
+        raise InputError(None, "--to", f"no optimal shift from {C.tolist()} into its cube: {e}") from None
+    opt = T.optimal_path(table, D, rig, args.duration_s)
+    line = T.straight_path(opt(0.0), opt(args.duration_s), args.duration_s)
+    lim = rig.head.model
+    for name, q in (("start", opt(0.0)), ("end", opt(args.duration_s))):
+        for k, j in enumerate(JOINTS):
+            i = rig.head.q_index(j)
+            if not lim.lowerPositionLimit[i] <= q[k] <= lim.upperPositionLimit[i]:
+                raise InputError(None, "--from" if name == "start" else "--to",
+                                 f"the shift's {name} needs {j} at {math.degrees(q[k]):.1f} deg, beyond the design's limits")
+    try:
+        with _bus(args.port, rmap, args.baud) as bus:
+            check_census(bus, list(ids.values()), args.port)
+            head = BusHead(bus, ids, {j: model_file.parameters for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+            head.torque(True)
+            runs = [T.stream(head, p, rig, args.rate_hz) for p in (opt, line)]
+    except BusError as e:
+        print(f"headdesign: {args.port}: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    torsion = T.torsion_cost(rig, opt(0.0), opt(args.duration_s))
+    d = {"schema_version": 1, "kind": "shift_tracking", "design": design.name, "from": C.tolist(), "to": D.tolist(),
+         "lut_gaze_error_deg": math.degrees(lut_gaze_error_rad(table, D)), "rate_hz_asked": args.rate_hz,
+         "paths": [r.summary() for r in runs], "false_torsion": torsion,
+         "units": "deg and px as the field names say; points in eye separations (seed 002's frame)"}
+    for s in d["paths"]:
+        s["rate_hz"] = s["commands"] / s["duration_s"]
+    if not args.quiet:
+        print(f"shift {C.tolist()} -> {D.tolist()} eye separations in {args.duration_s:g} s "
+              f"(the table's gaze error at the target {d['lut_gaze_error_deg']:.3f} deg):")
+        print(f"  {'':34s} {'optimal (table)':>18s} {'straight line':>18s}")
+        a, b = d["paths"]
+        rows = [("commands sent (rate)", lambda s: f"{s['commands']} ({s['rate_hz']:.0f} Hz)")]
+        rows += [(f"max |error| {j}, deg", lambda s, j=j: f"{s['max_error_deg'][j]:.3f}") for j in JOINTS]
+        rows += [("rms error, deg", lambda s: f"{s['rms_error_deg']:.3f}"), ("max fixation error, px", lambda s: f"{s['max_error_px']:.1f}"),
+                 ("rms fixation error, px", lambda s: f"{s['rms_error_px']:.1f}"),
+                 ("at rest after, px", lambda s: f"{s['final_error_px']:.2f}")]
+        for name, fmt in rows:
+            print(f"  {name:34s} {fmt(a):>18s} {fmt(b):>18s}")
+        for side, t in torsion.items():
+            print(f"  {side} camera at the end: false torsion {t['false_torsion_deg']:.2f} deg (Helmholtz against Listing), the "
+                  f"fixation point's patch turned {t['patch_roll_deg']:.2f} deg since the start; tracked with the warped template "
+                  f"{_px(t['warped_error_px'])} off, with the plain one {_px(t['plain_error_px'])}")
+    if args.json:
+        outputs = Outputs()
+        outputs.add_json(args.json, d)
+        for p in outputs.commit():
+            say(f"wrote {p}", args.quiet)
+    return EXIT_OK
+
+
+def _px(v) -> str:
+    return "lost" if v is None else f"{v:.2f} px"
