@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from _bench_rig import IDS, bench_errors, emulated_bench
+from _bench_rig import bench_errors, emulated_bench
 from headdesign.cli import main
 
 C, D = np.array([1.0, 0.5, 8.0]), np.array([2.4, -1.2, 6.3])
@@ -126,3 +126,18 @@ def test_track_shift_streams_both_paths_and_reads_the_shafts(tmp_path, capsys):
     end = T.optimal_path(build_table(C, lower, lower + 0.5, 0.5, workers=1), D, rig, 0.5)(0.5)
     got = end + np.radians([line["final_error_deg"][j] for j in ("tilt", "left_pan", "right_pan")])
     np.testing.assert_allclose(got, shafts, atol=1.5 * b.model.parameters.resolution_rad)
+
+
+def test_the_simulated_servos_lag_in_proportion_to_the_speed_and_settle_after(rig_and_table, root):
+    """The report's tracking (the servo simulation at the command rate): a servo loop with
+    integral action follows a ramp with a lag that grows with the speed — twice as fast, about
+    twice the error — and, at rest after, leaves only the static error (hundredths of a degree)."""
+    from headdesign.gaze import shift_tracking as T
+
+    rig, table = rig_and_table
+    gains = root / "studies" / "gains" / "bbcpd_tuning.json"
+    slow = T.simulated(T.optimal_path(table, D, rig, 1.0), rig, gains).summary()
+    fast = T.simulated(T.optimal_path(table, D, rig, 0.5), rig, gains).summary()
+    assert 1.5 < fast["max_error_deg"]["left_pan"] / slow["max_error_deg"]["left_pan"] < 2.6
+    for s in (slow, fast):
+        assert max(abs(v) for v in s["final_error_deg"].values()) < 0.1

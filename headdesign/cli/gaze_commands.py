@@ -232,14 +232,6 @@ def _live(args) -> int:
     return EXIT_OK
 
 
-SHIFT_FROM, SHIFT_TO = (1.0, 0.5, 8.0), (2.4, -1.2, 6.3)
-"""``--track-shift``'s default shift (eye separations, seed 002's frame): from 8 ahead and a little
-up, between the eyes, to 20 deg up and left — within the BBCPD's joint range (seed 002's own
-examples look 60-70 deg up, beyond its tilt's reach)."""
-TABLE_EDGE = 0.5
-"""The lookup table's cube around the target, eye separations: one cube, its 8 corners solved."""
-
-
 def _track_shift(args) -> int:
     """``gaze --track-shift``: seed 002's shift and a straight-line saccade streamed to the servos."""
     import math
@@ -253,7 +245,7 @@ def _track_shift(args) -> int:
     from ..gaze import shift_tracking as T
     from ..gaze.bus_head import BusHead
     from ..gaze.rig import Rig
-    from ..optimal_gaze.lut import build_table, lut_gaze_error_rad
+    from ..optimal_gaze.lut import lut_gaze_error_rad
     from ..servo import BusError, load_register_map, load_servo_model
     from .calibrate_commands import _intrinsics
     from .servo_commands import _bus, check_census, check_ids
@@ -263,8 +255,8 @@ def _track_shift(args) -> int:
             raise InputError(None, f"--{f}", "missing: --track-shift needs --port, --design and --model")
     if args.study is not None:
         raise InputError(None, "--track-shift", f"takes no study ({args.study})")
-    C = np.array(args.shift_from or SHIFT_FROM, float)
-    D = np.array(args.shift_to or SHIFT_TO, float)
+    C = np.array(args.shift_from or T.SHIFT_FROM, float)
+    D = np.array(args.shift_to or T.SHIFT_TO, float)
     for flag, P in (("--from", C), ("--to", D)):
         if P.shape != (3,) or P[2] <= 0.5 or np.linalg.norm(P) > 100:
             raise InputError(None, flag, f"a point x,y,z ahead of the eyes (z > 0.5, within 100 eye separations), got {P.tolist()}")
@@ -280,10 +272,10 @@ def _track_shift(args) -> int:
     rmap = load_register_map(model_file.register_map)
     ids = check_ids(args.ids, JOINTS)
     rig = Rig(build_head_model(design), _intrinsics(args))
-    lower = np.floor(D / TABLE_EDGE) * TABLE_EDGE
-    say(f"lookup table: the cube {lower.tolist()} .. {(lower + TABLE_EDGE).tolist()} (8 BVP corners)", args.quiet)
+    lower = np.floor(D / T.TABLE_EDGE) * T.TABLE_EDGE
+    say(f"lookup table: the cube {lower.tolist()} .. {(lower + T.TABLE_EDGE).tolist()} (8 BVP corners)", args.quiet)
     try:
-        table = build_table(C, lower, lower + TABLE_EDGE, TABLE_EDGE, workers=1)
+        table = T.table_for(C, D)
     except ValueError as e:
         raise InputError(None, "--to", f"no optimal shift from {C.tolist()} into its cube: {e}") from None
     opt = T.optimal_path(table, D, rig, args.duration_s)

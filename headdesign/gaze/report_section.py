@@ -158,7 +158,53 @@ def gaze_section(res) -> ReportPiece:
              "filling the view: on an occluding edge the template matches the nearer surface, whose depth is not the centre "
              "pixel's, and the truth E_g is measured against would not be the point the gaze can find.")
     L.append("")
+    L += shift_tracking_lines(d["shift_tracking"])
     return ReportPiece("\n".join(L), {f"{stem}_views.png": plot_views(res), f"{stem}_errors.png": plot_errors(res)})
+
+
+def shift_tracking_lines(tr: dict) -> list:
+    """The report's lines on seed 002's shift tracked by the servos (:mod:`.shift_tracking`)."""
+    a, b = tr["paths"]
+    J = ("tilt", "left_pan", "right_pan")
+    L = ["", "### Tracking an optimal gaze shift (seed 002 on the servos)", ""]
+    L.append(f"Seed 002's minimum-energy shift from {tr['from']} to {tr['to']} eye separations (its Fig. 2 frame put on the head: "
+             "one eye separation is the distance between the optical centres; the common elevation is the tilt, each gaze's angle "
+             "in the plane of both gazes its pan), taken from a lookup table (one cube, Eq. 38's linear torque replayed; gaze "
+             f"error at the target {fmt(tr['lut_gaze_error_deg'], 3)}°), from joints "
+             f"{' / '.join(fmt(v, 3) for v in tr['start_deg'])}° to {' / '.join(fmt(v, 3) for v in tr['end_deg'])}° "
+             f"(tilt / left / right) in {fmt(tr['duration_s'])} s, commanded at {fmt(tr['rate_hz'])} Hz through the servo simulation "
+             "with the shipped gains (the firmware loop the emulator runs; on the bus: `headdesign gaze --track-shift`). Beside it, "
+             "the minimum-jerk straight line in joint space between the same postures. Errors are the joints' against the "
+             "reference at each firmware sample, and the reference's fixation point seen from the joints reached (Eq. 19's sum "
+             "over both cameras).")
+    L.append("")
+    rows = [[f"max error {j} (°)", fmt(a["max_error_deg"][j], 3), fmt(b["max_error_deg"][j], 3)] for j in J]
+    rows += [["RMS error, all joints (°)", fmt(a["rms_error_deg"], 3), fmt(b["rms_error_deg"], 3)],
+             ["max fixation error (px)", fmt(a["max_error_px"], 3), fmt(b["max_error_px"], 3)],
+             ["RMS fixation error (px)", fmt(a["rms_error_px"], 3), fmt(b["rms_error_px"], 3)],
+             ["at rest 0.3 s after (px)", fmt(a["final_error_px"], 3), fmt(b["final_error_px"], 3)]]
+    L.append(table(["", "optimal (lookup table)", "straight line (minimum jerk)"], rows))
+    L.append("")
+    L.append("Over this shift the optimal path is within a fraction of a degree of a joint-space line: the two differ in their "
+             "timing (the optimal torque is about linear in time, so the profile is about 3s² − 2s³, a peak speed 1.5 times "
+             "the mean against minimum jerk's 1.875), and the servos follow the gentler one more closely.")
+    L.append("")
+    ft = tr["false_torsion"]
+    L.append("**False torsion.** The BBCPD's gimbal (common tilt outer, pans inner: the Helmholtz order) does not turn a camera "
+             "as Listing's law turns an eye; at the shift's end each camera is rolled about its line of sight by "
+             + " and ".join(f"{fmt(ft[s]['false_torsion_deg'], 3)}° ({s})" for s in ("left", "right"))
+             + ". The two cameras share the tilt, so between them there is no roll and Algorithm 1's row band holds at any "
+             "posture; the roll is of each image against the view before the shift: the fixation point's patch turns by "
+             + " and ".join(f"{fmt(ft[s]['patch_roll_deg'], 3)}° ({s})" for s in ("left", "right"))
+             + ". The gaze loop's template warp (K·R₁ᵀR₀·K⁻¹) contains it: tracked with it, the point is "
+             + " and ".join(f"{_px_or_lost(ft[s]['warped_error_px'])} ({s})" for s in ("left", "right"))
+             + " from its true projection; ignoring it (the plain template) costs "
+             + " and ".join(f"{_px_or_lost(ft[s]['plain_error_px'])} ({s})" for s in ("left", "right")) + ".")
+    return L
+
+
+def _px_or_lost(v) -> str:
+    return "lost" if v is None else f"{fmt(v, 3)} px"
 
 
 def _mean_ci(d: dict) -> str:

@@ -234,3 +234,57 @@ def _patch_roll(H, at) -> float:
     U, _, Vt = np.linalg.svd(J)
     Rm = U @ Vt
     return math.atan2(Rm[1, 0], Rm[0, 0])
+
+
+def simulated(path: JointPath, rig: Rig, gains, rate_hz: float = 100.0, settle_s: float = 0.3) -> Tracking:
+    """``path`` through the servo simulation instead of the bus: the command held between the
+    ``rate_hz`` samples (what :func:`stream` sends), each servo the firmware loop the emulator
+    runs (:class:`~headdesign.gaze.servo_drive.ServoDrive`'s, the shipped gains, the load at the
+    start posture), read at every sample of the firmware. Deterministic: what the report shows."""
+    from .servo_drive import ServoDrive
+
+    drive = ServoDrive(rig, gains)
+    Ts = drive.params["tilt"].sample_period_s
+    t = np.arange(int(round((path.duration_s + settle_s) / Ts)) + 1) * Ts
+    held = np.floor(t * rate_hz + 1e-9) / rate_hz
+    cmd = np.array([path(x) for x in held])
+    start = path(0.0)
+    loads = [drive._load(i, start) for i in range(3)]
+    pos = drive._simulate(loads, cmd, start).position_rad
+    moving = t <= path.duration_s
+    out = Tracking(path, t[moving], np.array([path(x) for x in t[moving]]), pos[moving], pos[-1],
+                   commands=int(np.floor(path.duration_s * rate_hz)) + 1)
+    out.error_px = np.array([fixation_px(rig, q, fixation_of(rig, r)) for q, r in zip(out.reading, out.reference)])
+    out.final_px = fixation_px(rig, out.final, fixation_of(rig, path(path.duration_s)))
+    return out
+
+
+SHIFT_FROM, SHIFT_TO = (1.0, 0.5, 8.0), (2.4, -1.2, 6.3)
+"""The shift the report and ``gaze --track-shift`` stream by default (eye separations, seed 002's
+frame): from 8 ahead and a little up, between the eyes, to 20 deg up and left — within the
+BBCPD's joint range (seed 002's own examples look 60-70 deg up, beyond its tilt's reach)."""
+TABLE_EDGE = 0.5
+"""The lookup table's cube around the target, eye separations: one cube, its 8 corners solved."""
+
+
+def table_for(C, D):
+    """The one-cube lookup table that holds ``D`` (corners on a :data:`TABLE_EDGE` grid)."""
+    from ..optimal_gaze.lut import build_table
+
+    lower = np.floor(np.asarray(D, float) / TABLE_EDGE) * TABLE_EDGE
+    return build_table(np.asarray(C, float), lower, lower + TABLE_EDGE, TABLE_EDGE, workers=1)
+
+
+def tracking_summary(rig: Rig, gains, duration_s: float = 0.5, rate_hz: float = 100.0, C=SHIFT_FROM, D=SHIFT_TO) -> dict:
+    """The report's piece: both paths through the servo simulation, side by side, and the false
+    torsion's cost (JSON-ready)."""
+    from ..optimal_gaze.lut import lut_gaze_error_rad
+
+    table = table_for(C, D)
+    opt = optimal_path(table, D, rig, duration_s)
+    line = straight_path(opt(0.0), opt(duration_s), duration_s)
+    return {"from": list(map(float, C)), "to": list(map(float, D)), "duration_s": duration_s, "rate_hz": rate_hz,
+            "lut_gaze_error_deg": math.degrees(lut_gaze_error_rad(table, D)),
+            "start_deg": [float(v) for v in np.degrees(opt(0.0))], "end_deg": [float(v) for v in np.degrees(opt(duration_s))],
+            "paths": [simulated(p, rig, gains, rate_hz).summary() for p in (opt, line)],
+            "false_torsion": torsion_cost(rig, opt(0.0), opt(duration_s))}

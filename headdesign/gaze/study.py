@@ -178,10 +178,14 @@ class GazeStudyResult:
     trials: list = field(default_factory=list)
     matching_table: object = None
     e_t_rad: dict = field(default_factory=dict)
+    shift_tracking: dict = field(default_factory=dict)
+    """Seed 002's optimal gaze shift and a straight-line saccade through the servo simulation
+    (:func:`~headdesign.gaze.shift_tracking.tracking_summary`)."""
 
     def to_dict(self) -> dict:
         return {"schema_version": 1, "title": self.study.title, "design": self.design, "calibration": self.calibration,
-                "matching": self.matching, "gaze": self.gaze, "scenes": self.scenes, "timings_s": self.timings_s,
+                "matching": self.matching, "gaze": self.gaze, "scenes": self.scenes, "shift_tracking": self.shift_tracking,
+                "timings_s": self.timings_s,
                 "units": "deg, mm and px as the field names say (the paper's units); SI inside"}
 
     @property
@@ -347,7 +351,14 @@ def _run_gaze_study(study: GazeStudy, progress=None) -> GazeStudyResult:
     scenes = summarise_scenes(study, sc)
     t["scenes_s"] = time.perf_counter() - t0
 
-    out = GazeStudyResult(study, design.name, calib, matching, gz, scenes, t, trials=trials, matching_table=table, e_t_rad=e_t)
+    say("tracking seed 002's optimal gaze shift through the servo simulation")
+    t0 = time.perf_counter()
+    from .shift_tracking import tracking_summary
+
+    tracking = tracking_summary(model, study.gains)
+    t["shift_tracking_s"] = time.perf_counter() - t0
+    out = GazeStudyResult(study, design.name, calib, matching, gz, scenes, t, trials=trials, matching_table=table, e_t_rad=e_t,
+                          shift_tracking=tracking)
     _views(out, rig_a, rig_c, board, dist, kw, trials)
     return out
 
