@@ -231,3 +231,19 @@ def refuse_outputs_onto_inputs(args) -> None:
         v = getattr(args, dest, None)
         if isinstance(v, str) and v and Path(v).resolve() in inputs:
             raise InputError(None, flag, f"{v} is an input of this command (it would be replaced); write elsewhere")
+
+
+def camera_intrinsics(path):
+    """The cameras' intrinsics: ``--camera``'s ``[camera]`` table (a gaze study's or a
+    manifest's), else Sec. 6.1's."""
+    from .._toml import read_toml
+    from ..errors import StudyError
+    from ..gaze.camera import Intrinsics, read_camera
+
+    if not path:
+        return Intrinsics()
+    p = Path(path)
+    table = read_toml(p, StudyError).get("camera", {})
+    if not isinstance(table, dict):
+        raise StudyError(p, "camera", f"a table ([camera]), got {type(table).__name__}")
+    return read_camera(p, table, rendering=True)[0]

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from ._common import EXIT_FAILED, EXIT_OK, say
+from ._common import EXIT_FAILED, EXIT_OK, camera_intrinsics, say
 
 STEP_PROMPTS = {
     "initial": "Put the head at its ideal initial position (Sec. 4.1: the torque is off; turn it by hand or set it on its jig)",
@@ -75,22 +75,6 @@ def _write_folder(path: Path, files: dict) -> Path:
     return stage
 
 
-def _intrinsics(args):
-    """The cameras' intrinsics: ``--camera``'s ``[camera]`` table (a gaze study's or a
-    manifest's), else Sec. 6.1's."""
-    from .._toml import read_toml
-    from ..errors import StudyError
-    from ..gaze.camera import Intrinsics, read_camera
-
-    if not args.camera:
-        return Intrinsics()
-    p = Path(args.camera)
-    table = read_toml(p, StudyError).get("camera", {})
-    if not isinstance(table, dict):
-        raise StudyError(p, "camera", f"a table ([camera]), got {type(table).__name__}")
-    return read_camera(p, table, rendering=True)[0]
-
-
 def cmd_calibrate(args) -> int:
     import numpy as np
 
@@ -117,7 +101,7 @@ def cmd_calibrate(args) -> int:
         raise InputError(model.path, "register_map", "the servo model names no register map file")
     rmap = load_register_map(model.register_map)
     ids = check_ids(args.ids, JOINTS)
-    intrinsics = _intrinsics(args)
+    intrinsics = camera_intrinsics(args.camera)
     if not 1.0 <= args.board_square_mm <= 100.0:
         raise InputError(None, "--board-square-mm", f"a checkerboard square of 1..100 mm, got {args.board_square_mm:g}")
     board = Board(square_m=args.board_square_mm * 1e-3)

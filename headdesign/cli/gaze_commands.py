@@ -7,7 +7,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from ._common import EXIT_FAILED, EXIT_OK, figure_path, say, study_of_kind, write_result
+from ._common import EXIT_FAILED, EXIT_OK, camera_intrinsics, figure_path, say, study_of_kind, write_result
 
 
 def validate_output(doc: dict, json_path, schema: str) -> None:
@@ -161,7 +161,6 @@ def _live(args) -> int:
     from ..gaze.rig import Rig
     from ..gaze.sources import open_source
     from ..servo import BusError, load_register_map, load_servo_model
-    from .calibrate_commands import _intrinsics
     from .servo_commands import _bus, check_census, check_ids
 
     if args.study is not None:
@@ -181,7 +180,7 @@ def _live(args) -> int:
         raise InputError(model_file.path, "register_map", "the servo model names no register map file")
     rmap = load_register_map(model_file.register_map)
     ids = check_ids(args.ids, JOINTS)
-    intrinsics = _intrinsics(args)
+    intrinsics = camera_intrinsics(args.camera)
     rig = Rig(build_head_model(design), intrinsics)
     cams = {}
     rates, finals = [], []
@@ -247,7 +246,6 @@ def _track_shift(args) -> int:
     from ..gaze.rig import Rig
     from ..optimal_gaze.lut import lut_gaze_error_rad
     from ..servo import BusError, load_register_map, load_servo_model
-    from .calibrate_commands import _intrinsics
     from .servo_commands import _bus, check_census, check_ids
 
     for f in ("port", "design", "model"):
@@ -271,7 +269,7 @@ def _track_shift(args) -> int:
         raise InputError(model_file.path, "register_map", "the servo model names no register map file")
     rmap = load_register_map(model_file.register_map)
     ids = check_ids(args.ids, JOINTS)
-    rig = Rig(build_head_model(design), _intrinsics(args))
+    rig = Rig(build_head_model(design), camera_intrinsics(args.camera))
     lower = np.floor(D / T.TABLE_EDGE) * T.TABLE_EDGE
     say(f"lookup table: the cube {lower.tolist()} .. {(lower + T.TABLE_EDGE).tolist()} (8 BVP corners)", args.quiet)
     try:
