@@ -200,6 +200,7 @@ def shift_tracking_lines(tr: dict) -> list:
              + " and ".join(f"{_px_or_lost(ft[s]['warped_error_px'])} ({s})" for s in ("left", "right"))
              + " from its true projection; ignoring it (the plain template) costs "
              + " and ".join(f"{_px_or_lost(ft[s]['plain_error_px'])} ({s})" for s in ("left", "right")) + ".")
+    L.append("")
     return L
 
 
