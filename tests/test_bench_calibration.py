@@ -312,3 +312,36 @@ def test_a_killed_calibrate_leaves_nothing_half_written(tmp_path, phase):
             s.power_cycle()
         assert {j: s.peek("position_offset") for j, s in b.servos.items()} == new
         assert {j: s.peek("lock") for j, s in b.servos.items()} == {j: 1 for j in IDS}
+
+
+@pytest.mark.parametrize("argv, field, reason", [
+    (["calibrate", "--port", "/dev/null", "--left", "nowhere", "--right", "0"], "--left", "not found"),
+    (["calibrate", "--port", "/dev/null", "--left", "0", "--right", "0", "--board-square-mm", "500"], "--board-square-mm", "1..100 mm"),
+    (["gaze", "--live", "--left", "0"], "--port", "missing"),
+    (["gaze", "studies/gaze.toml", "--port", "/dev/null"], "--port", "only with --live"),
+    (["gaze", "--track-shift", "--port", "/dev/null", "--to", "1,2"], "--to", "a point x,y,z"),
+])
+def test_bad_input_to_the_bench_commands_is_one_line_naming_the_flag(root, tmp_path, capsys, argv, field, reason):
+    from conftest import STUDIES
+
+    extra = [] if argv[0] == "gaze" and "--live" not in argv and "--track-shift" not in argv else [
+        "--design", str(STUDIES / "designs" / "bbcpd.toml"), "--model", str(STUDIES / "servos" / "ht_s_4315.toml")]
+    if argv[0] == "calibrate":
+        extra += ["-o", str(tmp_path / "s"), "--bench", "http://127.0.0.1:9"]  # not asked before the cameras open
+    if argv[1:2] == ["studies/gaze.toml"]:
+        argv = ["gaze", str(root / "studies" / "gaze.toml"), *argv[2:]]
+    assert main(argv + extra) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert field in line and reason in line, line
+    assert not (tmp_path / "s").exists()
+
+
+def test_calibrate_refuses_a_session_folder_that_holds_files(root, tmp_path, capsys):
+    from conftest import STUDIES
+
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "old.png").write_bytes(b"x")
+    code = main(["calibrate", "--port", "/dev/null", "--left", "0", "--right", "0", "--design", str(STUDIES / "designs" / "bbcpd.toml"),
+                 "--model", str(STUDIES / "servos" / "ht_s_4315.toml"), "-o", str(tmp_path / "s")])
+    assert code == 2 and "not an empty folder" in _one_line(capsys.readouterr().err)
+    assert [p.name for p in (tmp_path / "s").iterdir()] == ["old.png"]

@@ -79,28 +79,20 @@ def cmd_calibrate(args) -> int:
     import numpy as np
 
     from .._io import Outputs, check_writable
-    from ..design import JOINTS, load_design
+    from ..design import JOINTS
     from ..gaze.bench_session import capture_session, zeros_from_reading
     from ..gaze.bus_head import BusHead
     from ..gaze.calibrate import Board, CalibrationError
     from ..gaze.images import calibrate_from_images, load_image_manifest
     from ..gaze.sources import open_source
-    from ..servo import BusError, load_register_map, load_servo_model
+    from ..servo import BusError
     from .gaze_commands import _v, validate_output
-    from .servo_commands import _bus, check_census, check_ids
+    from .servo_commands import _bus, check_census, head_on_bus
 
     session = Path(args.output).absolute()
     _session_folder(session)
     check_writable(args.json)
-    design = load_design(args.design)
-    missing = [j for j in JOINTS if j not in design.roles]
-    if missing:
-        raise InputError(args.design, "joints", f"the calibration needs the servos of {', '.join(missing)} (a head with two pans)")
-    model = load_servo_model(args.model)
-    if model.register_map is None:
-        raise InputError(model.path, "register_map", "the servo model names no register map file")
-    rmap = load_register_map(model.register_map)
-    ids = check_ids(args.ids, JOINTS)
+    design, model, rmap, ids = head_on_bus(args)
     intrinsics = camera_intrinsics(args.camera)
     if not 1.0 <= args.board_square_mm <= 100.0:
         raise InputError(None, "--board-square-mm", f"a checkerboard square of 1..100 mm, got {args.board_square_mm:g}")

@@ -153,15 +153,15 @@ def _live(args) -> int:
 
     import numpy as np
 
-    from ..design import JOINTS, load_design
+    from ..design import JOINTS
     from ..dynamics import build_head_model
     from ..errors import InputError
     from ..gaze.bus_head import BusHead
     from ..gaze.live import live_gaze
     from ..gaze.rig import Rig
     from ..gaze.sources import open_source
-    from ..servo import BusError, load_register_map, load_servo_model
-    from .servo_commands import _bus, check_census, check_ids
+    from ..servo import BusError
+    from .servo_commands import _bus, check_census, head_on_bus
 
     if args.study is not None:
         raise InputError(None, "--live", f"takes no study ({args.study}): the head on --port is gazed with")
@@ -174,12 +174,7 @@ def _live(args) -> int:
     scenes = args.scenes or 1
     if scenes > 1 and not args.bench:
         raise InputError(None, "--scenes", "more than one live scene needs --bench (the emulated bench puts each up)")
-    design = load_design(args.design)
-    model_file = load_servo_model(args.model)
-    if model_file.register_map is None:
-        raise InputError(model_file.path, "register_map", "the servo model names no register map file")
-    rmap = load_register_map(model_file.register_map)
-    ids = check_ids(args.ids, JOINTS)
+    design, model_file, rmap, ids = head_on_bus(args)
     intrinsics = camera_intrinsics(args.camera)
     rig = Rig(build_head_model(design), intrinsics)
     cams = {}
@@ -238,15 +233,15 @@ def _track_shift(args) -> int:
     import numpy as np
 
     from .._io import Outputs, check_writable
-    from ..design import JOINTS, load_design
+    from ..design import JOINTS
     from ..dynamics import build_head_model
     from ..errors import InputError
     from ..gaze import shift_tracking as T
     from ..gaze.bus_head import BusHead
     from ..gaze.rig import Rig
     from ..optimal_gaze.lut import lut_gaze_error_rad
-    from ..servo import BusError, load_register_map, load_servo_model
-    from .servo_commands import _bus, check_census, check_ids
+    from ..servo import BusError
+    from .servo_commands import _bus, check_census, head_on_bus
 
     for f in ("port", "design", "model"):
         if not getattr(args, f):
@@ -263,12 +258,7 @@ def _track_shift(args) -> int:
     if not 1.0 <= args.rate_hz <= 1000.0:
         raise InputError(None, "--rate-hz", f"1..1000 Hz, got {args.rate_hz:g}")
     check_writable(args.json)
-    design = load_design(args.design)
-    model_file = load_servo_model(args.model)
-    if model_file.register_map is None:
-        raise InputError(model_file.path, "register_map", "the servo model names no register map file")
-    rmap = load_register_map(model_file.register_map)
-    ids = check_ids(args.ids, JOINTS)
+    design, model_file, rmap, ids = head_on_bus(args)
     rig = Rig(build_head_model(design), camera_intrinsics(args.camera))
     lower = np.floor(D / T.TABLE_EDGE) * T.TABLE_EDGE
     say(f"lookup table: the cube {lower.tolist()} .. {(lower + T.TABLE_EDGE).tolist()} (8 BVP corners)", args.quiet)

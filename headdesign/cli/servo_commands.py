@@ -476,3 +476,20 @@ def cmd_servo_record(args) -> int:
     for p in outputs.commit():
         say(f"wrote {p}", args.quiet)
     return EXIT_OK
+
+
+def head_on_bus(args):
+    """What a command that drives the head's three servos reads first: the design (``--design``:
+    it must have the tilt and both pans), the servos' model file (``--model``, with its register
+    map) and the bus IDs (``--ids``). Returns ``(design, servo model, register map, {joint: ID})``."""
+    from ..design import JOINTS, load_design
+    from ..servo import load_register_map, load_servo_model
+
+    design = load_design(args.design)
+    missing = [j for j in JOINTS if j not in design.roles]
+    if missing:
+        raise InputError(args.design, "joints", f"the head needs the servos of {', '.join(missing)} (a head with two pans)")
+    model = load_servo_model(args.model)
+    if model.register_map is None:
+        raise InputError(model.path, "register_map", "the servo model names no register map file")
+    return design, model, load_register_map(model.register_map), check_ids(args.ids, JOINTS)
