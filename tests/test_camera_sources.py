@@ -146,3 +146,45 @@ def test_an_unknown_camera_on_the_stream_is_one_line():
         with pytest.raises(SourceError) as e:
             open_source(stream.urls["left"].replace("left", "middle"), CAM, "--right", timeout_s=1.0)
     assert "stream" in e.value.reason and e.value.field == "--right"
+
+
+def test_a_settled_frame_was_taken_after_the_call_even_from_a_reader_that_fell_behind():
+    """Each frame carries its number in its pixels (the server's count of frames made). The
+    reader is held back for a while (a busy host): frames pile up in the network's buffers. A
+    settled grab must still give a frame made after it was called, not one from the pile."""
+    import threading
+    import time
+
+    from headdesign.gaze.camera import Intrinsics
+    from headdesign.gaze.sources import open_source
+    from headdesign.gaze.stream import FrameStream
+
+    made = {"n": 0}
+    lock = threading.Lock()
+
+    def camera():
+        with lock:
+            made["n"] += 1
+            n = made["n"]
+        return np.full((480, 640, 3), n % 200 + 20, np.uint8)  # JPEG keeps a flat grey level to ±1
+
+    with FrameStream({"cam": camera}, fps=60.0) as stream:
+        src = open_source(stream.urls["cam"], Intrinsics(), "--left")
+        try:
+            real = src._read
+            slow = {"on": True}
+
+            def lagging():
+                if slow["on"]:
+                    time.sleep(0.05)  # slower than the stream: frames pile up
+                return real()
+
+            src._read = lagging
+            time.sleep(1.5)
+            slow["on"] = False
+            with lock:
+                at_call = made["n"]
+            got = int(np.median(src.grab(settled=True))) - 20
+            assert got >= at_call % 200, (got, at_call)
+        finally:
+            src.close()

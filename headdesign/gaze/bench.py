@@ -48,6 +48,7 @@ class VirtualBench:
         (4.1, the cameras' poses), the rings on their posts (4.2, the servos' zeros)."""
         self.showing = "board"
         self._eye = None
+        self._last = {}
 
     RANDOM_SCENES = 100
     """How many random scenes the bench can put up (``show/scene/0`` ... ``show/scene/99``)."""
@@ -96,6 +97,7 @@ class VirtualBench:
         CameraError}``), in the modules' steps: what the person at the bench does with the
         adjustment ``headdesign calibrate`` prints."""
         self.truth = self.truth.adjusted(estimates)
+        self._last.clear()
 
     def optical_axes(self) -> dict:
         """``{side: unit vector}``: each camera's optical axis in the base frame, now."""
@@ -116,10 +118,20 @@ class VirtualBench:
         self.showing = scene
 
     def render(self, side: str) -> np.ndarray:
-        """The ``side`` camera's frame now, RGB ``uint8``: the bench seen from where the head stands."""
+        """The ``side`` camera's frame now, RGB ``uint8``: the bench seen from where the head
+        stands. While nothing changes (the head at rest, the same scene, the same pose modules)
+        the last frame is given again, its sensor noise and all — each image the calibration
+        and the gaze take is one frame, so one noise draw per view — and the emulator spends no
+        CPU on a bench at rest."""
+        q = self.true_q()
+        key = (self.showing, q.tobytes())
+        last = self._last.get(side)
+        if last is not None and last[0] == key:
+            return last[1]
         kw = self.study.render_kw(self._rng)
-        planes = self.scenes[self.showing][side]
-        return S.render(planes, self.truth.intrinsics, *self.truth.world_to_camera(side, self.true_q()), **kw)
+        img = S.render(self.scenes[self.showing][side], self.truth.intrinsics, *self.truth.world_to_camera(side, q), **kw)
+        self._last[side] = (key, img)
+        return img
 
     def cameras(self) -> dict:
         """``{side: callable}`` for :class:`~headdesign.gaze.stream.FrameStream`."""

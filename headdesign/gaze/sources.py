@@ -220,13 +220,24 @@ def open_source(spec, intrinsics: Intrinsics, field: str = "--camera", timeout_s
 
 class _LiveReader:
     """Reads a live source all the time in a thread; :meth:`next` hands out frames that arrive
-    after it is called (see the module docstring)."""
+    after it is called (see the module docstring).
+
+    A frame that arrives after the call is not yet a frame *taken* after it: a reader that fell
+    behind (the host busy) reads frames that waited in the network's and FFmpeg's buffers, each
+    read returning at once. A read that had to wait for its frame — longer than
+    :data:`WAITED_FRACTION` of the frames' period, measured — found the buffers empty: the frame
+    after it was taken after that wait began. ``settled`` hands out that one."""
+
+    WAITED_FRACTION = 0.4
 
     def __init__(self, src: CameraSource):
         self.src = src
         self.count = 0
         self.frame = src._first
         self.error: SourceError | None = None
+        self.fresh: list = []
+        """The latest reads that had to wait: (when each began, monotonic s; the count of its frame)."""
+        self._gaps: list = []
         self._cond = threading.Condition()
         self._stop = threading.Event()
         src._first = None
@@ -234,7 +245,9 @@ class _LiveReader:
         self._thread.start()
 
     def _run(self) -> None:
+        last = time.monotonic()
         while not self._stop.is_set():
+            begun = time.monotonic()
             try:
                 img = self.src._read()
             except SourceError as e:
@@ -242,30 +255,44 @@ class _LiveReader:
                     self.error = e
                     self._cond.notify_all()
                 return
+            now = time.monotonic()
+            self._gaps = (self._gaps + [now - last])[-15:]
+            last = now
+            period = float(np.median(self._gaps))
             with self._cond:
                 self.frame, self.count = img, self.count + 1
+                if now - begun > max(0.002, self.WAITED_FRACTION * period):
+                    self.fresh = (self.fresh + [(begun, self.count)])[-60:]
                 self._cond.notify_all()
 
-    def mark(self, frames: int) -> int:
-        """The count the ``frames``-th frame to arrive from now will have."""
+    def mark(self, frames: int) -> tuple:
+        """What :meth:`next` waits for, from now: (the count ``frames`` on, now)."""
         with self._cond:
-            return self.count + frames
+            return self.count + frames, time.monotonic()
 
-    def next(self, frames: int, target: int | None = None) -> np.ndarray:
-        """The ``frames``-th frame to arrive from now, or the one of count ``target`` (:meth:`mark`)
-        or later (the first one already taken: handed out once)."""
+    def next(self, frames: int, target: tuple | None = None) -> np.ndarray:
+        """The ``frames``-th frame to arrive from now, or from the :meth:`mark` ``target`` (the
+        first one already taken: handed out once). ``frames`` 2 (``settled``): the frame after
+        the first read begun after the call that waited for its frame (see the class)."""
         with self._cond:
             if self.frame is not None and self.count == 0 and self.src.frames == 0:
                 return self.frame  # the frame open_source checked: the first grab's
-            target = self.count + frames if target is None else target
+            target, since = (self.count + frames, time.monotonic()) if target is None else target
             deadline = time.monotonic() + self.src.timeout_s * frames
-            while self.count < target and self.error is None:
+
+            def ready():
+                if frames < 2:
+                    return self.count >= target
+                first = next((c for b, c in self.fresh if b >= since), None)
+                return first is not None and self.count > first and self.count >= target
+
+            while not ready() and self.error is None:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise SourceError(self.src.spec, self.src.field, f"no frame within {self.src.timeout_s:g} s "
                                                                      f"(after {self.src.frames} frame(s))")
                 self._cond.wait(left)
-            if self.count < target:
+            if not ready():
                 raise self.error
             return self.frame
 

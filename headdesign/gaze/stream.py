@@ -68,14 +68,19 @@ class FrameStream:
                 self.send_header("Cache-Control", "no-cache")
                 self.end_headers()
                 period = 1.0 / stream.fps
+                last = None  # (the frame, its JPEG) last sent on this connection
                 try:
                     while not stream._stop.is_set():
                         t = time.monotonic()
                         rgb = stream.cameras[name]()
-                        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-                        if not ok:
-                            return
-                        data = buf.tobytes()
+                        if last is not None and last[0] is rgb:  # the camera gave its last frame again: sent as coded
+                            data = last[1]
+                        else:
+                            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+                            if not ok:
+                                return
+                            data = buf.tobytes()
+                            last = (rgb, data)
                         self.wfile.write(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(data)}\r\n\r\n".encode()
                                          + data + b"\r\n")
                         self.wfile.flush()
