@@ -171,7 +171,7 @@ def test_a_settled_frame_was_taken_after_the_call_even_from_a_reader_that_fell_b
     with FrameStream({"cam": camera}, fps=60.0) as stream:
         src = open_source(stream.urls["cam"], Intrinsics(), "--left")
         try:
-            real = src._read
+            real = src._read_timed
             slow = {"on": True}
 
             def lagging():
@@ -179,7 +179,7 @@ def test_a_settled_frame_was_taken_after_the_call_even_from_a_reader_that_fell_b
                     time.sleep(0.05)  # slower than the stream: frames pile up
                 return real()
 
-            src._read = lagging
+            src._read_timed = lagging
             time.sleep(1.5)
             slow["on"] = False
             with lock:

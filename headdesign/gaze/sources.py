@@ -111,20 +111,28 @@ class CameraSource:
 
     # -- the kinds -----------------------------------------------------------------------------
     def _read(self) -> np.ndarray:
+        return self._read_timed()[0]
+
+    def _read_timed(self) -> tuple:
+        """(the next frame, how long the grab waited for its bytes, s): ``cv2.VideoCapture.grab``
+        demuxes a frame without decoding it, so its time is the wait for data, not the CPU."""
         import cv2
 
         deadline = time.monotonic() + self.timeout_s
         while True:
             # No fd-2 capture here: a live source is read on a thread of its own, and swapping
             # the process's stderr from two threads loses it. FFmpeg is quiet (QUIET_FFMPEG).
-            ok, bgr = self._capture.read() if self._capture is not None else (False, None)
+            t0 = time.monotonic()
+            ok = self._capture.grab() if self._capture is not None else False
+            waited = time.monotonic() - t0
+            ok, bgr = self._capture.retrieve() if ok else (False, None)
             if ok and bgr is not None:
                 break
             if self.kind in ("video",) or time.monotonic() > deadline:
                 what = "the video has no more frames" if self.kind == "video" else f"no frame within {self.timeout_s:g} s"
                 raise SourceError(self.spec, self.field, f"{what} (after {self.frames} frame(s))")
             time.sleep(0.01)
-        return self._checked(cv2.cvtColor(bgr if bgr.ndim == 3 else cv2.cvtColor(bgr, cv2.COLOR_GRAY2BGR), cv2.COLOR_BGR2RGB))
+        return self._checked(cv2.cvtColor(bgr if bgr.ndim == 3 else cv2.cvtColor(bgr, cv2.COLOR_GRAY2BGR), cv2.COLOR_BGR2RGB)), waited
 
     def _next_file(self) -> np.ndarray:
         import cv2
@@ -224,11 +232,13 @@ class _LiveReader:
 
     A frame that arrives after the call is not yet a frame *taken* after it: a reader that fell
     behind (the host busy) reads frames that waited in the network's and FFmpeg's buffers, each
-    read returning at once. A read that had to wait for its frame — longer than
-    :data:`WAITED_FRACTION` of the frames' period, measured — found the buffers empty: the frame
-    after it was taken after that wait began. ``settled`` hands out that one."""
+    grab returning at once. A grab that had to wait for its bytes — longer than
+    :data:`WAITED_FRACTION` of the frames' period, measured; the grab's time, not the decoding's,
+    so a busy CPU does not pass for a wait — found the buffers empty. Two such grabs in a row
+    (one could be a thread the scheduler held back), both begun after the call: the frame after
+    them was taken after the call. ``settled`` hands out that one."""
 
-    WAITED_FRACTION = 0.4
+    WAITED_FRACTION = 0.25
 
     def __init__(self, src: CameraSource):
         self.src = src
@@ -246,10 +256,11 @@ class _LiveReader:
 
     def _run(self) -> None:
         last = time.monotonic()
+        streak = []  # the begin times of the latest grabs in a row that waited
         while not self._stop.is_set():
             begun = time.monotonic()
             try:
-                img = self.src._read()
+                img, waited = self.src._read_timed()
             except SourceError as e:
                 with self._cond:
                     self.error = e
@@ -259,10 +270,11 @@ class _LiveReader:
             self._gaps = (self._gaps + [now - last])[-15:]
             last = now
             period = float(np.median(self._gaps))
+            streak = (streak + [begun])[-2:] if waited > max(0.002, self.WAITED_FRACTION * period) else []
             with self._cond:
                 self.frame, self.count = img, self.count + 1
-                if now - begun > max(0.002, self.WAITED_FRACTION * period):
-                    self.fresh = (self.fresh + [(begun, self.count)])[-60:]
+                if len(streak) == 2:
+                    self.fresh = (self.fresh + [(streak[0], self.count)])[-60:]
                 self._cond.notify_all()
 
     def mark(self, frames: int) -> tuple:
