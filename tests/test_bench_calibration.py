@@ -67,10 +67,16 @@ def calibrated(tmp_path_factory):
         from headdesign.gaze.rig import CameraError
         from headdesign.servo import Bus
 
-        # The person at the bench turns the pose modules by the printed adjustment.
+        # calibrate --bench had the bench's person turn the pose modules by the adjustment: the
+        # cameras as built are now the injected errors less the estimates, in the modules' steps
         est = {s: CameraError(tuple(np.radians(d["calibration"][s]["rotation_deg"])),
                               tuple(np.array(d["calibration"][s]["offset_mm"]) * 1e-3)) for s in ("left", "right")}
-        b.bench.adjust(est)
+        from headdesign.gaze.rig import Rig, RigErrors
+
+        want = Rig(b.bench.truth.head, errors=RigErrors.from_units(ERRORS)).adjusted(est).errors
+        for s in ("left", "right"):
+            np.testing.assert_allclose(b.bench.truth.errors.camera(s).R, want.camera(s).R, atol=1e-9)
+            np.testing.assert_allclose(b.bench.truth.errors.camera(s).o, want.camera(s).o, atol=1e-9)
         with Bus(b.port, b.rmap) as bus:
             head = BusHead(bus, IDS, {j: b.model.parameters for j in IDS}, {j: b.design.drive_direction(j) for j in IDS})
             reading = head.move(np.zeros(3))

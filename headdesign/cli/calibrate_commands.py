@@ -35,9 +35,9 @@ def _bench_steps(url: str | None, quiet: bool):
 
         paths = {"initial": "place/initial", "board": "show/board", "rings": "show/rings"}
 
-        def step(name):
+        def step(name, query=""):
             try:
-                with urlopen(f"{url.rstrip('/')}/{paths[name]}", timeout=10) as r:
+                with urlopen(f"{url.rstrip('/')}/{paths.get(name, name)}{query}", timeout=10) as r:
                     r.read()
             except (URLError, OSError) as e:
                 raise InputError(None, "--bench", f"{url}/{paths[name]}: {getattr(e, 'reason', e)}") from None
@@ -147,6 +147,12 @@ def cmd_calibrate(args) -> int:
               + ", ".join(f"{j} {v:.3f}" for j, v in d["bench"]["zero_from_reading_deg"].items()))
     say(f"wrote {session} ({len(rec.files) - 1} images and manifest.toml; offline: headdesign gaze {session / 'manifest.toml'})"
         + (f" and {args.json}" if args.json else ""), args.quiet)
+    if args.bench and not res.inconsistent:  # the person at the emulated bench turns the pose modules by the adjustment
+        for s in ("left", "right"):
+            c = cal[s]
+            bench(f"adjust/{s}", "?rotation_deg=" + ",".join(f"{v:.9g}" for v in c["rotation_deg"])
+                  + "&offset_mm=" + ",".join(f"{v:.9g}" for v in c["offset_mm"]))
+        say("the bench's pose modules turned and moved by the adjustment", args.quiet)
     if res.inconsistent:
         rms = ", ".join(f"{s} camera {v:.2f} px" for s, v in res.inconsistent.items())
         print(f"{session / 'manifest.toml'}: pose: reprojection RMS {rms}: the calibration is not to be used"

@@ -139,9 +139,23 @@ class VirtualBench:
 
     def controls(self) -> dict:
         """``{path: callable}`` for :class:`~headdesign.gaze.stream.FrameStream`: ``show/board`` and
-        ``show/rings`` put up the scene, ``place/initial`` puts the head at its ideal initial
-        position (a GET on the stream's server, from any process)."""
+        ``show/rings`` put up the scene (``show/scene/K`` a random one), ``place/initial`` puts the
+        head at its ideal initial position, ``adjust/<side>?rotation_deg=..&offset_mm=..`` turns a
+        pose module (a GET on the stream's server, from any process)."""
         out = {f"show/{name}": (lambda name=name: self.show(name)) for name in ("board", "rings")}
         out |= {f"show/scene/{k}": (lambda k=k: self.show(f"scene/{k}")) for k in range(self.RANDOM_SCENES)}
         out["place/initial"] = self.place_at_initial
+        for side in SIDES:
+            out[f"adjust/{side}"] = lambda side=side, **kw: self.adjust_by(side, **kw)
         return out
+
+    def adjust_by(self, side: str, rotation_deg: str, offset_mm: str) -> None:
+        """The ``adjust/<side>`` control: turn and move that camera's pose module by what the
+        calibration estimated (``rotation_deg=rx,ry,rz&offset_mm=x,y,z``, the estimate: the module
+        undoes it, :meth:`adjust`)."""
+        from .rig import CameraError
+
+        rot, off = (np.array([float(v) for v in text.split(",")]) for text in (rotation_deg, offset_mm))
+        if rot.shape != (3,) or off.shape != (3,) or not (np.all(np.isfinite(rot)) and np.all(np.isfinite(off))):
+            raise ValueError("rotation_deg and offset_mm: three finite numbers each")
+        self.adjust({side: CameraError(tuple(np.radians(rot)), tuple(off * 1e-3))})

@@ -26,7 +26,8 @@ class FrameStream:
 
     Args:
         cameras: ``{name: callable}``, each returning the camera's next frame, RGB ``uint8``.
-        controls: ``{path: callable}``: a GET of ``/<path>`` calls it (the bench's ``show/rings``).
+        controls: ``{path: callable}``: a GET of ``/<path>?k=v&...`` calls it with the query's
+            ``k=v`` as keyword strings (the bench's ``show/rings``, ``adjust/left?rotation_deg=...``).
         port: 0 picks a free port (see :attr:`urls`).
         fps: The most frames per second sent on each connection.
         quality: JPEG quality (OpenCV's 0..100).
@@ -50,8 +51,15 @@ class FrameStream:
                 pass
 
             def do_GET(self):
-                if self.path.strip("/") in stream.controls:
-                    stream.controls[self.path.strip("/")]()
+                from urllib.parse import parse_qsl
+
+                path, _, query = self.path.partition("?")
+                if path.strip("/") in stream.controls:
+                    try:
+                        stream.controls[path.strip("/")](**dict(parse_qsl(query)))
+                    except (TypeError, ValueError) as e:  # a control's parameters wrong: said, not a traceback
+                        self.send_error(400, " ".join(str(e).split())[:200])
+                        return
                     body = b"ok\n"
                     self.send_response(200)
                     self.send_header("Content-Type", "text/plain")
