@@ -112,7 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     tu.set_defaults(func=cmd_tune)
 
     gz = sub.add_parser("gaze", help="the virtual rig: calibrate, match, gaze (a kind = \"gaze\" study), or calibrate from real "
-                                     "images (a kind = \"calibration_images\" manifest); exit 1 when E_g misses 3 px",
+                                     "images (a kind = \"calibration_images\" manifest), or on the head itself (--live, --track-shift); exit 1 when "
+                                     "E_g misses 3 px",
                         description="Build the design's virtual binocular rig with the study's [errors], calibrate its camera poses "
                                     "(Sec. 4.1) and servo zeros (Sec. 4.2), measure template matching under viewpoint change "
                                     "(Sec. 6.2.3) and run the cooperative gaze (Sec. 6.2.4) through the servo simulation. "

@@ -81,13 +81,12 @@ def cmd_calibrate(args) -> int:
     from .._io import Outputs, check_writable
     from ..design import JOINTS
     from ..gaze.bench_session import capture_session, zeros_from_reading
-    from ..gaze.bus_head import BusHead
     from ..gaze.calibrate import Board, CalibrationError
     from ..gaze.images import calibrate_from_images, load_image_manifest
-    from ..gaze.sources import open_source
     from ..servo import BusError
     from .gaze_commands import _v, validate_output
-    from .servo_commands import _bus, check_census, head_on_bus
+    from ._head import open_head
+    from .servo_commands import head_on_bus
 
     session = Path(args.output).absolute()
     _session_folder(session)
@@ -98,13 +97,8 @@ def cmd_calibrate(args) -> int:
         raise InputError(None, "--board-square-mm", f"a checkerboard square of 1..100 mm, got {args.board_square_mm:g}")
     board = Board(square_m=args.board_square_mm * 1e-3)
     bench = _bench_steps(args.bench, args.quiet)
-    cams = {}
     try:
-        for side in ("left", "right"):
-            cams[side] = open_source(getattr(args, side), intrinsics, f"--{side}")
-        with _bus(args.port, rmap, args.baud) as bus:
-            check_census(bus, list(ids.values()), args.port)
-            head = BusHead(bus, ids, {j: model.parameters for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+        with open_head(args, design, model, rmap, ids, intrinsics) as (head, cams):
             rec = capture_session(head, cams, Path(args.design).absolute(), intrinsics, board, session / "manifest.toml", bench,
                                   say=None if args.quiet else print, intrinsics_views=args.intrinsics)
     except BusError as e:
@@ -113,9 +107,6 @@ def cmd_calibrate(args) -> int:
     except CalibrationError as e:
         print(f"headdesign: calibrate: {e}; nothing written", file=sys.stderr)
         return EXIT_FAILED
-    finally:
-        for c in cams.values():
-            c.close()
     stage = _write_folder(session, rec.files)
     try:
         res = calibrate_from_images(load_image_manifest(stage / "manifest.toml", _read(stage / "manifest.toml")))
@@ -180,13 +171,13 @@ def write_zeros(args, rmap, model, design, ids, zeros, np) -> int:
     from ..design import JOINTS
     from ..servo import BusError
     from ..servo.firmware import EXPORT_REGISTERS, offset_count
-    from ..gaze.bus_head import BusHead
-    from .servo_commands import _bus, write_to_port
+    from ._head import open_head
+    from .servo_commands import write_to_port
 
     params = model.parameters
     try:
-        with _bus(args.port, rmap, args.baud) as bus:
-            head = BusHead(bus, ids, {j: params for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+        with open_head(args, design, model, rmap, ids) as (head, _):
+            bus = head.bus
             head.torque(False)
             before = head.reading()
             servos = []
@@ -202,8 +193,7 @@ def write_zeros(args, rmap, model, design, ids, zeros, np) -> int:
     if code != EXIT_OK:
         return code
     try:
-        with _bus(args.port, rmap, args.baud) as bus:
-            head = BusHead(bus, ids, {j: params for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+        with open_head(args, design, model, rmap, ids) as (head, _):
             after = head.reading()
             head.torque(True)
     except BusError as e:

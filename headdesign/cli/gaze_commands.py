@@ -153,15 +153,13 @@ def _live(args) -> int:
 
     import numpy as np
 
-    from ..design import JOINTS
     from ..dynamics import build_head_model
     from ..errors import InputError
-    from ..gaze.bus_head import BusHead
     from ..gaze.live import live_gaze
     from ..gaze.rig import Rig
-    from ..gaze.sources import open_source
     from ..servo import BusError
-    from .servo_commands import _bus, check_census, head_on_bus
+    from ._head import open_head
+    from .servo_commands import head_on_bus
 
     if args.study is not None:
         raise InputError(None, "--live", f"takes no study ({args.study}): the head on --port is gazed with")
@@ -177,14 +175,9 @@ def _live(args) -> int:
     design, model_file, rmap, ids = head_on_bus(args)
     intrinsics = camera_intrinsics(args.camera)
     rig = Rig(build_head_model(design), intrinsics)
-    cams = {}
     rates, finals = [], []
     try:
-        for side in ("left", "right"):
-            cams[side] = open_source(getattr(args, side), intrinsics, f"--{side}")
-        with _bus(args.port, rmap, args.baud) as bus:
-            check_census(bus, list(ids.values()), args.port)
-            head = BusHead(bus, ids, {j: model_file.parameters for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+        with open_head(args, design, model_file, rmap, ids, intrinsics) as (head, cams):
             head.torque(True)
             for k in range(scenes):
                 if args.bench:
@@ -212,9 +205,6 @@ def _live(args) -> int:
     except ValueError as e:  # no interest point with a match (a template off the image)
         print(f"headdesign: gaze --live: {e}", file=sys.stderr)
         return EXIT_FAILED
-    finally:
-        for c in cams.values():
-            c.close()
     steps, secs, mov = (sum(x) for x in zip(*rates))
     seen = [f for f in finals if math.isfinite(f)]
     print(f"live gaze: {len(finals)} scene(s), E_g mean {np.mean(seen) if seen else math.nan:.2f} px, max "
@@ -237,11 +227,11 @@ def _track_shift(args) -> int:
     from ..dynamics import build_head_model
     from ..errors import InputError
     from ..gaze import shift_tracking as T
-    from ..gaze.bus_head import BusHead
     from ..gaze.rig import Rig
     from ..optimal_gaze.lut import lut_gaze_error_rad
     from ..servo import BusError
-    from .servo_commands import _bus, check_census, head_on_bus
+    from ._head import open_head
+    from .servo_commands import head_on_bus
 
     for f in ("port", "design", "model"):
         if not getattr(args, f):
@@ -276,9 +266,7 @@ def _track_shift(args) -> int:
                 raise InputError(None, "--from" if name == "start" else "--to",
                                  f"the shift's {name} needs {j} at {math.degrees(q[k]):.1f} deg, beyond the design's limits")
     try:
-        with _bus(args.port, rmap, args.baud) as bus:
-            check_census(bus, list(ids.values()), args.port)
-            head = BusHead(bus, ids, {j: model_file.parameters for j in JOINTS}, {j: design.drive_direction(j) for j in JOINTS})
+        with open_head(args, design, model_file, rmap, ids) as (head, _):
             head.torque(True)
             runs = [T.stream(head, p, rig, args.rate_hz) for p in (opt, line)]
     except BusError as e:
