@@ -84,7 +84,7 @@ def cmd_calibrate(args) -> int:
     from ..gaze.calibrate import Board, CalibrationError
     from ..gaze.images import calibrate_from_images, load_image_manifest
     from ..servo import BusError
-    from .gaze_commands import _v, validate_output
+    from .gaze_commands import print_cameras, validate_output
     from ._head import open_head
     from .servo_commands import head_on_bus
 
@@ -128,11 +128,7 @@ def cmd_calibrate(args) -> int:
     outputs.commit()
     cal = d["calibration"]
     if not args.quiet:
-        for s in ("left", "right"):
-            c = cal[s]
-            print(f"  {s} camera: rotation {_v(c['rotation_deg'])} deg, offset {_v(c['offset_mm'])} mm (reprojection RMS "
-                  f"{c['reprojection_rms_px']:.2f} px); adjust its pose module by {_v(c['adjustment']['rotation_deg'])} deg, "
-                  f"{_v(c['adjustment']['offset_mm'])} mm")
+        print_cameras(cal)
         print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f}" for j, v in cal["servo_zero_deg"].items())
               + " from the rings; from the reading at the initial position: "
               + ", ".join(f"{j} {v:.3f}" for j, v in d["bench"]["zero_from_reading_deg"].items()))

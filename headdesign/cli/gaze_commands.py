@@ -85,6 +85,15 @@ def cmd_gaze(args) -> int:
     return EXIT_OK
 
 
+def print_cameras(cal: dict) -> None:
+    """A calibration's two cameras (the manifest route's JSON), one line each, with the adjustment."""
+    for s in ("left", "right"):
+        c = cal[s]
+        print(f"  {s} camera: rotation {_v(c['rotation_deg'])} deg, offset {_v(c['offset_mm'])} mm "
+              f"({c['views']} views, reprojection RMS {c['reprojection_rms_px']:.2f} px); adjust its pose module by "
+              f"{_v(c['adjustment']['rotation_deg'])} deg, {_v(c['adjustment']['offset_mm'])} mm")
+
+
 def _v(x) -> str:
     return "[" + ", ".join(f"{a:.3f}" for a in x) + "]"
 
@@ -120,11 +129,7 @@ def _calibrate_images(man, args) -> int:
     d = res.to_dict()
     if not args.quiet:
         cal = d["calibration"]
-        for s in ("left", "right"):
-            c = cal[s]
-            print(f"  {s} camera: rotation {_v(c['rotation_deg'])} deg, offset {_v(c['offset_mm'])} mm "
-                  f"({c['views']} views, reprojection RMS {c['reprojection_rms_px']:.2f} px); adjust its pose module by "
-                  f"{_v(c['adjustment']['rotation_deg'])} deg, {_v(c['adjustment']['offset_mm'])} mm")
+        print_cameras(cal)
         print("  servo zeros (deg): " + ", ".join(f"{j} {v['estimated']:.3f}" for j, v in cal["servo_zero_deg"].items())
               + f" from {cal['zero_images']['used']} ring images"
               + (f" and {cal['zero_images']['initial']} at the initial position (each optical centre across its axis solved too)"
