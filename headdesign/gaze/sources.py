@@ -238,7 +238,10 @@ class _LiveReader:
     (one could be a thread the scheduler held back), both begun after the call: the frame after
     them was taken after the call. ``settled`` hands out that one."""
 
-    WAITED_FRACTION = 0.25
+    WAITED_FRACTION = 0.5
+    """A reader that keeps up waits nearly a whole period at each grab; a piled-up frame comes at
+    once, late only by the host's scheduling (Python's GIL switches every 5 ms): half a period
+    (17 ms at 30 frames/s) tells them apart."""
 
     def __init__(self, src: CameraSource):
         self.src = src
