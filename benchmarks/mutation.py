@@ -4,7 +4,7 @@ mutations a review made by hand. Not part of CI (it runs the tests once per muta
 Usage::
 
     pip install mutmut           # 3.x
-    python benchmarks/mutation.py [--rev REV] [--groups design dynamics servo] [--modules design/inertia.py ...] [--max-children N]
+    python benchmarks/mutation.py [--rev REV] [--groups design dynamics servo geometry bench] [--modules design/inertia.py ...] [--max-children N]
     python benchmarks/mutation.py --semantic [--rev REV]
 
 The checkout at ``REV`` (default: the working tree's HEAD commit) is copied to a temporary
@@ -53,6 +53,8 @@ GROUPS = {
     "geometry": (["headdesign/design/mesh.py", "headdesign/collision/model.py", "headdesign/collision/clearance.py",
                   "headdesign/checks/clearance.py"],
                  ["tests/test_mesh.py", "tests/test_collision.py", "tests/test_clearance_checks.py", "tests/test_cad_design.py"]),
+    "bench": (["headdesign/gaze/shift_tracking.py", "headdesign/gaze/sources.py"],
+              ["tests/test_shift_tracking.py", "tests/test_camera_sources.py"]),
 }
 """The review's physics and servo modules (model, torque, batch, inertia, assembly, servo model,
 tune, identify) in the package's layout by stage, each group with the tests of its stage that
