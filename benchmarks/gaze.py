@@ -137,7 +137,6 @@ def loop_rates(seconds: float) -> None:
     from headdesign.design import load_design
     from headdesign.dynamics import build_head_model
     from headdesign.gaze import cooperative as G
-    from headdesign.gaze import interest as I2
     from headdesign.gaze import scene as S
     from headdesign.gaze.rig import Rig
     from headdesign.gaze.study import eye_point, random_scene
@@ -157,15 +156,8 @@ def loop_rates(seconds: float) -> None:
 
     cmd, p_l = first()
     after = {s: S.render(planes, rig.intrinsics, *rig.world_to_camera(s, cmd), noise_std=1.0, rng=rng) for s in ("left", "right")}
-    c = rig.intrinsics.principal_point
-    Kc = rig.intrinsics.K
-    H = Kc @ rig.camera_pose("left", cmd)[0].T @ rig.camera_pose("left", q0)[0] @ np.linalg.inv(Kc)
-
     def redetect():
-        new_l = G.track(img["left"], p_l, after["left"], c, w_t, H)
-        G.track(img["left"], p_l, after["left"], c, w_t)
-        coarse = np.array(I2.match_in_band(after["left"], after["right"], np.round(new_l), w_t)[:2]) + (new_l - np.round(new_l))
-        new_r = G.refine_match(after["left"], after["right"], new_l, coarse, w_t)
+        new_l, new_r = G.redetect(rig, img["left"], p_l, q0, cmd, after, w_t)
         return cmd + G.exact_far(new_l, new_r, rig.intrinsics, rig.joint_signs)
 
     def per_second(fn):

@@ -193,26 +193,9 @@ def gaze_loop(model: Rig, cmd, state, images, move, method: str = "exact", depth
         if last and not measure_last:
             break
         img = images(state)
-        # the point again: its first template, seen as the camera now sees it (warped by the
-        # rotation since, K·R·K⁻¹: a patch far off the axis is foreshortened there and not here),
-        # searched near the principal points, where the move should have brought it
-        R0 = model.camera_pose("left", start_cmd)[0]
-        Kc = model.intrinsics.K
-        R1 = model.camera_pose("left", cmd)[0]
-        new_l = track(template, t_at, img["left"], c, w_t, Kc @ R1.T @ R0 @ np.linalg.inv(Kc))
-        plain = track(template, t_at, img["left"], c, w_t)
-        if new_l is not None and (plain is None or np.linalg.norm(plain - new_l) > AGREE_PX):
-            break  # the warped and the plain template disagree: the re-detection is not to be trusted
-        new_r = None
-        if new_l is not None:  # the right image's by Algorithm 1 from the left one now: two views of one moment
-            try:
-                new_r = refine_match(img["left"], img["right"], new_l,
-                                     np.array(I.match_in_band(img["left"], img["right"], np.round(new_l), w_t)[:2]) + (new_l - np.round(new_l)), w_t)
-            except ValueError:
-                new_r = None
-        found = [new_l, new_r]
-        if any(f is None for f in found) or max(np.linalg.norm(f - c) for f in found) > MAX_CORRECTION_PX:
-            break  # lost, or a jump no calibrated move leaves: keep the move made
+        found = redetect(model, template, t_at, start_cmd, cmd, img, w_t)
+        if found is None:
+            break  # lost, untrusted, or a jump no calibrated move leaves: keep the move made
         seen_l, seen_r = found
         res.measured_E_g_px.append(float(np.linalg.norm(seen_l - c) + np.linalg.norm(seen_r - c)))
         if on_step is not None:
@@ -222,6 +205,32 @@ def gaze_loop(model: Rig, cmd, state, images, move, method: str = "exact", depth
     if keep_images:
         res.images["after"] = images(state)
     return res
+
+
+def redetect(model: Rig, template, t_at, start_cmd, cmd, img, w_t: int):
+    """The interest point again after a move, ``(p_l, p_r)``, or None when it is not to be
+    trusted. Its first template (``template`` at ``t_at``, taken at ``start_cmd``), seen as the
+    camera now sees it (warped by the rotation since, K·R·K⁻¹: a patch far off the axis is
+    foreshortened there and not here), searched near the principal points, where the move
+    should have brought it; None when the warped and the plain template disagree by more than
+    :data:`AGREE_PX`. The right image's point by Algorithm 1 from the left one now (two views
+    of one moment). None too when either is lost or farther than :data:`MAX_CORRECTION_PX` from
+    the principal point."""
+    c = model.intrinsics.principal_point
+    Kc = model.intrinsics.K
+    R0, R1 = model.camera_pose("left", start_cmd)[0], model.camera_pose("left", cmd)[0]
+    new_l = track(template, t_at, img["left"], c, w_t, Kc @ R1.T @ R0 @ np.linalg.inv(Kc))
+    plain = track(template, t_at, img["left"], c, w_t)
+    if new_l is None or plain is None or np.linalg.norm(plain - new_l) > AGREE_PX:
+        return None
+    try:
+        new_r = refine_match(img["left"], img["right"], new_l,
+                             np.array(I.match_in_band(img["left"], img["right"], np.round(new_l), w_t)[:2]) + (new_l - np.round(new_l)), w_t)
+    except ValueError:
+        return None
+    if new_r is None or max(np.linalg.norm(f - c) for f in (new_l, new_r)) > MAX_CORRECTION_PX:
+        return None
+    return new_l, new_r
 
 
 MAX_CORRECTION_PX = 15.0
