@@ -60,7 +60,10 @@ class BusHead:
 
     def reading(self) -> np.ndarray:
         """(tilt, left_pan, right_pan), rad: where the servos report they stand."""
-        got = self.bus.sync_read(["present_position"], list(self.ids.values()))
+        return self._joints(self.bus.sync_read(["present_position"], list(self.ids.values())))
+
+    def _joints(self, got: dict) -> np.ndarray:
+        """The joint angles of a SYNC_READ of ``present_position``, rad."""
         return np.array([count_to_joint(got[self.ids[j]]["present_position"], self.params[j], self.directions[j]) for j in JOINTS])
 
     def command(self, q, attempts: int = 3) -> None:
@@ -109,7 +112,7 @@ class BusHead:
             if busy or counts != last:
                 last, since = counts, now
             elif now - since >= quiet_s:
-                return self.reading()
+                return self._joints(pos)  # what has read the same for quiet_s
             if now - start > timeout_s:
                 names = [j for j in JOINTS if self.ids[j] in busy] or [j for j in JOINTS]
                 what = "reports it is still moving" if busy else "still changes its position"
