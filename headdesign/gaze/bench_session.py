@@ -30,7 +30,7 @@ where step 1 says; they disagree by as much as it did not).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -58,16 +58,6 @@ class Session:
     """The cameras' intrinsics the manifest holds (fitted with ``intrinsics=True``)."""
     intrinsics_fit: dict | None = None
     moves: int = 0
-    images: dict = field(default_factory=dict)
-
-
-def _png(img) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise OSError("cannot encode a PNG")
-    return buf.tobytes()
 
 
 def fit_intrinsics(views: list, board: C.Board, size, distortion_terms: int = 4) -> tuple:
@@ -109,7 +99,7 @@ def capture_session(head, cameras: dict, design_path, intrinsics, board: C.Board
         CalibrationError: a board not found in a view, the rings not found by the search.
         BusError, SourceError: from the bus and the cameras.
     """
-    from .images import _manifest_text
+    from .images import _manifest_text, png_bytes
 
     say = say or (lambda _m: None)
     files, pose, zero, initial = {}, [], [], []
@@ -134,7 +124,7 @@ def capture_session(head, cameras: dict, design_path, intrinsics, board: C.Board
                     views.append(C.find_corners(img, board.pattern))
                 except C.CalibrationError as e:
                     raise C.CalibrationError(f"{e} (intrinsics view {side} {k}: tilt {v[0]}, pan {v[1]} deg)") from None
-                files[f"intrinsics/{side}_{k:02d}.png"] = _png(img)
+                files[f"intrinsics/{side}_{k:02d}.png"] = png_bytes(img)
         intrinsics, rms = fit_intrinsics(views, board, intrinsics.size, max(4, len(intrinsics.distortion)))
         fit = {"views": len(views), "rms_px": rms, "focal_px": intrinsics.fx_px, "principal_px": [intrinsics.cx_px, intrinsics.cy_px],
                "distortion": list(intrinsics.distortion)}
@@ -145,14 +135,14 @@ def capture_session(head, cameras: dict, design_path, intrinsics, board: C.Board
             head.move(r0)
             reached = head.move(r0 + C.view_command(side, *v))
             name = f"pose/{side}_{k:02d}.png"
-            files[name] = _png(grab(side))
+            files[name] = png_bytes(grab(side))
             pose.append((side, name, reached - r0))
         say(f"{side} camera: {len(C.TRANSLATION_VIEWS_DEG)} board views")
     bench("rings")
     head.move(r0)
     for side in SIDES:  # Eq. 13's p_c
         name = f"initial/{side}.png"
-        files[name] = _png(grab(side))
+        files[name] = png_bytes(grab(side))
         initial.append((side, name, None))
 
     def drive(command):  # Fig. 8: every move from the servos' zero
@@ -168,7 +158,7 @@ def capture_session(head, cameras: dict, design_path, intrinsics, board: C.Board
         reached = drive(steps + math.radians(d))
         for side in SIDES:
             name = f"zero/{side}_{k:02d}.png"
-            files[name] = _png(grab(side))
+            files[name] = png_bytes(grab(side))
             zero.append((side, name, reached))
     head.move(r0)  # left where it was found
     comments = ["Calibration images taken on the bench by headdesign calibrate: the servos driven over the bus,",

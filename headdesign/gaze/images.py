@@ -367,14 +367,22 @@ def plot_image_calibration(res: ImageCalibrationResult):
 
 
 # --------------------------------------------------------------------------------------------
+def png_bytes(img) -> bytes:
+    """An RGB image as the bytes of a PNG file (a session's image)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError("cannot encode a PNG")
+    return buf.tobytes()
+
+
 def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
     """The images a real session would capture of the gaze study's rig as built (its
     ``[errors]``, its servos through the simulation), and their manifest: ``{relative path:
     bytes}``, the manifest at ``manifest.toml`` (its design path relative to ``folder``). With ``adjusted``, the pose modules are
     adjusted by what the pose images give before the ring images are taken (the paper's order).
     """
-    import cv2
-
     from ..design import load_design
     from ..dynamics import build_head_model
     from . import calibrate as C
@@ -391,12 +399,6 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
     dist = design.calibration_distance_m
     files, pose, zero, initial = {}, [], [], []
 
-    def png(img) -> bytes:
-        ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise OSError("cannot encode a PNG")
-        return buf.tobytes()
-
     move = C.from_initial_position(ServoDrive(truth, study.gains))
     shots = []
     for side in SIDES:
@@ -405,7 +407,7 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
             cmd = C.view_command(side, *v)
             img = S.render([plane], truth.intrinsics, *truth.world_to_camera(side, move(cmd)), **kw)
             name = f"pose/{side}_{k:02d}.png"
-            files[name] = png(img)
+            files[name] = png_bytes(img)
             pose.append((side, name, cmd))
             shots.append((side, cmd, img, name))
     rig = truth
@@ -422,14 +424,14 @@ def write_calibration_images(study, folder, adjusted: bool = True) -> dict:
     at_initial = move(np.zeros(3))  # Eq. 13's p_c: the head put at its ideal initial position, as for the pose images
     for side in SIDES:
         name = f"initial/{side}.png"
-        files[name] = png(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, at_initial), **kw))
+        files[name] = png_bytes(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, at_initial), **kw))
         initial.append((side, name, None))
     for k, d in enumerate((np.zeros(3), np.radians([3.0, 3.0, 3.0]), np.radians([-3.0, -3.0, -3.0]))):
         cmd = steps + d
         q = drive(cmd)
         for side in SIDES:
             name = f"zero/{side}_{k:02d}.png"
-            files[name] = png(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw))
+            files[name] = png_bytes(S.render(rings, rig.intrinsics, *rig.world_to_camera(side, q), **kw))
             zero.append((side, name, cmd))
     e = study.errors
     comments = ["Calibration images rendered by headdesign from the virtual rig of",
