@@ -151,6 +151,13 @@ class Tracking:
     final_px: float = 0.0
     commands: int = 0
 
+    def scored(self, rig: Rig) -> "Tracking":
+        """With :attr:`error_px` and :attr:`final_px`: the reference's fixation point seen from
+        the joints read (each reading, and at rest after)."""
+        self.error_px = np.array([fixation_px(rig, q, fixation_of(rig, r)) for q, r in zip(self.reading, self.reference)])
+        self.final_px = fixation_px(rig, self.final, fixation_of(rig, self.path(self.path.duration_s)))
+        return self
+
     @property
     def error_deg(self) -> np.ndarray:
         return np.degrees(self.reading - self.reference)
@@ -186,10 +193,7 @@ def stream(head, path: JointPath, rig: Rig, rate_hz: float = 100.0) -> Tracking:
         if pause > 0:
             time.sleep(pause)
     final = head.wait_stopped()
-    out = Tracking(path, np.array(t), np.array(ref), np.array(got), final, commands=n)
-    out.error_px = np.array([fixation_px(rig, q, fixation_of(rig, r)) for q, r in zip(out.reading, out.reference)])
-    out.final_px = fixation_px(rig, final, fixation_of(rig, path(path.duration_s)))
-    return out
+    return Tracking(path, np.array(t), np.array(ref), np.array(got), final, commands=n).scored(rig)
 
 
 def torsion_cost(rig: Rig, start, end, w_t: int = 30, seed: int = 0) -> dict:
@@ -252,11 +256,8 @@ def simulated(path: JointPath, rig: Rig, gains, rate_hz: float = 100.0, settle_s
     loads = [drive._load(i, start) for i in range(3)]
     pos = drive._simulate(loads, cmd, start).position_rad
     moving = t <= path.duration_s
-    out = Tracking(path, t[moving], np.array([path(x) for x in t[moving]]), pos[moving], pos[-1],
-                   commands=int(np.floor(path.duration_s * rate_hz)) + 1)
-    out.error_px = np.array([fixation_px(rig, q, fixation_of(rig, r)) for q, r in zip(out.reading, out.reference)])
-    out.final_px = fixation_px(rig, out.final, fixation_of(rig, path(path.duration_s)))
-    return out
+    return Tracking(path, t[moving], np.array([path(x) for x in t[moving]]), pos[moving], pos[-1],
+                    commands=int(np.floor(path.duration_s * rate_hz)) + 1).scored(rig)
 
 
 SHIFT_FROM, SHIFT_TO = (1.0, 0.5, 8.0), (2.4, -1.2, 6.3)
