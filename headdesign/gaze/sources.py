@@ -24,21 +24,20 @@ was called may show the head still moving): what a calibration takes after the s
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import os
-
 import numpy as np
 
 from ..errors import InputError
+from .camera import Intrinsics
 
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 """QUIET_FFMPEG: FFmpeg's AV_LOG_QUIET (read when OpenCV first opens a capture through it): a
 stream that drops is said once, by :class:`SourceError`, not by FFmpeg on every read."""
-from .camera import Intrinsics
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 VIDEO_SUFFIXES = (".avi", ".mp4", ".mkv", ".mov", ".mjpg", ".mjpeg", ".webm")
