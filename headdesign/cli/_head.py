@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
+from ..errors import InputError
+
 
 @contextmanager
 def open_head(args, design, model, rmap, ids, intrinsics=None):
@@ -26,3 +28,18 @@ def open_head(args, design, model, rmap, ids, intrinsics=None):
     finally:
         for c in cams.values():
             c.close()
+
+
+def bench_get(url: str, path: str, query: str = "") -> None:
+    """A GET of the emulated bench's control ``path`` (``--bench``: ``servo emulate --cameras``
+    prints it): ``show/rings``, ``place/initial``, ``adjust/left?...``; an unreachable or refusing
+    bench is one line naming ``--bench``."""
+    from urllib.error import URLError
+    from urllib.request import urlopen
+
+    where = f"{url.rstrip('/')}/{path}"
+    try:
+        with urlopen(where + query, timeout=10) as r:
+            r.read()
+    except (URLError, OSError) as e:
+        raise InputError(None, "--bench", f"{where}: {getattr(e, 'reason', e)}") from None

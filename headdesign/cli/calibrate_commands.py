@@ -30,18 +30,10 @@ def _bench_steps(url: str | None, quiet: bool):
     """What the person at the bench does between the phases: a GET on the emulated bench's
     controls (``--bench``), or a prompt answered with Enter on a terminal."""
     if url:
-        from urllib.error import URLError
-        from urllib.request import urlopen
+        from ._head import bench_get
 
         paths = {"initial": "place/initial", "board": "show/board", "rings": "show/rings"}
-
-        def step(name, query=""):
-            try:
-                with urlopen(f"{url.rstrip('/')}/{paths.get(name, name)}{query}", timeout=10) as r:
-                    r.read()
-            except (URLError, OSError) as e:
-                raise InputError(None, "--bench", f"{url}/{paths[name]}: {getattr(e, 'reason', e)}") from None
-        return step
+        return lambda name, query="": bench_get(url, paths.get(name, name), query)
     if not sys.stdin.isatty():
         raise InputError(None, "--bench", "no terminal to ask at: give the emulated bench's URL (servo emulate --cameras prints it), "
                                           "or run calibrate on a terminal, which asks for each step")
@@ -76,13 +68,12 @@ def _write_folder(path: Path, files: dict) -> Path:
 
 
 def cmd_calibrate(args) -> int:
-    import numpy as np
-
     from .._io import Outputs, check_writable
     from ..design import JOINTS
     from ..gaze.bench_session import capture_session, zeros_from_reading
     from ..gaze.calibrate import Board, CalibrationError
-    from ..gaze.images import calibrate_from_images, load_image_manifest
+    from ..checks import load_study
+    from ..gaze.images import calibrate_from_images
     from ..servo import BusError
     from .gaze_commands import print_cameras, validate_output
     from ._head import open_head
@@ -109,7 +100,7 @@ def cmd_calibrate(args) -> int:
         return EXIT_FAILED
     stage = _write_folder(session, rec.files)
     try:
-        res = calibrate_from_images(load_image_manifest(stage / "manifest.toml", _read(stage / "manifest.toml")))
+        res = calibrate_from_images(load_study(stage / "manifest.toml"))
         d = res.to_dict()
         r0 = rec.initial_reading_rad
         d["bench"] = {"port": args.port, "moves": rec.moves, "images": len(rec.files) - 1,
@@ -148,22 +139,17 @@ def cmd_calibrate(args) -> int:
     if not args.write_zeros:
         return EXIT_OK
     zeros = {j: math.radians(v["estimated"]) for j, v in cal["servo_zero_deg"].items()}
-    return write_zeros(args, rmap, model, design, ids, zeros, np)
+    return write_zeros(args, rmap, model, design, ids, zeros)
 
 
-def _read(path: Path) -> dict:
-    from .._toml import read_toml
-    from ..errors import StudyError
-
-    return read_toml(path, StudyError)
-
-
-def write_zeros(args, rmap, model, design, ids, zeros, np) -> int:
+def write_zeros(args, rmap, model, design, ids, zeros) -> int:
     """The zero offsets into each servo's ``position_offset`` through the export's transaction:
     every register an export writes read back from the servo (confirmed), the new offset in its
     place (:func:`~headdesign.servo.firmware.offset_count`), the torque off meanwhile (a new
     offset moves the goal's meaning), then :func:`~.servo_commands.write_to_port` (journal,
     census, verify, lock); after it, each servo's reading must have moved by its zero."""
+    import numpy as np
+
     from ..design import JOINTS
     from ..servo import BusError
     from ..servo.firmware import EXPORT_REGISTERS, offset_count

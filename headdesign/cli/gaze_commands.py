@@ -153,8 +153,6 @@ def _calibrate_images(man, args) -> int:
 def _live(args) -> int:
     """``gaze --live``: the cooperative gaze with the head on the bench (:mod:`headdesign.gaze.live`)."""
     import math
-    from urllib.error import URLError
-    from urllib.request import urlopen
 
     import numpy as np
 
@@ -163,7 +161,7 @@ def _live(args) -> int:
     from ..gaze.live import live_gaze
     from ..gaze.rig import Rig
     from ..servo import BusError
-    from ._head import open_head
+    from ._head import bench_get, open_head
     from .servo_commands import head_on_bus
 
     if args.study is not None:
@@ -187,11 +185,7 @@ def _live(args) -> int:
             for k in range(scenes):
                 if args.bench:
                     head.move(np.zeros(3))
-                    try:
-                        with urlopen(f"{args.bench.rstrip('/')}/show/scene/{k}", timeout=10) as r:
-                            r.read()
-                    except (URLError, OSError) as e:
-                        raise InputError(None, "--bench", f"{args.bench}/show/scene/{k}: {getattr(e, 'reason', e)}") from None
+                    bench_get(args.bench, f"show/scene/{k}")
 
                 def step(res, k=k):
                     if not args.quiet:
