@@ -185,9 +185,25 @@ class Outputs:
 
     def __init__(self):
         self._items: dict[Path, bytes] = {}
+        self._streams: dict[Path, Path] = {}
+        self._made: list[Path] = []
 
     def __len__(self) -> int:
-        return len(self._items)
+        return len(self._items) + len(self._streams)
+
+    def stream(self, path: str | Path) -> Path:
+        """A hidden temporary file beside ``path`` to write into now (a table written while its
+        run goes, too big to stage in memory); it takes ``path``'s name at :meth:`commit`, and is
+        removed by :meth:`discard` or a failed commit."""
+        path = Path(path)
+        check_writable(path)
+        try:
+            self._made += make_folders(path.parent)
+            tmp = _fresh_temp(path)
+        except OSError as e:
+            raise OutputError(path, "", f"cannot write: {e.strerror or e}") from None
+        self._streams[path] = tmp
+        return tmp
 
     def add_bytes(self, path: str | Path, data: bytes) -> Path:
         path = Path(path)
@@ -212,13 +228,16 @@ class Outputs:
         return self._items[Path(path)].decode("utf-8")
 
     def discard(self) -> None:
-        """Forget every staged output: nothing is written."""
+        """Forget every staged output: nothing is written (a streamed file is removed)."""
         self._items.clear()
+        self._undo([(tmp, p) for p, tmp in self._streams.items()], self._made)
+        self._streams.clear()
+        self._made = []
 
     def commit(self) -> list[Path]:
         """Write every staged output; all of them or none."""
-        created: list[Path] = []
-        temps: list[tuple[Path, Path]] = []
+        created: list[Path] = list(self._made)
+        temps: list[tuple[Path, Path]] = [(tmp, p) for p, tmp in self._streams.items()]
         current = None
         try:
             for path, data in self._items.items():
@@ -237,7 +256,10 @@ class Outputs:
         except BaseException:
             self._undo(temps, created)
             raise
-        return list(self._items)
+        written = list(self._streams) + list(self._items)
+        self._streams.clear()
+        self._made = []
+        return written
 
     @staticmethod
     def _undo(temps, created) -> None:

@@ -41,7 +41,7 @@ class ReportPiece:
     markdown: str
     figures: dict
     files: dict = None
-    """Other outputs (path below the report folder -> text), e.g. a sweep's table."""
+    """Other outputs (path below the report folder -> text or bytes), e.g. a sweep's table."""
 
     def rendered(self, dpi: int = 130) -> "ReportPiece":
         """The same piece with every figure drawn to PNG bytes and closed (picklable: a worker

@@ -52,7 +52,20 @@ def default_workers() -> int:
 
 def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: int | None = None,
                label: str = "working", progress: bool = True) -> list:
-    """``[fn(shared, c) for c in chunks]``, in order, on the chosen executor.
+    """``[fn(shared, c) for c in chunks]``, in order, on the chosen executor (see :func:`stream_chunks`)."""
+    return list(stream_chunks(fn, shared, chunks, scheduler, workers, label, progress))
+
+
+def stream_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: int | None = None,
+                  label: str = "working", progress: bool = True, window: int | None = None):
+    """Yield ``fn(shared, c)`` for each chunk, in chunk order, as soon as it and every chunk
+    before it are done.
+
+    At most ``window`` chunks (default: twice the workers, at least 4) are in flight or waiting
+    for an earlier one, so what is held is bounded by the window, not by the number of chunks.
+    A local worker process that dies takes its pool with it: a new pool runs every chunk not
+    yet received, once (each chunk's result is taken exactly once, so none is lost or
+    duplicated). On Dask a task of a worker that dies is rerun by the scheduler.
 
     Args:
         scheduler: ``tcp://HOST:PORT`` of a running Dask scheduler, or None for local.
@@ -63,38 +76,65 @@ def map_chunks(fn, shared, chunks: list, scheduler: str | None = None, workers: 
                leave=False)
     try:
         if scheduler:
-            return _map_dask(fn, shared, chunks, scheduler, bar)
+            yield from _stream_dask(fn, shared, chunks, scheduler, bar, window)
+            return
         workers = default_workers() if workers is None else workers
         if workers <= 1 or len(chunks) <= 1:
-            out = []
             last = time.monotonic()
             for k, c in enumerate(chunks, start=1):
-                out.append(fn(shared, c))
+                yield fn(shared, c)
                 bar.update()
                 if _NESTED is not None and len(chunks) > 1 and (time.monotonic() - last > 5.0 or k == len(chunks)):
                     _NESTED(f"{label}: {k}/{len(chunks)}")  # a pipeline worker's long step says how far it is
                     last = time.monotonic()
-            return out
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        # Workers start from a fresh server process, not a fork of this one: a fork copies a
-        # process that may hold threads (a Dask client, a pty server, BLAS) mid-operation, and
-        # their locks with them.
-        context = multiprocessing.get_context(START_METHOD)
-        with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), initializer=_init, initargs=(shared,),
-                                 mp_context=context) as pool:
-            futures = {pool.submit(_call, fn, c): i for i, c in enumerate(chunks)}
-            out = [None] * len(chunks)
-            for f in as_completed(futures):
-                out[futures[f]] = f.result()
-                bar.update()
-            return out
+            return
+        yield from _stream_pool(fn, shared, chunks, min(workers, len(chunks)), bar, window or max(4, 2 * workers))
     finally:
         bar.close()
 
 
-def _map_dask(fn, shared, chunks, scheduler, bar):
+def _stream_pool(fn, shared, chunks, workers, bar, window):
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    # Workers start from a fresh server process, not a fork of this one: a fork copies a
+    # process that may hold threads (a Dask client, a pty server, BLAS) mid-operation, and
+    # their locks with them.
+    context = multiprocessing.get_context(START_METHOD)
+    done: dict = {}
+    next_out = 0
+    restarts = 0
+    while next_out < len(chunks):
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(shared,), mp_context=context)
+        running: dict = {}
+        queued = iter(i for i in range(next_out, len(chunks)) if i not in done)
+        try:
+            while next_out < len(chunks):
+                while len(running) + len(done) < window:
+                    i = next(queued, None)
+                    if i is None:
+                        break
+                    running[pool.submit(_call, fn, chunks[i])] = i
+                if next_out in done:
+                    yield done.pop(next_out)
+                    next_out += 1
+                    continue
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    i = running.pop(f)
+                    done[i] = f.result()
+                    bar.update()
+        except BrokenProcessPool:
+            restarts += 1
+            if restarts > 3:
+                raise
+            continue  # a worker died: a new pool runs what is not received yet
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _stream_dask(fn, shared, chunks, scheduler, bar, window):
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -106,14 +146,31 @@ def _map_dask(fn, shared, chunks, scheduler, bar):
     except (OSError, TimeoutError) as e:
         raise InputError(None, "--scheduler", f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
     try:
+        window = window or max(4, 2 * max(1, len(client.scheduler_info().get("workers", {}))))
         handle = client.scatter(shared, broadcast=True)
-        futures = [client.submit(fn, handle, c, pure=False) for c in chunks]
-        index = {f.key: i for i, f in enumerate(futures)}
-        out = [None] * len(chunks)
-        for f in as_completed(futures, loop=client.loop):
-            out[index[f.key]] = f.result()
+        index, done, next_out, submitted = {}, {}, 0, 0
+        pending = as_completed([], loop=client.loop)
+
+        def submit():
+            nonlocal submitted
+            while submitted < len(chunks) and pending.count() + len(done) < window:
+                f = client.submit(fn, handle, chunks[submitted], pure=False, retries=2)
+                index[f.key] = submitted
+                pending.add(f)
+                submitted += 1
+
+        submit()
+        while next_out < len(chunks):
+            if next_out in done:
+                yield done.pop(next_out)
+                next_out += 1
+                submit()
+                continue
+            f = next(pending)
+            done[index.pop(f.key)] = f.result()
+            f.release()
             bar.update()
-        return out
+            submit()
     finally:
         client.close()
 

@@ -24,6 +24,10 @@ import pinocchio as pin
 
 from .._frozen import freeze_fields
 from ..dynamics import InertialBasis, Regressor, RobotModel, build_regressor
+from .reduce import build_joint_rows
+
+BLOCK = 256
+"""Designs reduced together: the box their bounds are taken over (:mod:`headdesign.checks.reduce`)."""
 
 
 @dataclass(frozen=True)
@@ -257,6 +261,8 @@ class Evaluator:
         servo_sets: ``{set name: {joint: ServoTerms}}``: the same torques are held to each
             set of servos (the sweep's servo choice); the envelope has one set, named "servos".
         subtrees: ``{joint: SubtreeMap}`` for the load mass and CoM distance.
+        rows: ``{joint: JointRows}``: the regressor's rows by use, and the quadratic forms of
+            the integrals (:mod:`headdesign.checks.reduce`).
     """
 
     basis: InertialBasis
@@ -265,6 +271,7 @@ class Evaluator:
     joints: tuple[str, ...]
     servo_sets: dict
     subtrees: dict
+    rows: dict
 
     def __post_init__(self):
         freeze_fields(self)
@@ -273,24 +280,31 @@ class Evaluator:
         return self.basis.dynamic_parameters(mass_scale, com_offset_m, assembly_offset_m)
 
     def designs_per_chunk(self, target_elements: float = 4e6) -> int:
-        """Designs per task so that one task's torque array stays near ``target_elements``."""
-        return int(max(16, target_elements // max(1, self.regressor.Y.shape[0])))
+        """Designs per task so that one task's arrays stay near ``target_elements``."""
+        return int(max(16, target_elements // max(1, self.regressor.U.shape[0])))
 
-    def __call__(self, mass_scale=None, com_offset_m=None, assembly_offset_m=None) -> MotionMetrics:
-        """Metrics of N designs."""
+    def __call__(self, mass_scale=None, com_offset_m=None, assembly_offset_m=None, block: int = BLOCK) -> MotionMetrics:
+        """Metrics of N designs, reduced ``block`` designs at a time (memory: the block's, not N's)."""
         params = self.parameters(mass_scale, com_offset_m, assembly_offset_m)
-        tau = self.regressor.torques(params)  # (K, nv, N)
-        return self.metrics(tau, params, self.basis.total_mass_kg(mass_scale) if mass_scale is not None
-                            else np.full(params.shape[0], self.basis.mass_kg.sum()))
+        total = (self.basis.total_mass_kg(mass_scale) if mass_scale is not None
+                 else np.full(params.shape[0], self.basis.mass_kg.sum()))
+        parts = [self.metrics(params[i:i + block], total[i:i + block]) for i in range(0, params.shape[0], block)]
+        return parts[0] if len(parts) == 1 else concat_metrics(parts)
 
-    def metrics(self, tau: np.ndarray, params: np.ndarray, total_mass: np.ndarray) -> MotionMetrics:
+    def metrics(self, params: np.ndarray, total_mass: np.ndarray) -> MotionMetrics:
+        """Metrics of the designs of ``params`` (N, 10·n_bodies), reduced together."""
+        from .reduce import block_box, holding_power, reduce_joint, torque_floor
+
+        beta = self.regressor.base_parameters(params)  # (r, N)
+        box = block_box(beta)
         ss = self.samples
-        q, v, a = ss.arrays()
+        n_motions = len(ss.motions)
+        floor = torque_floor(self.rows, box)
+        red = {j: reduce_joint(self.rows[j], beta, box, n_motions, floor) for j in self.joints}
         design = Metrics({"total_mass_kg": total_mass})
-        for j, (ra, r0, r90) in ss.load_rows.items():
-            k = self.joints.index(j)
-            g0, g90 = tau[r0, k], tau[r90, k]
-            design.set("load_inertia_kgm2", j, tau[ra, k] - g0)
+        for j in ss.load_rows:
+            ta, g0, g90 = red[j].load
+            design.set("load_inertia_kgm2", j, ta - g0)
             A = np.hypot(g0, g90)
             design.set("gravity_amplitude_Nm", j, A)
             design.set("gravity_phase_rad", j, np.where(A > 0, np.arctan2(g0, g90), 0.0))
@@ -305,39 +319,22 @@ class Evaluator:
                 design.set("com_distance_m", j, np.linalg.norm(perp, axis=1))
         out = MotionMetrics(design, {})
         total_T = sum(ss.durations_s)
-        grid = np.concatenate(ss.grid)
-        N = tau.shape[2]
+        N = beta.shape[1]
+        holding = holding_power(self.rows, tuple(self.servo_sets), beta, box)
         for set_name, servos in self.servo_sets.items():
             res = Metrics()
-            sq, end_sq = {}, {}
-            hold_power = 0.0
-            energy = np.zeros((len(ss.motions), N))
-            for j, sv in servos.items():
-                k = self.joints.index(j)
-                tj = tau[:, k, :] + (sv.armature_kgm2 * a[:, k] + sv.viscous_Nms_rad * v[:, k]
-                                     + sv.coulomb_Nm * np.sign(v[:, k]))[:, None]
-                tg, vg = tj[grid], v[grid, k][:, None]
-                res.set("peak_torque_Nm", j, np.max(np.abs(tg), axis=0))
-                w = np.abs(vg)
-                motoring = tg * vg >= 0
-                avail = np.minimum(np.where(motoring, sv.stall_torque_Nm * (1 - w / sv.no_load_speed_rad_s),
-                                            sv.stall_torque_Nm * (1 + w / sv.no_load_speed_rad_s)), sv.max_torque_Nm)
-                use = np.where(avail > 0, np.abs(tg) / np.where(avail > 0, avail, 1.0), np.inf)
-                res.set("torque_speed_use", j, np.max(use, axis=0))
-                res.set("peak_speed_rad_s", j, np.full(N, float(np.max(np.abs(vg)))))
-                sq[j] = sum(wts @ tj[rows] ** 2 for rows, wts in ss.quadrature)
-                end_sq[j] = sum(tj[d] ** 2 for d in ss.dwell)
-                for m_i, g in enumerate(ss.grid):
-                    cur = tj[g] / sv.torque_per_amp_Nm_A
-                    power = cur**2 * sv.resistance_ohm + sv.emf_Vs_rad * v[g, k][:, None] * cur
-                    energy[m_i] += np.trapezoid(np.maximum(power, 0.0), ss.grid_t[m_i], axis=0)
-                cur_hold = tj[ss.postures] / sv.torque_per_amp_Nm_A
-                hold_power = hold_power + cur_hold**2 * sv.resistance_ohm
-            res.set("holding_power_W", None, np.max(hold_power, axis=0) if servos else np.zeros(N))
-            # The first posture within 1e-9 of the worst: postures the head's symmetry makes
-            # equal must not be chosen between by round-off (which differs between builds).
-            posture = np.argmax(hold_power >= np.max(hold_power, axis=0) * (1 - 1e-9), axis=0) if servos else np.zeros(N, int)
-            out.servo_sets[set_name] = ServoSetMetrics(res, posture, DutyCycle(sq, end_sq, energy, total_T))
+            energy = np.zeros((n_motions, N))
+            for j in servos:
+                r = red[j]
+                res.set("peak_torque_Nm", j, r.peak[set_name])
+                res.set("torque_speed_use", j, r.use[set_name])
+                res.set("peak_speed_rad_s", j, np.full(N, float(np.max(np.abs(self.rows[j].v)))))
+                energy += r.energy[set_name]
+            hold, posture = holding[set_name]
+            res.set("holding_power_W", None, hold)
+            duty = DutyCycle({j: red[j].rms_square[set_name] for j in servos}, {j: red[j].end_square[set_name] for j in servos},
+                             energy, total_T)
+            out.servo_sets[set_name] = ServoSetMetrics(res, posture, duty)
         return out
 
 
@@ -391,5 +388,5 @@ def build_evaluator(basis: InertialBasis, motions, servo_sets: dict, dt_s: float
     q, v, a = ss.arrays()
     reg = build_regressor(head, q, v, a)
     subtrees = {j: build_subtree_map(head, j) for j in head.joint_names}
-    return Evaluator(basis.without_model(), reg, ss, tuple(head.model.names[i] for i in range(1, head.model.njoints)),
-                     servo_sets, subtrees)
+    joints = tuple(head.model.names[i] for i in range(1, head.model.njoints))
+    return Evaluator(basis.without_model(), reg, ss, joints, servo_sets, subtrees, build_joint_rows(reg.U, ss, joints, servo_sets))

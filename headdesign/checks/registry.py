@@ -25,6 +25,7 @@ from .envelope import run_envelope
 from .envelope_file import EnvelopeStudy, load_envelope
 from .fig12 import Fig12Study, load_fig12_study, run_fig12
 from .sweep import run_sweep
+from .sweep_table import table_format
 from .sweep_file import SweepStudy, load_sweep
 
 
@@ -45,7 +46,7 @@ KINDS = {
     "identify": StudyKind(IdentifyStudy, load_identify_study, lambda s, progress: run_identify_study(s)),
     # Envelope files may extend another file: their loaders read the files themselves.
     "envelope": StudyKind(EnvelopeStudy, lambda path, doc: load_envelope(path), lambda s, progress: run_envelope(s)),
-    "sweep": StudyKind(SweepStudy, lambda path, doc: load_sweep(path), lambda s, progress: run_sweep(s)),
+    "sweep": StudyKind(SweepStudy, lambda path, doc: load_sweep(path), lambda s, progress: run_sweep(s, fmt=table_format(s.table))),
     "gaze": StudyKind(GazeStudy, load_gaze_study, run_gaze_study),
     "calibration_images": StudyKind(ImageManifest, load_image_manifest, calibrate_from_images),
     "optimal_gaze": StudyKind(OptimalGazeStudy, load_optimal_gaze_study, run_optimal_gaze_study),

@@ -340,7 +340,7 @@ def _gaze_budget_figure(d, gb):
 
 def sweep_section(res, study) -> ReportPiece:
     """A design-space sweep: feasible fractions, the frontier, what was skipped."""
-    c = res.columns
+    c = res.table(["servo", "status", "feasible", "com_distance_m.tilt", "load_mass_kg.tilt"])
     L = [f"## {res.title}", ""]
     axes = ", ".join(f"`{a.path}` ({len(a.values)} values, {fmt(min(a.values))} to {fmt(max(a.values))}"
                      f"{', inertial: batched' if a.inertial else ', kinematic: a variant each'})" for a in study.axes)
@@ -353,15 +353,16 @@ def sweep_section(res, study) -> ReportPiece:
     L.append("")
     L.append(f"![{res.title}](figures/{study.figure})")
     L.append("")
-    ok = c["status"] == "ok"
+    ok = (c["status"] == "ok").to_numpy()
+    feasible = c["feasible"].to_numpy().astype(bool)
+    D = c["com_distance_m.tilt"].to_numpy()
+    m = c["load_mass_kg.tilt"].to_numpy()
     rows = []
     for s in res.servos:
-        sel = ok & (c["servo"] == s)
-        feas = sel & c["feasible"].astype(bool)
-        D = c["com_distance_m.tilt"]
-        m = c["load_mass_kg.tilt"]
+        sel = ok & (c["servo"] == s).to_numpy()
+        feas = sel & feasible
         small_D = feas & (D <= 0.01)
-        rows.append([f"`{s}`", f"{np.mean(c['feasible'][sel]):.1%}", f"{fmt(D[feas].max() * 1e3) if feas.any() else '–'} mm",
+        rows.append([f"`{s}`", f"{np.mean(feasible[sel]):.1%}", f"{fmt(D[feas].max() * 1e3) if feas.any() else '–'} mm",
                      f"{fmt(m[small_D].max()) if small_D.any() else '–'} kg",
                      f"{fmt(m[feas & (D >= 0.1)].max()) + ' kg' if (feas & (D >= 0.1)).any() else 'none'}"])
     L.append(table(["servo", "feasible points", "largest feasible D", "heaviest feasible load at D ≤ 10 mm",
@@ -369,7 +370,7 @@ def sweep_section(res, study) -> ReportPiece:
     L.append("")
     sk = res.skipped_by_field()
     if sk:
-        L.append(f"{len(res.skipped)} points are not physical and were skipped (listed in the table's `status` column): "
+        L.append(f"{res.n_skipped} points are not physical and were skipped (listed in the table's `status` column): "
                  + "; ".join(f"{n} for `{f}` (e.g. {why.split(': ', 1)[-1]})" for f, (n, why) in sk.items()) + ".")
         L.append("")
-    return ReportPiece("\n".join(L), {study.figure: res.plot()}, {f"data/{study.table}": res.to_csv()})
+    return ReportPiece("\n".join(L), {study.figure: res.plot()}, {f"data/{study.table}": res.table_source})

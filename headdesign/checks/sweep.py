@@ -18,15 +18,23 @@ hold it. The servo choice (``[servos]``) costs nothing more: the same torques ar
 torque-speed line and ratings. A point that is not physical (a part heavier than solid
 material, a CoM outside its part, a layout that does not fit) is reported with its reason and
 skipped; an axis none of whose values is physical is bad input.
+
+How it runs: the grid is cut into tasks of at most :data:`TASK_POINTS` inertial points of one
+kinematic variant. A task builds its variant (the design, its motions — an optimal gaze shift
+aims that variant's own cameras —, its clearance and regressor; a worker keeps the last ones
+it built), reduces its points' metrics in blocks (:mod:`headdesign.checks.reduce`: memory is a
+block's) and returns its rows as columns. The rows reach the table (:mod:`headdesign.checks.sweep_table`,
+Parquet or CSV) in grid order as the tasks finish, a bounded number held at a time
+(:func:`headdesign.parallel.stream_chunks`): memory does not grow with the grid, and the same
+grid gives the same table on one process, a local pool or a Dask cluster.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import itertools
 import math
+import secrets
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -34,126 +42,308 @@ from .._frozen import freeze_fields
 from ..design import UrdfDesign, load_design
 from ..dynamics import build_inertial_basis
 from ..errors import DesignError, StudyError
-from ..parallel import map_chunks
-from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
-from .motions import build_motions
+from ..parallel import stream_chunks
 from .clearance import motion_set_clearance
+from .metrics import ServoTerms, build_evaluator, finish_metrics
+from .motions import build_motions
 from .requirements import NEEDS_COLLISION, passes, requirement_values
-from .sweep_file import SweepStudy
+from .sweep_file import SweepStudy, check_table_fits
+from .sweep_table import PER_JOINT_DESIGN, PER_JOINT_SERVO, TableWriter, read_table
+
+TASK_POINTS = 20000
+"""Inertial points of one variant per task: a task's rows (two servo choices: 40,000) are a few MB."""
 
 
-def inertial_validity(design, axes, grid: np.ndarray) -> list[str]:
-    """Per point of the inertial grid, "" or why it is not physical (as the design's own
-    checks would say)."""
-    reasons = [""] * grid.shape[0]
-    if isinstance(design, UrdfDesign):  # a URDF link: a mass > 0 (its range was checked on reading); any CoM
-        for k, a in enumerate(axes):
-            for n, v in enumerate(grid[:, k]):
-                if not reasons[n] and a.com_index is None and v <= 0:
-                    reasons[n] = f"{a.path}: {v:.6g} kg; a mass must be > 0"
-        return reasons
+def inertial_validity(design, axes, grid: np.ndarray) -> np.ndarray:
+    """(M,) per point of the inertial grid, "" or why it is not physical (as the design's own
+    checks would say); the reason of each point's first failing axis."""
+    reasons = np.full(grid.shape[0], "", dtype=object)
+    bad = np.zeros(grid.shape[0], bool)
+
+    def fail(mask, why):
+        new = np.flatnonzero(mask & ~bad)
+        for n in new:  # only the points that fail: the physical ones cost no Python
+            reasons[n] = why(grid[n])
+        bad[new] = True
+
     for k, a in enumerate(axes):
+        v = grid[:, k]
+        if a.com_index is None:
+            fail(v <= 0, lambda row, a=a, k=k: f"{a.path}: {row[k]:.6g} kg; a mass must be > 0")
+        if isinstance(design, UrdfDesign):  # a URDF link: a mass > 0 (its range was checked on reading); any CoM
+            continue
         comp = getattr(design.catalogue, a.component)
-        for n, v in enumerate(grid[:, k]):
-            if reasons[n]:
-                continue
-            if a.com_index is None:
-                solid = comp.density_kg_m3 * comp.solid_volume_m3()
-                if v <= 0:
-                    reasons[n] = f"{a.path}: {v:.6g} kg; a mass must be > 0"
-                elif v > solid * (1 + 1e-9):
-                    reasons[n] = f"{a.path}: {v:.6g} kg is more than solid material of its shape ({solid:.6g} kg)"
-            elif abs(v) > comp.size_m[a.com_index] / 2 + 1e-12:
-                reasons[n] = f"{a.path}: {v:.6g} m puts the CoM outside the part (half-size {comp.size_m[a.com_index] / 2} m)"
+        if a.com_index is None:
+            solid = comp.density_kg_m3 * comp.solid_volume_m3()
+            fail(v > solid * (1 + 1e-9), lambda row, a=a, k=k, solid=solid:
+                 f"{a.path}: {row[k]:.6g} kg is more than solid material of its shape ({solid:.6g} kg)")
+        else:
+            half = comp.size_m[a.com_index] / 2
+            fail(np.abs(v) > half + 1e-12, lambda row, a=a, k=k, half=half:
+                 f"{a.path}: {row[k]:.6g} m puts the CoM outside the part (half-size {half} m)")
     return reasons
 
 
 @dataclass(frozen=True)
-class _Task:
-    variant: int
-    rows: np.ndarray
-    mass_scale: np.ndarray
-    com_offset_m: np.ndarray
+class _Shared:
+    """What every task needs, sent to each worker once."""
+
+    token: str
+    study: SweepStudy
+    base: object
+    kinematic: tuple
+    inertial: tuple
+    in_grid: np.ndarray
+    kin_points: np.ndarray
+    joints: tuple
+    servo_sets: dict
 
     def __post_init__(self):
         freeze_fields(self)
 
 
-def _evaluate_task(evaluators: dict, task: _Task) -> MotionMetrics:
-    return evaluators[task.variant](task.mass_scale, task.com_offset_m, None)
+@dataclass
+class _Variant:
+    """A kinematic variant as a worker built it: why its points are not physical, and if any
+    is, what evaluates them."""
+
+    reasons: np.ndarray
+    evaluator: object = None
+    motions: list = None
+    clearance_m: float = math.nan
+    scale: np.ndarray = None
+    com_offset: np.ndarray = None
+    axis_parts: list = None
+    """Per inertial axis: (the parts it varies, their nominal value, CoM coordinate or None)."""
+
+
+_VARIANTS: dict = {}
+"""The variants this process built last: {(run token, variant): _Variant}."""
+
+
+def _variant(sh: _Shared, v: int) -> _Variant:
+    key = (sh.token, v)
+    if key in _VARIANTS:
+        return _VARIANTS[key]
+    values = {a.path: float(x) for a, x in zip(sh.kinematic, sh.kin_points[v])}
+    M = sh.in_grid.shape[0]
+    try:
+        d = sh.base.with_values(values) if values else sh.base
+    except DesignError as e:
+        built = _Variant(np.full(M, f"{e.field}: {e.reason}", dtype=object))
+    else:
+        # Each inertial point is held to the varied design's parts (a smaller part holds less mass).
+        built = _Variant(inertial_validity(d, sh.inertial, sh.in_grid))
+        if not built.reasons.all():
+            basis = build_inertial_basis(d)
+            built.motions = build_motions(sh.study, basis.head)  # this variant's own (its cameras aim an optimal gaze shift)
+            # Geometry is the kinematic variant's: its clearance holds for every inertial point of it.
+            built.clearance_m = float(motion_set_clearance(d, built.motions).min_distance_m[0])
+            built.evaluator = build_evaluator(basis, built.motions, sh.servo_sets, sh.study.dt_s, posture_steps=41)
+            P = len(basis.names)
+            built.scale = np.ones((1, P))
+            built.com_offset = np.zeros((1, P, 3))
+            built.axis_parts = [(basis.parts_of(a.component), d.get(a.path), a.com_index) for a in sh.inertial]
+    while len(_VARIANTS) >= 2:
+        _VARIANTS.pop(next(iter(_VARIANTS)))
+    _VARIANTS[key] = built
+    return built
+
+
+@dataclass(frozen=True)
+class _Task:
+    variant: int
+    start: int
+    stop: int
+
+
+@dataclass
+class _Chunk:
+    """A task's rows as columns, and what the run's summary needs of them."""
+
+    columns: dict
+    counts: dict
+    skipped: dict
+    built: bool
+    first_reason: str
+    regressor_shape: tuple = ()
+
+
+def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
+    study, S = sh.study, len(sh.servo_sets)
+    var = _variant(sh, task.variant)
+    pts = np.arange(task.start, task.stop)
+    n = pts.size
+    reasons = var.reasons[task.start:task.stop]
+    ok = reasons == ""
+    rows = n * S
+    status = np.full(n, "ok", dtype=object)
+    status[~ok] = ["skipped: " + r for r in reasons[~ok]]
+    cols = {"point": np.repeat(task.variant * sh.in_grid.shape[0] + pts, S).astype(np.int64),
+            "servo": np.tile(np.array(list(sh.servo_sets), dtype=object), n),
+            "status": np.repeat(status, S)}
+    for a, val in zip(sh.kinematic, sh.kin_points[task.variant]):
+        cols[a.path] = np.full(rows, float(val))
+    for k, a in enumerate(sh.inertial):
+        cols[a.path] = np.repeat(sh.in_grid[pts, k], S)
+
+    def put(name, per_point=None, per_servo=None):
+        """Fill a column over the task's rows: NaN where skipped; ``per_point`` (n_ok,) is the
+        same for every servo, ``per_servo`` {servo: (n_ok,)} is not."""
+        out = np.full((n, S), np.nan)
+        if per_point is not None:
+            out[ok] = np.asarray(per_point)[:, None]
+        else:
+            for i, s in enumerate(sh.servo_sets):
+                out[ok, i] = per_servo[s]
+        cols[name] = out.ravel()
+
+    feasible = np.zeros((n, S), bool)
+    failed = np.full((n, S), "", dtype=object)
+    shape = ()
+    if ok.any():
+        ev = var.evaluator
+        sel = pts[ok]
+        scale = np.repeat(var.scale, sel.size, axis=0)
+        co = np.repeat(var.com_offset, sel.size, axis=0)
+        for k, (idx, nominal, com) in enumerate(var.axis_parts):
+            if com is None:
+                scale[:, idx] = (sh.in_grid[sel, k] / nominal)[:, None]
+            else:
+                co[:, idx, com] = (sh.in_grid[sel, k] - nominal)[:, None]
+        raw = ev(scale, co)
+        finished = {req.name: finish_metrics(raw, var.motions, req.dwell_s) for req in study.requirements}
+        # The table's RMS is over the rms_torque requirement's duty cycle (its dwell), if any.
+        table = finished.get("rms_torque") or finish_metrics(raw, var.motions, 0.0)
+        dm = table["design"]
+        put("total_mass_kg", dm.value("total_mass_kg"))
+        for j in sh.joints:
+            for name in PER_JOINT_DESIGN:
+                put(f"{name}.{j}", dm.value(name, j))
+        for name in PER_JOINT_SERVO:
+            for j in sh.joints:
+                put(f"{name}.{j}", per_servo={s: table[s].value(name, j) for s in sh.servo_sets})
+        put("holding_power_W", per_servo={s: table[s].value("holding_power_W") for s in sh.servo_sets})
+        put("gaze_shift_energy_J", per_servo={s: table[s].value("gaze_shift_energy_J") for s in sh.servo_sets})
+        put("min_clearance_mm", np.full(sel.size, var.clearance_m * 1e3))
+        # Pass/fail of every requirement instance, every point at once; the names that fail,
+        # joined per row through the distinct patterns (a handful), not per row.
+        for i, s in enumerate(sh.servo_sets):
+            verdicts = [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
+                        for req in study.requirements if req.name not in NEEDS_COLLISION
+                        for j, vals, limit in requirement_values(req, finished[req.name]["design"], finished[req.name][s],
+                                                                 {jj: s for jj in sh.joints}, study.servos)]
+            verdicts += [(req.name, passes(np.full(sel.size, var.clearance_m), req.absolute_limit, at_least=True))
+                         for req in study.requirements if req.name in NEEDS_COLLISION]
+            fails = np.stack([~v for _, v in verdicts], axis=1) if verdicts else np.zeros((sel.size, 0), bool)
+            patterns, which = np.unique(fails, axis=0, return_inverse=True)
+            names = np.array([" ".join(nm for (nm, _), f in zip(verdicts, pat) if f) for pat in patterns], dtype=object)
+            failed[ok, i] = names[which.ravel()]
+            feasible[ok, i] = ~fails.any(axis=1)
+        reg = ev.regressor
+        shape = (reg.U.shape[0], int(reg.columns.size), reg.rank)
+    else:
+        for name in ["total_mass_kg"] + [f"{k}.{j}" for j in sh.joints for k in PER_JOINT_DESIGN] + \
+                [f"{k}.{j}" for k in PER_JOINT_SERVO for j in sh.joints] + ["holding_power_W", "gaze_shift_energy_J", "min_clearance_mm"]:
+            cols[name] = np.full(rows, np.nan)
+    cols["feasible"] = feasible.ravel()
+    cols["failed"] = failed.ravel()
+    counts = {s: (int(ok.sum()), int(feasible[:, i].sum())) for i, s in enumerate(sh.servo_sets)}
+    skipped = {}
+    for why in reasons[~ok]:
+        f = why.split(":", 1)[0]
+        c, first = skipped.get(f, (0, why))
+        skipped[f] = (c + 1, first)
+    first_reason = next((r for r in reasons if r), "")
+    return _Chunk(cols, counts, skipped, var.evaluator is not None, first_reason, shape)
 
 
 @dataclass
 class SweepResult:
-    """One row per (design point, servo choice). ``columns`` hold arrays of equal length, SI,
-    each named with its unit (the CSV's columns)."""
+    """A finished sweep: its counts, and where its table is (one row per design point and
+    servo choice; :mod:`headdesign.checks.sweep_table` for the columns).
+
+    Attributes:
+        table_source: The table's path, or its Parquet bytes (a sweep run without a path).
+        counts: ``{servo: (physical points, feasible points)}``.
+        skipped_counts: ``{field: (points skipped for it, the first reason)}``.
+    """
 
     title: str
     path: str
     axes: tuple[str, ...]
     servos: tuple[str, ...]
-    columns: dict = field(default_factory=dict)
-    skipped: list = field(default_factory=list)
+    table_source: object = None
+    counts: dict = field(default_factory=dict)
+    skipped_counts: dict = field(default_factory=dict)
     n_points: int = 0
     variants: int = 0
+    rows: int = 0
     regressor_shape: tuple = ()
 
-    def to_csv(self) -> str:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        keys = list(self.columns)
-        w.writerow(keys)
-        cols = [self.columns[k] for k in keys]
-        for i in range(len(cols[0])):
-            w.writerow([_cell(c[i]) for c in cols])
-        return buf.getvalue()
+    def table(self, columns=None):
+        """The table as a pandas DataFrame (``columns`` only, if given)."""
+        return read_table(self.table_source, columns)
+
+    @property
+    def columns(self) -> dict:
+        """``{column: numpy array}`` of the whole table, read into memory."""
+        df = self.table()
+        return {c: df[c].to_numpy() for c in df.columns}
+
+    @property
+    def n_skipped(self) -> int:
+        return sum(n for n, _ in self.skipped_counts.values())
 
     def skipped_by_field(self) -> dict:
         """``{field: (count, first reason)}`` of the skipped points."""
-        out = {}
-        for _point, why in self.skipped:
-            f = why.split(":", 1)[0]
-            n, first = out.get(f, (0, why))
-            out[f] = (n + 1, first)
-        return out
+        return dict(self.skipped_counts)
 
     def summary(self) -> dict:
-        ok = self.columns["status"] == "ok"
-        out = {"points": self.n_points, "kinematic_variants": self.variants, "skipped_points": len(self.skipped),
+        out = {"points": self.n_points, "kinematic_variants": self.variants, "skipped_points": self.n_skipped,
                "feasible_fraction": {}}
         for s in self.servos:
-            sel = ok & (self.columns["servo"] == s)
-            out["feasible_fraction"][s] = float(np.mean(self.columns["feasible"][sel])) if sel.any() else math.nan
+            n, f = self.counts.get(s, (0, 0))
+            out["feasible_fraction"][s] = f / n if n else math.nan
         return out
+
+    PLOT_POINTS = 100_000
+    """Points drawn per panel at most: a larger table is drawn every k-th row (the caption says so)."""
 
     def plot(self):
         """Top: peak and RMS tilt servo torque against D, coloured by the load mass. Bottom: the
-        feasible region under each servo choice in the (D, load mass) plane."""
+        feasible region under each servo choice in the (D, load mass) plane. Read from the table."""
         import matplotlib.pyplot as plt
 
-        c = self.columns
-        ok = c["status"] == "ok"
-        first = ok & (c["servo"] == self.servos[0])
+        df = self.table(["servo", "status", "com_distance_m.tilt", "load_mass_kg.tilt", "peak_torque_Nm.tilt",
+                         "rms_torque_Nm.tilt", "feasible"])
+        step = max(1, math.ceil(len(df) / (self.PLOT_POINTS * max(1, len(self.servos)))))
+        df = df.iloc[::step]
+        ok = (df["status"] == "ok").to_numpy()
+        servo = df["servo"].to_numpy()
+        first = ok & (servo == self.servos[0])
         ncol = max(2, len(self.servos))
         fig, axs = plt.subplots(2, ncol, figsize=(4.6 * ncol, 8), squeeze=False)
-        D = c["com_distance_m.tilt"] * 1e3
-        mass = c["load_mass_kg.tilt"]
+        D = df["com_distance_m.tilt"].to_numpy() * 1e3
+        mass = df["load_mass_kg.tilt"].to_numpy()
+        thin = f", every {step}th row" if step > 1 else ""
         for ax, key, label in ((axs[0, 0], "peak_torque_Nm.tilt", "peak tilt servo torque (N·m)"),
                                (axs[0, 1], "rms_torque_Nm.tilt", "RMS tilt servo torque, duty cycle (N·m)")):
-            sc = ax.scatter(D[first], c[key][first], c=mass[first], s=6, cmap="viridis")
+            sc = ax.scatter(D[first], df[key].to_numpy()[first], c=mass[first], s=6, cmap="viridis", rasterized=True)
             ax.set_xlabel("tilt-load CoM offset D (mm)")
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
             fig.colorbar(sc, ax=ax, label="tilt load mass (kg)")
-            ax.set_title(f"{self.title}\n(servo torque with {self.servos[0]})", fontsize=9)
+            ax.set_title(f"{self.title}\n(servo torque with {self.servos[0]}{thin})", fontsize=9)
         for ax in axs[0, 2:]:
             ax.axis("off")
+        feasible = df["feasible"].to_numpy().astype(bool)
         for k, s in enumerate(self.servos):
             ax = axs[1, k]
-            sel = ok & (c["servo"] == s)
-            feas = sel & c["feasible"].astype(bool)
-            ax.scatter(D[sel & ~feas], mass[sel & ~feas], s=7, color="tab:red", label="infeasible")
-            ax.scatter(D[feas], mass[feas], s=7, color="tab:green", label="feasible")
+            sel = ok & (servo == s)
+            feas = sel & feasible
+            ax.scatter(D[sel & ~feas], mass[sel & ~feas], s=7, color="tab:red", label="infeasible", rasterized=True)
+            ax.scatter(D[feas], mass[feas], s=7, color="tab:green", label="feasible", rasterized=True)
             ax.set_xlabel("tilt-load CoM offset D (mm)")
             ax.set_ylabel("tilt load mass (kg)")
             ax.grid(True, alpha=0.3)
@@ -165,124 +355,63 @@ class SweepResult:
         return fig
 
 
-def _cell(v):
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v):.7g}" if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
-    if isinstance(v, (bool, np.bool_)):
-        return "1" if v else "0"
-    return str(v)
+def sweep_grid(study: SweepStudy):
+    """(kinematic axes, inertial axes, inertial grid (M, d), kinematic points)."""
+    kin = tuple(a for a in study.axes if not a.inertial)
+    ine = tuple(a for a in study.axes if a.inertial)
+    return kin, ine, _product(ine), _product(kin)
 
 
-def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True) -> SweepResult:
-    """Evaluate every point of the grid; see :mod:`headdesign.checks.sweep_file`."""
+def _product(axes) -> np.ndarray:
+    """(points, axes) every combination of the axes' values, the last axis fastest."""
+    if not axes:
+        return np.zeros((1, 0))
+    return np.stack(np.meshgrid(*[np.asarray(a.values, float) for a in axes], indexing="ij"), axis=-1).reshape(-1, len(axes))
+
+
+def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True,
+              out=None, fmt: str = "parquet") -> SweepResult:
+    """Evaluate every point of the grid (see :mod:`headdesign.checks.sweep_file`), writing the
+    table (``fmt``: "parquet" or "csv") to ``out`` (a path or binary file; None: its bytes are
+    kept in the result) as the tasks finish. Refused before any work if the table would not
+    fit (:func:`~headdesign.checks.sweep_file.check_table_fits`). A grid none of whose points is physical raises :class:`StudyError` (what was
+    written is then the caller's to discard)."""
+    import io
+
     base = load_design(study.design)
-    kin = [a for a in study.axes if not a.inertial]
-    ine = [a for a in study.axes if a.inertial]
-    in_grid = np.array(list(itertools.product(*[a.values for a in ine])), float).reshape(-1, len(ine))
+    kin, ine, in_grid, kin_points = sweep_grid(study)
     M = in_grid.shape[0]
-    kin_points = list(itertools.product(*[a.values for a in kin]))
-    joints = base.roles  # a URDF design's mapped roles (a pan-tilt unit's two)
+    joints = tuple(base.roles)  # a URDF design's mapped roles (a pan-tilt unit's two)
     servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in joints} for s, m in study.servos.items()}
-    evaluators, tasks, variant_info, clearance_m = {}, [], [], {}
-    skipped = []
-    motions = None
-    for v, kp in enumerate(kin_points):
-        values = dict(zip([a.path for a in kin], kp))
-        try:
-            d = base.with_values(values) if values else base
-        except DesignError as e:
-            variant_info.append((kp, [f"{e.field}: {e.reason}"] * M))
-            continue
-        # Each inertial point is held to the varied design's parts (a smaller part holds less mass).
-        reasons = inertial_validity(d, ine, in_grid)
-        variant_info.append((kp, reasons))
-        rows = np.flatnonzero([not r for r in reasons])
-        if not rows.size:
-            continue
-        basis = build_inertial_basis(d)
-        motions = motions or build_motions(study, basis.head)
-        # Geometry is the kinematic variant's: its clearance holds for every inertial point of it.
-        clearance_m[v] = float(motion_set_clearance(d, motions).min_distance_m[0])
-        ev = build_evaluator(basis, motions, servo_sets, study.dt_s, posture_steps=41)
-        evaluators[v] = ev
-        P = len(basis.names)
-        scale = np.ones((M, P))
-        co = np.zeros((M, P, 3))
-        for k, a in enumerate(ine):
-            idx = basis.parts_of(a.component)
-            nominal = d.get(a.path)  # the component's (or a URDF link's) mass or CoM coordinate
-            if a.com_index is None:
-                scale[:, idx] = (in_grid[:, k] / nominal)[:, None]
-            else:
-                co[:, idx, a.com_index] = (in_grid[:, k] - nominal)[:, None]
-        size = ev.designs_per_chunk()
-        for i in range(0, rows.size, size):
-            rr = rows[i:i + size]
-            tasks.append(_Task(v, rr, scale[rr], co[rr]))
-    if not evaluators:
-        first = next((r for _, reasons in variant_info for r in reasons if r), "empty grid")
-        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {first}")
-    results = map_chunks(_evaluate_task, evaluators, tasks, scheduler, workers, label="sweep", progress=progress)
-
-    # Assemble rows: (variant, inertial point) x servo.
-    per_variant: dict = {}
-    for task, raw in zip(tasks, results):
-        per_variant.setdefault(task.variant, []).append((task.rows, raw))
-    cols: dict = {}
-    res = SweepResult(study.title, str(study.path), tuple(a.path for a in study.axes), tuple(study.servos), cols)
-    rows_out = []
-    for v, (kp, reasons) in enumerate(variant_info):
-        finished = {}
-        if v in per_variant:
-            parts = per_variant[v]
-            raw = concat_metrics([p for _, p in parts])
-            idx = np.concatenate([r for r, _ in parts])
-            finished = {req.name: finish_metrics(raw, motions, req.dwell_s) for req in study.requirements}
-            # The table's RMS is over the rms_torque requirement's duty cycle (its dwell), if any.
-            base_metrics = finished.get("rms_torque") or finish_metrics(raw, motions, 0.0)
-            # Pass/fail of every requirement instance over all of the variant's points at once.
-            verdicts = {s: [(f"{req.name}[{j}]" if j else req.name, passes(vals, limit))
-                            for req in study.requirements if req.name not in NEEDS_COLLISION
-                            for j, vals, limit in requirement_values(req, finished[req.name]["design"], finished[req.name][s],
-                                                                     {jj: s for jj in joints}, study.servos)]
-                        + [(req.name, passes(np.full(idx.size, clearance_m[v]), req.absolute_limit, at_least=True))
-                           for req in study.requirements if req.name in NEEDS_COLLISION]
-                        for s in study.servos}
-            pos = {int(n): i for i, n in enumerate(idx)}
-        for n in range(M):
-            point = dict(zip([a.path for a in kin], kp)) | dict(zip([a.path for a in ine], in_grid[n]))
-            why = reasons[n]
-            if why:
-                skipped.append((point, why))
-            for s in study.servos:
-                row = {"point": str(v * M + n), "servo": s, "status": "ok" if not why else f"skipped: {why}"}
-                row.update({a.path: point[a.path] for a in study.axes})
-                if not why:
-                    i = pos[n]
-                    dm, sm = base_metrics["design"], base_metrics[s]
-                    row["total_mass_kg"] = float(dm.value("total_mass_kg")[i])
-                    for j in dm.per_joint["load_mass_kg"]:
-                        row[f"load_mass_kg.{j}"] = float(dm.value("load_mass_kg", j)[i])
-                        row[f"com_distance_m.{j}"] = float(dm.value("com_distance_m", j)[i])
-                    for k in ("peak_torque_Nm", "rms_torque_Nm", "torque_speed_use"):
-                        for j in joints:
-                            row[f"{k}.{j}"] = float(sm.value(k, j)[i])
-                    row["holding_power_W"] = float(sm.value("holding_power_W")[i])
-                    row["gaze_shift_energy_J"] = float(sm.value("gaze_shift_energy_J")[i])
-                    row["min_clearance_mm"] = clearance_m[v] * 1e3  # mm, the CSV's one non-SI column (a clearance reads in mm)
-                    failed = [name for name, ok in verdicts[s] if not ok[i]]
-                    row["feasible"] = not failed
-                    row["failed"] = " ".join(failed)
-                rows_out.append(row)
-    keys = list(dict.fromkeys(k for r in rows_out for k in r))
-    for k in keys:
-        vals = [r.get(k, math.nan if k not in ("point", "servo", "status", "failed") else "") for r in rows_out]
-        if k == "feasible":
-            vals = [bool(x) if isinstance(x, (bool, np.bool_)) else False for x in vals]  # a skipped point is not feasible
-        cols[k] = np.array(vals, dtype=object if k in ("point", "servo", "status", "failed") else (bool if k == "feasible" else float))
-    res.skipped = skipped
+    check_table_fits(study, out if isinstance(out, (str, Path)) else None, fmt)
+    shared = _Shared(secrets.token_hex(8), study, base, kin, ine, in_grid, kin_points, joints, servo_sets)
+    per_task = max(1, math.ceil(M / math.ceil(M / TASK_POINTS)))
+    tasks = [_Task(v, i, min(i + per_task, M)) for v in range(len(kin_points)) for i in range(0, M, per_task)]
+    sink = io.BytesIO() if out is None else out
+    writer = TableWriter(sink, fmt, [a.path for a in study.axes], joints)
+    res = SweepResult(study.title, str(study.path), tuple(a.path for a in study.axes), tuple(study.servos))
+    counts = {s: [0, 0] for s in study.servos}
+    built, first_reason = set(), ""
+    try:
+        for task, chunk in zip(tasks, stream_chunks(_sweep_chunk, shared, tasks, scheduler, workers, label="sweep", progress=progress)):
+            writer.write(chunk.columns)
+            for s, (n, f) in chunk.counts.items():
+                counts[s][0] += n
+                counts[s][1] += f
+            for f, (n, why) in chunk.skipped.items():
+                c, first = res.skipped_counts.get(f, (0, why))
+                res.skipped_counts[f] = (c + n, first)
+            if chunk.built:
+                built.add(task.variant)
+                res.regressor_shape = res.regressor_shape or chunk.regressor_shape
+            first_reason = first_reason or chunk.first_reason
+    finally:
+        writer.close()
+    if not built:
+        raise StudyError(study.path, "axes", f"no point of the sweep is a physical design: {first_reason or 'empty grid'}")
+    res.counts = {s: tuple(v) for s, v in counts.items()}
     res.n_points = len(kin_points) * M
-    res.variants = len(evaluators)
-    reg = next(iter(evaluators.values())).regressor
-    res.regressor_shape = (reg.U.shape[0], int(reg.columns.size), reg.rank)
+    res.variants = len(built)
+    res.rows = writer.rows
+    res.table_source = sink.getvalue() if out is None else (Path(out) if isinstance(out, (str, Path)) else None)
     return res

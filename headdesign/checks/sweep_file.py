@@ -10,6 +10,7 @@ evaluated: :mod:`headdesign.checks.sweep`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from ..parallel import check_memory
 from ._servo_table import read_servo_models
 from .motions import read_motions
 from .requirements import read_requirements
+from .sweep_table import FORMATS
 
 
 @dataclass(frozen=True)
@@ -59,9 +61,15 @@ class SweepStudy:
     figure: str
     table: str
     dt_s: float = 1e-3
+    joints: tuple = ()
+    """The design's roles (the table's joint columns)."""
 
     def __post_init__(self):
         freeze_fields(self)
+
+    @property
+    def n_points(self) -> int:
+        return math.prod(len(a.values) for a in self.axes)
 
 
 def load_sweep(path: str | Path) -> SweepStudy:
@@ -81,7 +89,7 @@ def load_sweep(path: str | Path) -> SweepStudy:
     raw_axes = doc.get("axes")
     if not isinstance(raw_axes, list) or not raw_axes:
         raise StudyError(path, "axes", "give at least one [[axes]] table: path and values, or start, stop, num")
-    _check_grid_memory(path, raw_axes, max(1, len(servos)))
+    _check_grid_memory(path, design, raw_axes)
     axes = []
     for i, a in enumerate(raw_axes):
         pre = f"axes[{i}]"
@@ -115,25 +123,80 @@ def load_sweep(path: str | Path) -> SweepStudy:
     dt = r.float("dt_s", 1e-3, within=SAMPLE_STEP_S)
     if dt <= 0:
         raise StudyError(path, "dt_s", f"must be > 0, got {dt}")
+    table = r.str("table", default=f"{path.stem}.parquet")
+    if Path(table).suffix not in FORMATS:
+        raise StudyError(path, "table", f"{table!r}: the table is Parquet (.parquet) or CSV (.csv)")
     return SweepStudy(path, r.str("title", default=path.stem), dfile, servos, motions, tuple(axes), reqs,
-                      r.str("figure", default=f"{path.stem}.png"), r.str("table", default=f"{path.stem}.csv"), dt)
+                      r.str("figure", default=f"{path.stem}.png"), table, dt, tuple(design.roles))
 
 
-BYTES_PER_POINT_PER_SERVO = 3600
-"""Memory a sweep holds per grid point and servo choice (the point's part variations, its table
-rows, its share of the figure): the slope of the peak resident memory of the shipped sweep over
-grid sizes, measured by ``benchmarks/memory.py`` (7.0 kB per point with two servo choices)."""
+BYTES_PER_GRID_VALUE = 8
+"""A grid coordinate: one float. The run holds the inertial grid (M points x its axes) and the
+kinematic points in this process and in each worker; everything else is a task's or a block's
+(:data:`TASK_BYTES`), whatever the grid's size."""
+
+TASK_BYTES = 64 * 2**20
+"""Memory of the tasks in flight and their rows waiting for the table, in this process: the
+window of :func:`headdesign.parallel.stream_chunks` (at most 8 chunks of a task's rows,
+:data:`headdesign.checks.sweep.TASK_POINTS` points x servo choices, ~200 B a row), measured with
+the rest by ``benchmarks/memory.py``."""
 
 
-def _check_grid_memory(path, raw_axes, n_servos: int) -> None:
+def grid_memory_bytes(counts: list[tuple[int, bool]], workers: int) -> float:
+    """Memory the grid needs: ``counts`` are (values, inertial?) per axis."""
+    inertial = [n for n, i in counts if i]
+    kinematic = [n for n, i in counts if not i]
+    M, K = math.prod(inertial), math.prod(kinematic)
+    held = (M * len(inertial) + K * len(kinematic)) * BYTES_PER_GRID_VALUE
+    return sum(n for n, _ in counts) * BYTES_PER_GRID_VALUE + held * (2 + workers) + TASK_BYTES
+
+
+def _check_grid_memory(path, design, raw_axes) -> None:
     """Refuse a grid whose memory estimate exceeds what the machine has, before its axes are built."""
-    points = 1
+    from ..parallel import default_workers
+
+    counts = []
     for a in raw_axes:
         if isinstance(a, dict):
             n = a.get("num", len(a["values"]) if isinstance(a.get("values"), list) else 1)
             if isinstance(n, int) and not isinstance(n, bool) and n > 0:
-                points *= n
-    check_memory(points * n_servos * BYTES_PER_POINT_PER_SERVO, path, "axes", f"a grid of {points:,} points with {n_servos} servo choice(s)")
+                try:
+                    inertial = isinstance(a.get("path"), str) and classify_axis(design, a["path"], ()).inertial
+                except AttributeError:  # not a field of the design: refused with its reason when the axes are read
+                    inertial = False
+                counts.append((n, inertial))
+    points = math.prod(n for n, _ in counts)
+    check_memory(grid_memory_bytes(counts, default_workers()), path, "axes", f"a grid of {points:,} points")
+
+
+def check_table_fits(study: "SweepStudy", out, fmt: str) -> None:
+    """Refuse, before any work, a sweep whose table would not fit where it goes: the disk of
+    ``out`` (a path), or memory (``out`` None: the table is kept as bytes). The estimate is
+    uncompressed (:func:`headdesign.checks.sweep_table.bytes_per_row`), so it errs on the side of room."""
+    import shutil
+
+    from .sweep_table import bytes_per_row
+
+    rows = study.n_points * max(1, len(study.servos))
+    need = rows * bytes_per_row(tuple(a.path for a in study.axes), study.joints, fmt)
+    what = f"its table of {rows:,} rows needs about {_size(need)} (estimate, {bytes_per_row(tuple(a.path for a in study.axes), study.joints, fmt)} B a row uncompressed)"
+    if out is None:
+        check_memory(need, study.path, "axes", what + " in memory")
+        return
+    folder = Path(out).resolve().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if need > free:
+        raise StudyError(study.path, "axes", f"{what} on disk, more than the {_size(free)} free at {folder}; reduce the grid "
+                                             f"or write elsewhere")
+
+
+def _size(n: float) -> str:
+    for unit, k in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= k:
+            return f"{n / k:.3g} {unit}"
+    return f"{n:.0f} B"
 
 
 def classify_axis(design, p: str, values) -> Axis:

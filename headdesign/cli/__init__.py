@@ -306,9 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=cmd_envelope)
 
     sw = sub.add_parser("sweep", help="sweep design parameters: torques and servo feasibility per point (regressor-batched)",
-                        description="Sweep design parameters over a grid; write a CSV table (one row per point and servo choice) and a figure.")
+                        description="Sweep design parameters over a grid; write its table (Parquet or CSV, one row per point and servo choice; "
+                                    "streamed as the grid runs) and a figure.")
     sw.add_argument("sweep", metavar="SWEEP.toml")
-    sw.add_argument("-o", "--output", metavar="OUT.csv", help="table path (or give --report: REPORT/data/<table of the file>)")
+    sw.add_argument("-o", "--output", metavar="OUT.parquet", help="table path, .parquet or .csv (or give --report: REPORT/data/<table of the file>)")
     sw.add_argument("--figure", metavar="OUT.png", help="figure path (default: beside the table, or REPORT/figures/<figure of the file>)")
     sw.add_argument("--report", help="a report folder for the outputs (data/ and figures/), e.g. report")
     sw.add_argument("--json", metavar="OUT.json", help="write a summary as JSON")

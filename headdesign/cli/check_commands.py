@@ -37,29 +37,37 @@ def cmd_sweep(args) -> int:
 
     from .._io import Outputs, check_writable
     from ..checks import run_sweep
+    from ..checks.sweep_table import FORMATS
 
     study = study_of_kind(args.sweep, ("sweep",), "sweep")
-    if args.output and not args.output.endswith(".csv"):
-        raise InputError(None, "--output", f"the table is written as CSV; give a .csv path, got {args.output!r}")
+    if args.output and Path(args.output).suffix not in FORMATS:
+        raise InputError(None, "--output", f"the table is Parquet (.parquet) or CSV (.csv); got {args.output!r}")
     if not args.output and not args.report:
-        raise InputError(None, "-o/--report", "give the table's path (-o OUT.csv) or a report folder (--report)")
+        raise InputError(None, "-o/--report", "give the table's path (-o OUT.parquet or OUT.csv) or a report folder (--report)")
     table = Path(args.output) if args.output else Path(args.report) / "data" / study.table
     figure = Path(args.figure) if args.figure else (table.parent / study.figure if args.output else Path(args.report) / "figures" / study.figure)
     check_writable(table, figure, args.json)
-    res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     outputs = Outputs()
-    outputs.add_text(table, res.to_csv())
-    fig = res.plot()
-    outputs.add_figure(figure, fig)
-    plt.close(fig)
-    sm = res.summary()
+    try:
+        # The table streams into a hidden file beside its target as the sweep runs; it takes
+        # the target's name with the other outputs, or is removed.
+        res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                        out=outputs.stream(table), fmt=FORMATS[table.suffix])
+        fig = res.plot()
+        outputs.add_figure(figure, fig)
+        plt.close(fig)
+        sm = res.summary()
+        if args.json:
+            outputs.add_json(args.json, {"schema_version": 1, "title": res.title, "file": res.path, **sm})
+        written = outputs.commit()
+    except BaseException:
+        outputs.discard()
+        raise
     if not args.quiet:
-        print(f"{res.title}: {sm['points']} design points in {sm['kinematic_variants']} kinematic variants, "
-              f"{sm['skipped_points']} not physical (skipped, reason in the table's status column)")
+        print(f"{res.title}: {sm['points']:,} design points in {sm['kinematic_variants']} kinematic variants, "
+              f"{sm['skipped_points']:,} not physical (skipped, reason in the table's status column)")
         for s, f in sm["feasible_fraction"].items():
             print(f"  feasible under {s}: {f:.1%}")
-    if args.json:
-        outputs.add_json(args.json, {"schema_version": 1, "title": res.title, "file": res.path, **sm})
-    for p in outputs.commit():
+    for p in written:
         say(f"wrote {p}", args.quiet)
     return EXIT_OK

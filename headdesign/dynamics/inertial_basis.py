@@ -95,19 +95,23 @@ class InertialBasis:
         s = np.ones((n, P)) if mass_scale is None else np.asarray(mass_scale, float).reshape(n, P)
         c = np.broadcast_to(self.com_m, (n, P, 3)).copy()
         if com_offset_m is not None:
-            c += np.einsum("pij,npj->npi", self.component_rotation, np.asarray(com_offset_m, float).reshape(n, P, 3))
+            c += (self.component_rotation @ np.asarray(com_offset_m, float).reshape(n, P, 3, 1))[..., 0]
         if assembly_offset_m is not None:
-            c += np.einsum("pij,npj->npi", self.link_rotation, np.asarray(assembly_offset_m, float).reshape(n, P, 3))
+            c += (self.link_rotation @ np.asarray(assembly_offset_m, float).reshape(n, P, 3, 1))[..., 0]
         m = s * self.mass_kg
-        # Inertia about the body origin: I_c (scaled with the mass) + m (|c|^2 E - c c^T).
-        cc = np.einsum("npi,npj->npij", c, c)
-        Io = s[..., None, None] * self.inertia_c + m[..., None, None] * (np.einsum("npii->np", cc)[..., None, None] * np.eye(3) - cc)
-        part = np.concatenate([m[..., None], m[..., None] * c, np.stack([Io[..., i, j] for i, j in _SYM], axis=-1)], axis=-1)
-        # Sum the parts on each moving body: (N, P, 10) x (P, B) one-hot.
-        onehot = np.zeros((P, self.n_bodies))
+        # Inertia about the body origin: I_c (scaled with the mass) + m (|c|^2 E - c c^T), its
+        # six entries in Pinocchio's order.
+        part = np.empty((n, P, 10))
+        part[..., 0] = m
+        part[..., 1:4] = m[..., None] * c
+        c2 = np.einsum("npi,npi->np", c, c)
+        for k, (i, j) in enumerate(_SYM):
+            part[..., 4 + k] = s * self.inertia_c[:, i, j] + m * ((c2 if i == j else 0.0) - c[..., i] * c[..., j])
+        # Sum the parts on each moving body: (B, P) one-hot x (N, P, 10).
+        onehot = np.zeros((self.n_bodies, P))
         moving = self.body > 0
-        onehot[np.flatnonzero(moving), self.body[moving] - 1] = 1.0
-        return np.einsum("npk,pb->nbk", part, onehot).reshape(n, -1)
+        onehot[self.body[moving] - 1, np.flatnonzero(moving)] = 1.0
+        return (onehot @ part).reshape(n, -1)
 
     def total_mass_kg(self, mass_scale=None) -> np.ndarray:
         """(N,) total mass, every part including those on the fixed base."""

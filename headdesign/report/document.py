@@ -37,8 +37,7 @@ def study_outcome(study, result) -> str:
         return f"{len(evaluated) - sum(r.status == 'fail' for r in evaluated)}/{len(evaluated)} pass" + (
             f"; fail: {', '.join(failed)}" if failed else "")
     if isinstance(study, SweepStudy):
-        rows = len(next(iter(result.columns.values()))) if result.columns else 0
-        return f"{rows} rows, {len(result.skipped)} points skipped"
+        return f"{result.rows} rows, {result.n_skipped} points skipped"
     if isinstance(study, GazeStudy):
         g = result.gaze
         return f"mean E_g {g['mean_E_g_px']:.2f} px over {len(result.trials)} gazes (paper: under 3 px)"
@@ -122,7 +121,7 @@ def stage_report(results, design_files, out_dir: str | Path, outputs: Outputs, p
         for name, png in p.rendered().figures.items():
             outputs.add_bytes(out_dir / "figures" / name, png)
         for name, body in (p.files or {}).items():
-            outputs.add_text(out_dir / name, body)
+            outputs.add_bytes(out_dir / name, body if isinstance(body, bytes) else body.encode("utf-8"))
     return outputs.add_text(out_dir / "README.md", text)
 
 
