@@ -33,6 +33,28 @@ def run_nested(sink) -> None:
 START_METHOD = "forkserver"
 """How the local pool starts its workers (``multiprocessing`` start method): never ``fork``."""
 
+WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The local pool's workers run one BLAS thread each, as Dask's workers do (its nanny's
+``pre-spawn-environ``): the parallelism is the processes', and a BLAS pool per worker on the
+same cores spins against the others (a sweep's blocks ran 1.6x slower with two each on 2 cores)."""
+
+
+def _start_server() -> None:
+    """Start the forkserver the pool's workers come from with :data:`WORKER_ENVIRON` (its
+    children inherit it; this process's own environment is restored)."""
+    from multiprocessing import forkserver
+
+    saved = {k: os.environ.get(k) for k in WORKER_ENVIRON}
+    os.environ.update(WORKER_ENVIRON)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
 
 def _init(shared):
     global _SHARED
@@ -102,6 +124,7 @@ def _stream_pool(fn, shared, chunks, workers, bar, window):
     # process that may hold threads (a Dask client, a pty server, BLAS) mid-operation, and
     # their locks with them.
     context = multiprocessing.get_context(START_METHOD)
+    _start_server()
     done: dict = {}
     next_out = 0
     restarts = 0

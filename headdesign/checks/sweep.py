@@ -48,7 +48,7 @@ from .metrics import ServoTerms, build_evaluator, finish_metrics
 from .motions import build_motions
 from .requirements import NEEDS_COLLISION, passes, requirement_values
 from .sweep_file import SweepStudy, check_table_fits
-from .sweep_table import PER_JOINT_DESIGN, PER_JOINT_SERVO, TableWriter, read_table
+from .sweep_table import PER_JOINT_DESIGN, PER_JOINT_SERVO, Coded, TableWriter, read_table
 
 TASK_POINTS = 20000
 """Inertial points of one variant per task: a task's rows (two servo choices: 40,000) are a few MB."""
@@ -177,11 +177,11 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
     reasons = var.reasons[task.start:task.stop]
     ok = reasons == ""
     rows = n * S
-    status = np.full(n, "ok", dtype=object)
-    status[~ok] = ["skipped: " + r for r in reasons[~ok]]
+    # Text columns as codes into their distinct values: no Python string per row.
+    why, first_at, code = np.unique(reasons.astype(str), return_index=True, return_inverse=True)
+    status = Coded(np.repeat(code.ravel(), S), ["ok" if not w else f"skipped: {w}" for w in why])
     cols = {"point": np.repeat(task.variant * sh.in_grid.shape[0] + pts, S).astype(np.int64),
-            "servo": np.tile(np.array(list(sh.servo_sets), dtype=object), n),
-            "status": np.repeat(status, S)}
+            "servo": Coded(np.tile(np.arange(S), n), list(sh.servo_sets)), "status": status}
     for a, val in zip(sh.kinematic, sh.kin_points[task.variant]):
         cols[a.path] = np.full(rows, float(val))
     for k, a in enumerate(sh.inertial):
@@ -199,7 +199,8 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
         cols[name] = out.ravel()
 
     feasible = np.zeros((n, S), bool)
-    failed = np.full((n, S), "", dtype=object)
+    failed = np.zeros((n, S), np.int32)  # codes into failed_names; 0: none failed
+    failed_names = [""]
     shape = ()
     if ok.any():
         ev = var.evaluator
@@ -236,9 +237,12 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
             verdicts += [(req.name, passes(np.full(sel.size, var.clearance_m), req.absolute_limit, at_least=True))
                          for req in study.requirements if req.name in NEEDS_COLLISION]
             fails = np.stack([~v for _, v in verdicts], axis=1) if verdicts else np.zeros((sel.size, 0), bool)
-            patterns, which = np.unique(fails, axis=0, return_inverse=True)
-            names = np.array([" ".join(nm for (nm, _), f in zip(verdicts, pat) if f) for pat in patterns], dtype=object)
-            failed[ok, i] = names[which.ravel()]
+            pattern = fails.astype(np.int64) @ (1 << np.arange(fails.shape[1], dtype=np.int64)) if fails.shape[1] else np.zeros(sel.size, np.int64)
+            patterns, which = np.unique(pattern, return_inverse=True)
+            names = [" ".join(nm for k, (nm, _) in enumerate(verdicts) if (int(pat) >> k) & 1) for pat in patterns]
+            codes = np.array([failed_names.index(nm) if nm in failed_names else failed_names.append(nm) or len(failed_names) - 1
+                              for nm in names], np.int32)
+            failed[ok, i] = codes[which.ravel()]
             feasible[ok, i] = ~fails.any(axis=1)
         reg = ev.regressor
         shape = (reg.U.shape[0], int(reg.columns.size), reg.rank)
@@ -247,14 +251,17 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
                 [f"{k}.{j}" for k in PER_JOINT_SERVO for j in sh.joints] + ["holding_power_W", "gaze_shift_energy_J", "min_clearance_mm"]:
             cols[name] = np.full(rows, np.nan)
     cols["feasible"] = feasible.ravel()
-    cols["failed"] = failed.ravel()
+    cols["failed"] = Coded(failed.ravel(), failed_names)
     counts = {s: (int(ok.sum()), int(feasible[:, i].sum())) for i, s in enumerate(sh.servo_sets)}
     skipped = {}
-    for why in reasons[~ok]:
-        f = why.split(":", 1)[0]
-        c, first = skipped.get(f, (0, why))
-        skipped[f] = (c + 1, first)
-    first_reason = next((r for r in reasons if r), "")
+    counted = np.bincount(code.ravel(), minlength=len(why))
+    for i in np.argsort(first_at):  # each field's first reason: that of its first point in the grid
+        w, c = why[i], counted[i]
+        if w:
+            f = w.split(":", 1)[0]
+            k, first = skipped.get(f, (0, w))
+            skipped[f] = (k + int(c), first)
+    first_reason = str(reasons[np.flatnonzero(~ok)[0]]) if (~ok).any() else ""
     return _Chunk(cols, counts, skipped, var.evaluator is not None, first_reason, shape)
 
 

@@ -36,10 +36,29 @@ def column_names(axes: tuple[str, ...], joints: tuple[str, ...]) -> list[str]:
             + ["holding_power_W", "gaze_shift_energy_J", "min_clearance_mm", "feasible", "failed"])
 
 
+TEXT = ("servo", "status", "failed")
+"""The text columns: dictionary-encoded (a chunk's distinct values and a code per row; pandas
+reads them as categoricals)."""
+
+
+class Coded:
+    """A text column of a chunk: ``codes`` (rows,) into ``values`` (its distinct strings)."""
+
+    def __init__(self, codes: np.ndarray, values: list[str]):
+        self.codes = np.asarray(codes, np.int32)
+        self.values = list(values)
+
+    @classmethod
+    def of(cls, strings) -> "Coded":
+        values, codes = np.unique(np.asarray(strings, dtype=object).astype(str), return_inverse=True)
+        return cls(codes.ravel(), [str(v) for v in values])
+
+
 def schema(axes: tuple[str, ...], joints: tuple[str, ...]):
     import pyarrow as pa
 
-    types = {"point": pa.int64(), "servo": pa.string(), "status": pa.string(), "feasible": pa.bool_(), "failed": pa.string()}
+    text = pa.dictionary(pa.int32(), pa.string())
+    types = {"point": pa.int64(), "servo": text, "status": text, "feasible": pa.bool_(), "failed": text}
     return pa.schema([(c, types.get(c, pa.float64())) for c in column_names(axes, joints)])
 
 
@@ -67,17 +86,26 @@ class TableWriter:
         else:
             import pyarrow.csv as pcsv
 
-            self._csv_schema = pa.schema([(f.name, pa.uint8() if f.name == "feasible" else f.type) for f in self.schema])
+            self._csv_schema = pa.schema([(f.name, pa.uint8() if f.name == "feasible" else pa.string() if f.name in TEXT else f.type)
+                                          for f in self.schema])
             self._writer = pcsv.CSVWriter(sink, self._csv_schema, write_options=pcsv.WriteOptions(quoting_style="needed"))
 
     def write(self, columns: dict) -> None:
-        """Append one chunk: ``{column: array}`` of equal lengths, every column of the schema."""
+        """Append one chunk: ``{column: array, or Coded for a text column}`` of equal lengths,
+        every column of the schema."""
         import pyarrow as pa
 
-        if self.fmt == "csv":
-            columns = dict(columns, feasible=np.asarray(columns["feasible"], np.uint8))
+        def arrow(name, typ):
+            c = columns[name]
+            if isinstance(c, Coded):
+                coded = pa.DictionaryArray.from_arrays(pa.array(c.codes, pa.int32()), pa.array(c.values, pa.string()))
+                return coded if self.fmt == "parquet" else coded.cast(pa.string())
+            if name == "feasible" and self.fmt == "csv":
+                return pa.array(np.asarray(c, np.uint8))
+            return pa.array(c, type=typ)
+
         schema = self.schema if self.fmt == "parquet" else self._csv_schema
-        batch = pa.record_batch([pa.array(columns[f.name], type=f.type) for f in schema], schema=schema)
+        batch = pa.record_batch([arrow(f.name, f.type) for f in schema], schema=schema)
         self._writer.write_batch(batch) if self.fmt == "csv" else self._writer.write_batch(batch, row_group_size=len(batch))
         self.rows += len(batch)
 
