@@ -123,17 +123,25 @@ def read_table(source, columns=None):
             import pyarrow.parquet as pq
 
             return pq.read_table(pa.BufferReader(source), columns=columns).to_pandas()
-        source = pa.BufferReader(source)
+        raw = source
         path = None
     else:
         path = Path(source)
     if path is None or path.suffix == ".csv" or _is_csv(path):
         import pyarrow.csv as pcsv
 
-        opts = pcsv.ConvertOptions(include_columns=columns, column_types={"point": pa.int64(), "servo": pa.string(),
-                                                                           "status": pa.string(), "failed": pa.string()},
-                                   strings_can_be_null=False)
-        t = pcsv.read_csv(source if path is None else path, convert_options=opts)
+        # Every column by its kind, not by what its values look like (a column of NaN only,
+        # a sweep without a gaze shift's energy, is still float; "nan" is a number, not a null).
+        if path is None:
+            first = bytes(raw).split(b"\n", 1)[0].decode("utf-8")
+        else:
+            with open(path, encoding="utf-8") as f:
+                first = f.readline().rstrip("\n")
+        names = [n.strip('"') for n in first.split(",")]
+        types = {n: pa.string() if n in TEXT else pa.int64() if n == "point" else pa.uint8() if n == "feasible" else pa.float64()
+                 for n in names}
+        opts = pcsv.ConvertOptions(include_columns=columns, column_types=types, null_values=[], strings_can_be_null=False)
+        t = pcsv.read_csv(pa.BufferReader(bytes(raw)) if path is None else path, convert_options=opts)
         if "feasible" in t.column_names:
             i = t.column_names.index("feasible")
             t = t.set_column(i, "feasible", t.column("feasible").cast(pa.bool_()))
