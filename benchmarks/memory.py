@@ -1,10 +1,13 @@
 """The memory estimates that refuse a run too big for the machine, against what runs take.
 
-Runs the shipped sweep at two grid sizes and the shipped envelope at two sample counts, each in
-its own process, reads each process's peak resident memory, and prints the measured memory per
-grid point (per Monte Carlo sample) — the slope between the two runs — next to the estimate the
-code uses, and their ratio. An estimate within a factor of ~2 either way refuses what it should
-without refusing what fits.
+Runs the shipped sweep at two grid sizes (in-process, so one process holds everything) and the
+shipped envelope at two sample counts, each in its own process, reads each process's peak
+resident memory, and prints next to the estimates the code uses: for the sweep, the memory
+beyond the import baseline at each size (it must not grow with the grid: the table streams to
+disk) against the estimate of the grid's coordinates and the window of tasks
+(``sweep_file.grid_memory_bytes``); for the envelope, the measured memory per Monte Carlo
+sample (the slope between the two runs) and the estimate. An estimate within a factor of ~2
+either way refuses what it should without refusing what fits.
 
 Usage::
 
@@ -42,7 +45,7 @@ def main() -> int:
     from headdesign.checks.envelope import memory_estimate_bytes
     from headdesign.checks.metrics import ServoTerms, build_evaluator
     from headdesign.checks.motions import build_motions
-    from headdesign.checks.sweep_file import BYTES_PER_POINT_PER_SERVO
+    from headdesign.checks.sweep_file import grid_memory_bytes
     from headdesign.design import load_design
     from headdesign.dynamics import build_inertial_basis
 
@@ -50,17 +53,15 @@ def main() -> int:
         work = Path(tmp)
         shutil.copytree(ROOT / "studies", work / "studies")
         sweep = (work / "studies" / "sweep.toml").read_text(encoding="utf-8")
-        sizes = {}
-        for num in (11, 161):
+        base = peak_kb(["sweep", str(work / "studies" / "sweep.toml"), "-o", "refused.xlsx"], work)  # loads the study, then bad input
+        for num in (11, 4001):
             p = work / "studies" / f"sweep_{num}.toml"
             p.write_text(sweep.replace("num = 41", f"num = {num}"), encoding="utf-8")
-            sizes[31 * num] = peak_kb(["sweep", str(p), "-o", str(work / f"s{num}.csv"), "--workers", "1", "-q"], work)
-        (n1, m1), (n2, m2) = sorted(sizes.items())
-        per_point = (m2 - m1) * 1024 / (n2 - n1)
-        servos = 2
-        print(f"sweep: {n1} points {m1 / 1024:.0f} MiB, {n2} points {m2 / 1024:.0f} MiB peak RSS")
-        print(f"  measured {per_point / servos:,.0f} B per point and servo choice; estimate {BYTES_PER_POINT_PER_SERVO:,} B; "
-              f"estimate/measured {BYTES_PER_POINT_PER_SERVO / (per_point / servos):.2f}")
+            kb = peak_kb(["sweep", str(p), "-o", str(work / f"s{num}.parquet"), "--workers", "1", "-q"], work)
+            est = grid_memory_bytes([(31, False), (num, True)], 1)
+            print(f"sweep: {31 * num:,} points: peak RSS {kb / 1024:.0f} MiB, {(kb - base) / 1024:.0f} MiB above the "
+                  f"{base / 1024:.0f} MiB of starting the command; estimate {est / 2**20:.0f} MiB; "
+                  f"estimate/measured {est / max(1, (kb - base) * 1024):.2f}")
 
         env = work / "studies" / "envelope.toml"
         runs = {n: peak_kb(["envelope", str(env), "--samples", str(n), "--workers", "1", "-q"], work) for n in (200, 6200)}

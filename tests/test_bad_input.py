@@ -547,7 +547,7 @@ CASES = [
     C("envelope-tuning-missing", f"envelope {ENV}", "nope.toml", edits={ENV: ('tuning = "gains/bbcpd_tuning.json"', 'tuning = "nope.toml"')}),
     C("envelope-tuning-json-bad", f"envelope {ENV}", "t.json", "servos.tilt", edits={ENV: ('tuning = "gains/bbcpd_tuning.json"', 'tuning = "../t.json"'), "t.json": _tuning(Kp="fast")}),
     # ------------------------------------------------------------------ sweep files
-    C("sweep-num-huge", f"sweep {SW} -o s.csv", "sweep.toml", "axes", "memory", edits={SW: ("num = 41", "num = 100000000")}),
+    C("sweep-num-huge", f"sweep {SW} -o s.csv", "sweep.toml", "axes", "memory", edits={SW: ("num = 41", "num = 1000000000000")}),
     C("sweep-num-zero", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].num", edits={SW: ("num = 41", "num = 0")}),
     C("sweep-path-unknown", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].path", edits={SW: ('path = "catalogue.pose_module.mass_kg"', 'path = "catalogue.pose_module.colour"')}),
     C("sweep-path-text-field", f"sweep {SW} -o s.csv", "sweep.toml", "axes[1].path", edits={SW: ('path = "catalogue.pose_module.mass_kg"', 'path = "catalogue.pose_module.source"')}),

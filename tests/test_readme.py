@@ -92,7 +92,7 @@ def test_the_readme_examples_run_from_a_folder_outside_the_checkout(tmp_path):
     assert not failures, "\n\n".join(failures)
     for out in ("urdf/bbcpd.urdf", "urdf/low_cog.urdf", "fig12.json", "fig12_tilt_torque.png", "romeo.json", "run.json",
                 "logs/tilt_step_10deg.csv", "identified.json", "identified.toml", "firmware.json", "envelope.xml", "envelope.json",
-                "sweep.csv", "sweep_bbcpd.png", "my_head/urdf/bbcpd_cad.urdf", "my_head/urdf/meshes/bbcpd_cad/camera.stl",
+                "sweep.parquet", "sweep_bbcpd.png", "my_head/urdf/bbcpd_cad.urdf", "my_head/urdf/meshes/bbcpd_cad/camera.stl",
                 "byoh/studies/designs/my_head.toml", "byoh/studies/designs/my_head/urdf/bbcpd_cad.urdf", "byoh/tuning.json",
                 "byoh/envelope.xml"):
         assert (project / out).is_file(), f"{out} was not written"

@@ -346,10 +346,14 @@ def sweep_section(res, study) -> ReportPiece:
                      f"{', inertial: batched' if a.inertial else ', kinematic: a variant each'})" for a in study.axes)
     L.append(f"`headdesign sweep {display_path(res.path)}`: {res.n_points} design points over {axes}; "
              f"{res.variants} kinematic variants, each one regressor of {res.regressor_shape[0]} rows × {res.regressor_shape[1]} "
-             f"non-zero parameter columns (rank {res.regressor_shape[2]}: the base parameters this motion can see), multiplied by the "
-             f"inertial parameters of all its points at once. Each point is held "
+             f"non-zero parameter columns (rank {res.regressor_shape[2]}: the base parameters this motion can see); a sample's torque is "
+             f"then affine in a design's base parameters, and the points are reduced in blocks: the RMS and the energy as quadratic "
+             f"forms of them, the peaks over the samples the block's bounds cannot rule out (`headdesign/checks/reduce.py`; "
+             f"equal to a loop of `pin.rnea` on each design to 1e-9, `tests/test_reduce.py`). Each variant builds its own motions "
+             f"(an optimal gaze shift aims its own cameras). Each point is held "
              f"to the requirements {', '.join(f'`{r.name}`' for r in study.requirements)} under each servo choice. "
-             f"Table: [`data/{study.table}`](data/{study.table}) (one row per point and servo).")
+             f"Table: [`data/{study.table}`](data/{study.table}) ({res.rows:,} rows, one per point and servo; "
+             f"{'Parquet: `pandas.read_parquet`' if study.table.endswith('.parquet') else 'CSV'}).")
     L.append("")
     L.append(f"![{res.title}](figures/{study.figure})")
     L.append("")

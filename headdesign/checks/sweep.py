@@ -385,12 +385,12 @@ def run_sweep(study: SweepStudy, workers: int | None = None, scheduler: str | No
     written is then the caller's to discard)."""
     import io
 
+    check_table_fits(study, out if isinstance(out, (str, Path)) else None, fmt)
     base = load_design(study.design)
     kin, ine, in_grid, kin_points = sweep_grid(study)
     M = in_grid.shape[0]
     joints = tuple(base.roles)  # a URDF design's mapped roles (a pan-tilt unit's two)
     servo_sets = {s: {j: ServoTerms.from_model(s, m) for j in joints} for s, m in study.servos.items()}
-    check_table_fits(study, out if isinstance(out, (str, Path)) else None, fmt)
     shared = _Shared(secrets.token_hex(8), study, base, kin, ine, in_grid, kin_points, joints, servo_sets)
     per_task = max(1, math.ceil(M / math.ceil(M / TASK_POINTS)))
     tasks = [_Task(v, i, min(i + per_task, M)) for v in range(len(kin_points)) for i in range(0, M, per_task)]

@@ -34,7 +34,8 @@ class Axis:
     """One ``[[axes]]`` table: a dotted design field and its values (SI, the field's unit)."""
 
     path: str
-    values: tuple[float, ...]
+    values: np.ndarray
+    """(n,) read-only, SI (an array: a grid of millions of values costs 8 bytes each)."""
     component: str | None = None
     """For an inertial axis, the catalogue component it varies."""
     com_index: int | None = None
@@ -106,15 +107,15 @@ def load_sweep(path: str | Path) -> SweepStudy:
         if "values" in a:
             if any(k in a for k in ("start", "stop", "num")):
                 raise StudyError(path, pre, "give values, or start, stop and num, not both")
-            vals = ar.vector("values", None, within=within)
+            vals = np.array(ar.vector("values", None, within=within), dtype=float)
         else:
             lo, hi, n = ar.float("start", within=within), ar.float("stop", within=within), ar.int("num")
             if n < 1:
                 raise StudyError(path, f"{pre}.num", f"the range is empty: num = {n}")
-            vals = tuple(np.linspace(lo, hi, n)) if n > 1 else (lo,)
-        if not vals:
+            vals = np.linspace(lo, hi, n) if n > 1 else np.array([lo])
+        if not vals.size:
             raise StudyError(path, f"{pre}.values", "the range is empty")
-        axes.append(classify_axis(design, p, tuple(float(v) for v in vals)))
+        axes.append(classify_axis(design, p, vals))
     if len({a.path for a in axes}) != len(axes):
         raise StudyError(path, "axes", "an axis path is given twice")
     # Each servo choice drives every joint: its requirements are checked as that assignment.
@@ -135,11 +136,12 @@ BYTES_PER_GRID_VALUE = 8
 kinematic points in this process and in each worker; everything else is a task's or a block's
 (:data:`TASK_BYTES`), whatever the grid's size."""
 
-TASK_BYTES = 64 * 2**20
-"""Memory of the tasks in flight and their rows waiting for the table, in this process: the
-window of :func:`headdesign.parallel.stream_chunks` (at most 8 chunks of a task's rows,
-:data:`headdesign.checks.sweep.TASK_POINTS` points x servo choices, ~200 B a row), measured with
-the rest by ``benchmarks/memory.py``."""
+TASK_BYTES = 256 * 2**20
+"""Memory of a sweep beyond its grid, whatever the grid's size: the variants' models and
+evaluators, the tasks in flight and their rows waiting for the table (the window of
+:func:`headdesign.parallel.stream_chunks`: a few chunks of :data:`headdesign.checks.sweep.TASK_POINTS`
+points x servo choices, ~200 B a row), the figure. ``benchmarks/memory.py`` measures 164 MiB for
+341 points and 225 MiB for 124,031 (above what starting the command takes, in-process)."""
 
 
 def grid_memory_bytes(counts: list[tuple[int, bool]], workers: int) -> float:
@@ -148,7 +150,7 @@ def grid_memory_bytes(counts: list[tuple[int, bool]], workers: int) -> float:
     kinematic = [n for n, i in counts if not i]
     M, K = math.prod(inertial), math.prod(kinematic)
     held = (M * len(inertial) + K * len(kinematic)) * BYTES_PER_GRID_VALUE
-    return sum(n for n, _ in counts) * BYTES_PER_GRID_VALUE + held * (2 + workers) + TASK_BYTES
+    return sum(n for n, _ in counts) * 3 * BYTES_PER_GRID_VALUE + held * (2 + workers) + TASK_BYTES  # an axis: linspace, its read-only copy
 
 
 def _check_grid_memory(path, design, raw_axes) -> None:
