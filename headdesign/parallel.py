@@ -65,6 +65,18 @@ def _call(fn, chunk):
     return fn(_SHARED, chunk)
 
 
+POOL_START_S = 2.0
+"""What a local pool costs before its first result: starting its workers, each importing the
+package and receiving the shared data (2.2 s measured on 2 cores: a 10,000-sample envelope
+check in 5.3 s in-process, 7.6 s on a pool)."""
+
+
+def worth_a_pool(seconds_in_process: float, workers: int | None = None) -> bool:
+    """Whether work that takes ``seconds_in_process`` here finishes sooner on a local pool."""
+    w = default_workers() if workers is None else workers
+    return w > 1 and seconds_in_process * (1 - 1 / w) > POOL_START_S
+
+
 def default_workers() -> int:
     """A worker per CPU this process may use; 1 inside a worker of the report's pipeline."""
     if _NESTED is not None:

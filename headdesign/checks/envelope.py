@@ -30,9 +30,10 @@ import numpy as np
 from ..design import load_design
 from ..dynamics import build_inertial_basis
 from ..errors import StudyError
-from ..parallel import check_memory, map_chunks, note
+from ..parallel import check_memory, map_chunks, note, worth_a_pool
 from .._io import read_json
-from ..servo import compute_step_metrics, load_pid, shipped_gains, simulate, step_command, tuned_gains
+from ..servo.step_metrics import compute_step_metrics_batch
+from ..servo import load_pid, shipped_gains, simulate, step_command, tuned_gains
 from .envelope_file import DesignEntry, EnvelopeStudy
 from .envelope_result import EnvelopeResult, RequirementResult
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
@@ -68,6 +69,18 @@ def memory_estimate_bytes(ev, basis, tol, n: int) -> float:
     return 3 * per_sample * (n + 1)
 
 
+def _seconds_in_process(ev, basis, tol, n: int) -> float:
+    """What ``n`` Monte Carlo samples would take in this process: a probe of one block of them, timed."""
+    import time
+
+    from .metrics import BLOCK
+
+    probe = sample_tolerances(basis, tol, min(n, BLOCK), np.random.default_rng(tol.seed))
+    t0 = time.perf_counter()
+    _evaluate_chunk(ev, probe)
+    return (time.perf_counter() - t0) * n / max(1, min(n, BLOCK))
+
+
 def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True,
                  samples: int | None = None) -> EnvelopeResult:
     """Evaluate every design of ``study``; ``samples`` overrides the file's Monte Carlo count.
@@ -91,7 +104,10 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
                      "tolerances.samples" if samples is None else "--samples", f"{n} Monte Carlo samples of design {dname}")
         rng = np.random.default_rng(tol.seed)
         mc = sample_tolerances(basis, tol, n, rng)
-        parts = map_chunks(_evaluate_chunk, ev, split_samples(mc, ev.designs_per_chunk()), scheduler, workers, label=f"envelope {dname}", progress=progress)
+        chunks = split_samples(mc, ev.designs_per_chunk())
+        # A local pool costs its start; samples that take less than that in this process stay here.
+        pool = scheduler or worth_a_pool(_seconds_in_process(ev, basis, tol, n), workers)
+        parts = map_chunks(_evaluate_chunk, ev, chunks, scheduler, workers if pool else 1, label=f"envelope {dname}", progress=progress)
         raw = concat_metrics(parts)
         steps = _step_metrics(study, entry, raw, design, progress) if any(
             r.kind.needs_tuning and (r.designs is None or dname in r.designs) for r in study.requirements) else {}
@@ -235,9 +251,8 @@ def _step_metrics(study: EnvelopeStudy, entry: DesignEntry, raw: MotionMetrics, 
         for posture in spec.postures_rad:
             cmd = step_command(spec.amplitude_rad, spec.duration_s, p.sample_period_s, posture, spec.t_step_s)
             r = simulate(p, load, (g.kp, g.ki, g.kd), np.repeat(cmd[:, None], S, axis=1))
-            for b in range(S):
-                sm = compute_step_metrics(r.t_s, r.position_rad[:, b], posture, spec)
-                ts[b] = max(ts[b], sm.settling_time_s if sm.settled else math.inf)
-                sse[b] = max(sse[b], sm.steady_state_error_rad)
+            sm = compute_step_metrics_batch(r.t_s, r.position_rad, np.full(S, posture), spec)  # every sample's response at once
+            ts = np.maximum(ts, np.where(sm["settled"], sm["settling_time_s"], math.inf))
+            sse = np.maximum(sse, sm["steady_state_error_rad"])
         out[j] = {"settling_time_s": ts, "steady_state_error_rad": sse}
     return out
