@@ -15,8 +15,8 @@ Usage: python benchmarks/sweep.py [--designs N] [--quick]
    the top of this file, before numpy is imported), so the ratio is per core. The two sides
    are *interleaved* (loop, batched, loop, batched, ... each side's best rate kept) so that a
    change of the machine's speed during the run (another process, the CPU clock) hits both
-   sides alike instead of one; then the same gauge runs again beside a CPU-bound burner
-   process, and the two ratios should agree (a ratio that moves under load is not a ratio).
+   sides alike instead of one; then the same gauge runs again beside one CPU-bound burner
+   process per core (the gauge shares its core with one), and the two ratios should agree (a ratio that moves under load is not a ratio).
 2. The big sweep in a fresh process: the shipped sweep rewritten to 100 tilt heights (the
    kinematic axis: 100 variants, each its own regressor) x N/100 pose-module masses, two servo
    choices, its table written as Parquet. Wall time, designs per second, and the peak memory of
@@ -61,7 +61,7 @@ MASS_RANGE_KG = (0.2, 1.16)
 TILT_RANGE_M = (0.182, 0.30)
 TILT_STEPS = 100
 DWELL_S = 1.0  # the shipped sweep's rms_torque dwell
-CORES = 2
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def settings(quick: bool, designs: int | None) -> dict:
@@ -107,7 +107,7 @@ class Gauge:
         self.q, self.v, self.a = ss.arrays()
         self.grid = np.concatenate(ss.grid)
         self.grid_motion = np.concatenate([np.full(len(g), i) for i, g in enumerate(ss.grid)])
-        self.grid_w = np.concatenate([_trapezoid_weights(t) for t in ss.grid_t])
+        self.grid_t = ss.grid_t
         self.quad = np.concatenate([r for r, _ in ss.quadrature])
         self.quad_w = np.concatenate([w for _, w in ss.quadrature])
         self.dwell = np.array(ss.dwell)
@@ -147,7 +147,7 @@ class Gauge:
             sq = self.quad_w @ tq**2 + DWELL_S * np.sum(tau[self.dwell] ** 2, axis=0)
             cur = ts / c["kt"]
             power = np.sum(np.maximum(cur**2 * c["R"] + c["ke"] * vg * cur, 0.0), axis=1)
-            energy = np.bincount(self.grid_motion, weights=self.grid_w * power, minlength=len(self.motions))
+            energy = np.array([np.trapezoid(power[self.grid_motion == m], t) for m, t in enumerate(self.grid_t)])
             hold = np.sum((tau[self.postures] / c["kt"]) ** 2 * c["R"], axis=1)
             out[s] = dict(peak_torque_Nm=np.abs(ts).max(axis=0), torque_speed_use=use.max(axis=0),
                           rms_torque_Nm=np.sqrt(sq / self.duty_s), holding_power_W=float(hold.max()), energy_J=energy)
@@ -210,15 +210,6 @@ class Gauge:
         return max(loop), max(batch)
 
 
-def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
-    w = np.zeros(len(t))
-    if len(t) > 1:
-        dt = np.diff(t)
-        w[:-1] += dt / 2
-        w[1:] += dt / 2
-    return w
-
-
 def run_gauge(cfg: dict) -> Gauge:
     g = Gauge()
     U = g.ev.regressor.U
@@ -231,15 +222,18 @@ def run_gauge(cfg: dict) -> Gauge:
     g.loop_rate(0.1)
     ratios = []
     for label in ("idle", "under load"):
-        burner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if label == "under load" else None
+        # As many CPU-bound burners as cores: the gauge then shares its core with one.
+        burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(CORES)] if label == "under load" else []
         try:
             loop, batch = g.interleaved(cfg["side_s"], cfg["repeats"])
         finally:
-            if burner is not None:
-                burner.kill()
-                burner.wait()
+            for b in burners:
+                b.kill()
+                b.wait()
         ratios.append(batch / loop)
-        where = "beside a CPU-bound burner process" if burner else "machine as it is"
+        if not burners:
+            g.idle_batched_rate = batch
+        where = f"beside {CORES} CPU-bound burner processes, one per core" if burners else "machine as it is"
         print(f"   {label} ({where}; interleaved, best of {cfg['repeats']} each, >= {cfg['side_s']} s a side):")
         print(f"     loop of pin.rnea + numpy      : {loop:12,.0f} designs/s")
         print(f"     batched (ev + finish_metrics) : {batch:12,.0f} designs/s")
@@ -468,7 +462,14 @@ def physical_floor(sweep: dict, gauge: Gauge) -> None:
     print(f"   dense GEMM floor : {gemm_s:8.3g} s  ({sweep['points']:,} designs x 2 x {U.shape[0]:,} x {U.shape[1]} flops "
           f"on {CORES} cores); sweep wall / floor = {wall / gemm_s:,.1f}")
     print(f"   table floor      : {table_s:8.3g} s  ({sweep['rows']:,} rows x {row_bytes} B); sweep wall / floor = {wall / table_s:,.0f}")
-    print("   (below 1 against the GEMM floor: the pruned reduction did less than a dense product of every sample would)")
+    floor_rate = gflops * 1e9 / (2 * U.shape[0] * U.shape[1])
+    rate = getattr(gauge, "idle_batched_rate", None)
+    if rate:
+        print(f"   per core, the reduction alone: {rate:,.0f} designs/s (the gauge's batched side, idle) against "
+              f"{floor_rate:,.0f} designs/s for the dense product of every sample alone, metrics not counted "
+              f"(floor rate / reduction rate = {floor_rate / rate:.2f}; below 1 would mean the pruning does less than that product)")
+    print("   the sweep's wall also holds what no floor counts: each of its variants built (model, motions, clearance along "
+          "them, regressor), the table encoded and written")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -501,7 +502,7 @@ def run_envelopes(cfg: dict, tmp: Path) -> None:
     no_gaze = tmp / "envelope_no_gaze.toml"
     no_gaze.write_text(absolute_paths(without_table(shipped.read_text(), "[requirements.gaze_error]")))
     S = cfg["mc_samples"]
-    print(f"4. Envelope check of the shipped BBCPD, fresh process, {CORES} cores (wall includes imports and tuning its servos):")
+    print(f"4. Envelope check of the shipped BBCPD, fresh process, {CORES} cores (wall includes imports; the shipped gains are checked, not tuned):")
     cases = ([("shipped envelope.toml", shipped)] if cfg["with_gaze"] else []) + [("without [requirements.gaze_error]", no_gaze)]
     for label, path in cases:
         walls = {}

@@ -48,7 +48,7 @@ from .metrics import ServoTerms, build_evaluator, finish_metrics
 from .motions import build_motions
 from .requirements import NEEDS_COLLISION, passes, requirement_values
 from .sweep_file import SweepStudy, check_table_fits
-from .sweep_table import PER_JOINT_DESIGN, PER_JOINT_SERVO, Coded, TableWriter, read_table
+from .sweep_table import PER_JOINT_DESIGN, PER_JOINT_SERVO, Coded, TableWriter, column_names, read_table
 
 TASK_POINTS = 20000
 """Inertial points of one variant per task: a task's rows (two servo choices: 40,000) are a few MB."""
@@ -200,7 +200,7 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
 
     feasible = np.zeros((n, S), bool)
     failed = np.zeros((n, S), np.int32)  # codes into failed_names; 0: none failed
-    failed_names = [""]
+    failed_names = {"": 0}
     shape = ()
     if ok.any():
         ev = var.evaluator
@@ -237,21 +237,18 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
             verdicts += [(req.name, passes(np.full(sel.size, var.clearance_m), req.absolute_limit, at_least=True))
                          for req in study.requirements if req.name in NEEDS_COLLISION]
             fails = np.stack([~v for _, v in verdicts], axis=1) if verdicts else np.zeros((sel.size, 0), bool)
-            pattern = fails.astype(np.int64) @ (1 << np.arange(fails.shape[1], dtype=np.int64)) if fails.shape[1] else np.zeros(sel.size, np.int64)
-            patterns, which = np.unique(pattern, return_inverse=True)
-            names = [" ".join(nm for k, (nm, _) in enumerate(verdicts) if (int(pat) >> k) & 1) for pat in patterns]
-            codes = np.array([failed_names.index(nm) if nm in failed_names else failed_names.append(nm) or len(failed_names) - 1
-                              for nm in names], np.int32)
+            patterns, which = np.unique(fails, axis=0, return_inverse=True)
+            names = [" ".join(nm for (nm, _), f in zip(verdicts, pat) if f) for pat in patterns]
+            codes = np.array([failed_names.setdefault(nm, len(failed_names)) for nm in names], np.int32)
             failed[ok, i] = codes[which.ravel()]
             feasible[ok, i] = ~fails.any(axis=1)
         reg = ev.regressor
         shape = (reg.U.shape[0], int(reg.columns.size), reg.rank)
-    else:
-        for name in ["total_mass_kg"] + [f"{k}.{j}" for j in sh.joints for k in PER_JOINT_DESIGN] + \
-                [f"{k}.{j}" for k in PER_JOINT_SERVO for j in sh.joints] + ["holding_power_W", "gaze_shift_energy_J", "min_clearance_mm"]:
-            cols[name] = np.full(rows, np.nan)
+    else:  # no physical point: every number NaN
+        for name in column_names(tuple(a.path for a in study.axes), sh.joints):
+            cols.setdefault(name, np.full(rows, np.nan))
     cols["feasible"] = feasible.ravel()
-    cols["failed"] = Coded(failed.ravel(), failed_names)
+    cols["failed"] = Coded(failed.ravel(), list(failed_names))
     counts = {s: (int(ok.sum()), int(feasible[:, i].sum())) for i, s in enumerate(sh.servo_sets)}
     skipped = {}
     counted = np.bincount(code.ravel(), minlength=len(why))
