@@ -357,13 +357,13 @@ def sweep_section(res, study) -> ReportPiece:
     L.append("")
     L.append(f"![{res.title}](figures/{study.figure})")
     L.append("")
-    ok = (c["status"] == "ok").to_numpy()
-    feasible = c["feasible"].to_numpy().astype(bool)
-    D = c["com_distance_m.tilt"].to_numpy()
-    m = c["load_mass_kg.tilt"].to_numpy()
+    ok = np.asarray(c["status"] == "ok")
+    feasible = np.asarray(c["feasible"]).astype(bool)
+    D = np.asarray(c["com_distance_m.tilt"])
+    m = np.asarray(c["load_mass_kg.tilt"])
     rows = []
     for s in res.servos:
-        sel = ok & (c["servo"] == s).to_numpy()
+        sel = ok & np.asarray(c["servo"] == s)
         feas = sel & feasible
         small_D = feas & (D <= 0.01)
         rows.append([f"`{s}`", f"{np.mean(feasible[sel]):.1%}", f"{fmt(D[feas].max() * 1e3) if feas.any() else '–'} mm",

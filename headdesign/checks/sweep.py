@@ -293,7 +293,7 @@ class SweepResult:
     def columns(self) -> dict:
         """``{column: numpy array}`` of the whole table, read into memory."""
         df = self.table()
-        return {c: df[c].to_numpy() for c in df.columns}
+        return {c: np.asarray(df[c]) for c in df.columns}
 
     @property
     def n_skipped(self) -> int:
@@ -323,17 +323,17 @@ class SweepResult:
                          "rms_torque_Nm.tilt", "feasible"])
         step = max(1, math.ceil(len(df) / (self.PLOT_POINTS * max(1, len(self.servos)))))
         df = df.iloc[::step]
-        ok = (df["status"] == "ok").to_numpy()
-        servo = df["servo"].to_numpy()
+        ok = np.asarray(df["status"] == "ok")
+        servo = np.asarray(df["servo"])
         first = ok & (servo == self.servos[0])
         ncol = max(2, len(self.servos))
         fig, axs = plt.subplots(2, ncol, figsize=(4.6 * ncol, 8), squeeze=False)
-        D = df["com_distance_m.tilt"].to_numpy() * 1e3
-        mass = df["load_mass_kg.tilt"].to_numpy()
+        D = np.asarray(df["com_distance_m.tilt"]) * 1e3
+        mass = np.asarray(df["load_mass_kg.tilt"])
         thin = f", every {step}th row" if step > 1 else ""
         for ax, key, label in ((axs[0, 0], "peak_torque_Nm.tilt", "peak tilt servo torque (N·m)"),
                                (axs[0, 1], "rms_torque_Nm.tilt", "RMS tilt servo torque, duty cycle (N·m)")):
-            sc = ax.scatter(D[first], df[key].to_numpy()[first], c=mass[first], s=6, cmap="viridis", rasterized=True)
+            sc = ax.scatter(D[first], np.asarray(df[key])[first], c=mass[first], s=6, cmap="viridis", rasterized=True)
             ax.set_xlabel("tilt-load CoM offset D (mm)")
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
@@ -341,7 +341,7 @@ class SweepResult:
             ax.set_title(f"{self.title}\n(servo torque with {self.servos[0]}{thin})", fontsize=9)
         for ax in axs[0, 2:]:
             ax.axis("off")
-        feasible = df["feasible"].to_numpy().astype(bool)
+        feasible = np.asarray(df["feasible"]).astype(bool)
         for k, s in enumerate(self.servos):
             ax = axs[1, k]
             sel = ok & (servo == s)
