@@ -73,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("designs", nargs="+", metavar="DESIGN.toml")
     u.add_argument("-o", "--output", default="urdf", help="output folder (default: urdf/)")
     u.add_argument("--check", action="store_true", help="compare with the files in the output folder instead of writing; exit 1 on any difference")
+    u.add_argument("--glb", action="store_true", help="also write OUT/<design>.glb: the assembled design as glTF, a node per link, metres")
+    u.add_argument("--stl", action="store_true", help="also write OUT/<design>.stl: the assembled design as one mesh, metres")
+    u.add_argument("--at", type=pairs(float, "JOINT=DEG"), metavar="JOINT=DEG,...",
+                   help="the joint state the 3-D models show, degrees (default: every joint at 0)")
     common(u)
     u.set_defaults(func=cmd_urdf)
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+from ..errors import DesignError, InputError
 from ._common import EXIT_FAILED, EXIT_OK, say
 
 
@@ -20,9 +23,28 @@ def cmd_urdf(args) -> int:
         return EXIT_OK
     outputs = Outputs()
     stage_urdfs(designs, args.output, outputs)
+    fmts = [f for f in ("glb", "stl") if getattr(args, f)]
+    if args.at and not fmts:
+        raise InputError(None, "--at", "the joint state is for the 3-D models: give --glb or --stl too")
+    for d in designs if fmts else ():
+        stage_models(d, args.output, outputs, fmts, {j: math.radians(v) for j, v in (args.at or {}).items()})
     for p in outputs.commit():
         say(f"wrote {p}", args.quiet)
     return EXIT_OK
+
+
+def stage_models(design, out_dir, outputs, fmts, q_rad: dict) -> None:
+    """The assembled design at ``q_rad`` as 3-D models (``fmts``: "glb", "stl"), staged in ``outputs``."""
+    from ..design.scene3d import assembled_scene, model_path, scene_bytes
+
+    try:
+        scene = assembled_scene(design, q_rad)
+    except DesignError as e:
+        if e.field.startswith("joints"):  # the joint state came from the flag
+            raise InputError(None, "--at", f"{design.name}: {e.reason}") from None
+        raise
+    for f in fmts:
+        outputs.add_bytes(model_path(design, out_dir, f), scene_bytes(scene, f))
 
 
 def stage_urdfs(designs, out_dir, outputs) -> None:
