@@ -20,7 +20,7 @@ STAGES = {
     # foundation: used by every stage, imports none
     "headdesign": 0, "headdesign.errors": 0, "headdesign._io": 0, "headdesign._toml": 0, "headdesign._csv": 0, "headdesign.parallel": 0,
     "headdesign._signals": 0, "headdesign._markdown": 0, "headdesign._shared": 0,
-    "headdesign._console": 9, "headdesign.__main__": 10,
+    "headdesign._console": 10, "headdesign.__main__": 11,
     "headdesign.design": 1,
     "headdesign.optimal_gaze": 1,
     "headdesign.dynamics": 2,
@@ -28,8 +28,9 @@ STAGES = {
     "headdesign.servo": 4,
     "headdesign.gaze": 5,
     "headdesign.checks": 6,
-    "headdesign.report": 7,
-    "headdesign.cli": 8,
+    "headdesign.drawing": 7,
+    "headdesign.report": 8,
+    "headdesign.cli": 9,
 }
 """Rank of each stage: a module may import its own stage and lower ranks only."""
 

@@ -12,8 +12,10 @@ from .design_file import load_design
 from .urdf_design import UrdfDesign
 
 
-def design_section(design_paths) -> ReportPiece:
-    """Per-design masses and per-link inertias from the parameters (Pinocchio merges links)."""
+def design_section(design_paths, drawings: dict | None = None) -> ReportPiece:
+    """Per-design masses and per-link inertias from the parameters (Pinocchio merges links);
+    ``drawings``: {design path: (figure name, its caption)} shown at the top of its section."""
+    drawings = drawings or {}
     lines = ["## The designs", ""]
     lines.append(
         "The designs built from parts name a component catalogue (the shipped ones `studies/designs/catalogue.toml`, "
@@ -32,6 +34,9 @@ def design_section(design_paths) -> ReportPiece:
         asm = build_assembly(d)
         lines.append(f"### `{d.name}` — {d.principle}")
         lines.append("")
+        if p in drawings:
+            name, caption = drawings[p]
+            lines += [f"![{d.name}: front, side and top views](figures/{name})", "", caption, ""]
         lines.append(f"{d.description}. Source: `{display_path(p)}`; URDF: `urdf/{d.name}.urdf`; "
                      f"total mass {fmt(asm.total_mass_kg)} kg.")
         lines.append("")

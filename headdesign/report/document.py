@@ -89,6 +89,31 @@ def explains(studies) -> list[bool]:
     return [k == first for k in range(len(studies))]
 
 
+def design_drawings(design_files) -> tuple[dict, dict]:
+    """Each design's drawing (:mod:`headdesign.drawing`): ({path: (figure name, caption)},
+    {figure name: figure}). A design without a tilt (a URDF neck of another layout) has none."""
+    from ..design import load_design
+    from ..design.urdf_design import UrdfDesign
+    from ..drawing import draw_design
+
+    captions, figures = {}, {}
+    for p in design_files:
+        d = load_design(p)
+        if isinstance(d, UrdfDesign):
+            continue
+        dr = draw_design(d)
+        name = f"drawing_{d.name}.png"
+        figures[name] = dr.figure
+        worst = min(dr.postures.values(), key=lambda q: q.clearance_m)
+        captions[p] = (f"Drawn from `urdf/{d.name}.urdf`'s own geometry: the tilt load's centre of mass (red) is "
+                       f"{dr.D_m * 1e3:.2f} mm from the tilt axis (D, Pinocchio's subtree CoM; the torque study's D is the same "
+                       f"quantity by the composite inertia), the pan axes {dr.pan_offset_m * 1e3:.1f} mm each side of the centre, "
+                       f"the tilt shaft {dr.tilt_height_m * 1e3:.1f} mm above the transmission frame's inner bottom; the smallest clearance over the three postures drawn is "
+                       f"{worst.clearance_m * 1e3:.1f} mm ({worst.clearance_pair[0]} – {worst.clearance_pair[1]}"
+                       f"{', an interference' if worst.clearance_m <= 0 else ''}).")
+    return captions, figures
+
+
 def stage_report(results, design_files, out_dir: str | Path, outputs: Outputs, pieces: dict | None = None) -> Path:
     """Render the report (``out_dir/README.md``, its figures and data) into ``outputs`` from
     ``results`` (a list of (study, result)); returns the README's path. ``pieces``: sections
@@ -99,7 +124,9 @@ def stage_report(results, design_files, out_dir: str | Path, outputs: Outputs, p
     studies = [s for s, _ in results]
     pids = [r for s, r in results if isinstance(s, PidStudy)]
     flags = explains(studies)
-    ordered = [design_section(design_files)]
+    drawings, drawn = design_drawings(design_files)
+    ordered = [design_section(design_files, drawings)]
+    ordered[0].figures.update(drawn)
     for k, (s, r) in enumerate(results):
         piece = pieces.get(k) or render_section(s, r, flags[k], pids)
         if isinstance(s, Fig12Study):
