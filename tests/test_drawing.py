@@ -75,6 +75,24 @@ def test_the_dimensions_are_the_design_files(drawings, name):
     assert dr.tilt_height_m == pytest.approx(d.get("layout.tilt_axis_height_m"), abs=1e-6)  # a CAD frame's STL: float32
 
 
+def test_the_design_section_carries_each_drawing():
+    """The report's design section, put together as the report does: each design's drawing at
+    the top of its section, with its numbers in the caption."""
+    import matplotlib.pyplot as plt
+
+    from headdesign.design.report_section import design_section
+    from headdesign.report.document import design_drawings
+
+    files = [DESIGNS / "low_cog.toml"]
+    captions, figures = design_drawings(files)
+    piece = design_section(files, captions)
+    head = piece.markdown.split("### `low_cog`", 1)[1].split("\n", 1)[1]  # below the heading line
+    assert head.lstrip().startswith("![low_cog: front, side and top views](figures/drawing_low_cog.png)")
+    assert "145.21 mm from the tilt axis" in head and "an interference" in head
+    for f in figures.values():
+        plt.close(f)
+
+
 def test_the_report_shows_a_drawing_per_design():
     text = (ROOT / "report" / "README.md").read_text(encoding="utf-8")
     for name in ("bbcpd", "low_cog", "bbcpd_cad"):

@@ -105,7 +105,7 @@ def design_drawings(design_files) -> tuple[dict, dict]:
         name = f"drawing_{d.name}.png"
         figures[name] = dr.figure
         worst = min(dr.postures.values(), key=lambda q: q.clearance_m)
-        captions[p] = (f"Drawn from `urdf/{d.name}.urdf`'s own geometry: the tilt load's centre of mass (red) is "
+        captions[p] = (name, f"Drawn from `urdf/{d.name}.urdf`'s own geometry: the tilt load's centre of mass (red) is "
                        f"{dr.D_m * 1e3:.2f} mm from the tilt axis (D, Pinocchio's subtree CoM; the torque study's D is the same "
                        f"quantity by the composite inertia), the pan axes {dr.pan_offset_m * 1e3:.1f} mm each side of the centre, "
                        f"the tilt shaft {dr.tilt_height_m * 1e3:.1f} mm above the transmission frame's inner bottom; the smallest clearance over the three postures drawn is "
