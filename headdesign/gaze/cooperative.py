@@ -226,9 +226,14 @@ def redetect(model: Rig, template, t_at, start_cmd, cmd, img, w_t: int):
     try:
         new_r = refine_match(img["left"], img["right"], new_l,
                              np.array(I.match_in_band(img["left"], img["right"], np.round(new_l), w_t)[:2]) + (new_l - np.round(new_l)), w_t)
+        # The checks the first detection passed (interest_point): the right match matches back
+        # to the left point, and lies on its epipolar line; a repetitive texture fails them.
+        back = np.array(I.match_in_band(img["right"], img["left"], np.round(new_r), w_t)[:2]) + (new_r - np.round(new_r))
     except ValueError:
         return None
     if new_r is None or max(np.linalg.norm(f - c) for f in (new_l, new_r)) > MAX_CORRECTION_PX:
+        return None
+    if np.linalg.norm(back - new_l) > 1.0 or not epipolar_check(model, cmd)(new_l, new_r):
         return None
     return new_l, new_r
 
