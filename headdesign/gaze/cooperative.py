@@ -226,14 +226,16 @@ def redetect(model: Rig, template, t_at, start_cmd, cmd, img, w_t: int):
     try:
         new_r = refine_match(img["left"], img["right"], new_l,
                              np.array(I.match_in_band(img["left"], img["right"], np.round(new_l), w_t)[:2]) + (new_l - np.round(new_l)), w_t)
-        # The checks the first detection passed (interest_point): the right match matches back
-        # to the left point, and lies on its epipolar line; a repetitive texture fails them.
+        # The right match must match back to the left point, as the first detection's did
+        # (interest_point): a repetitive texture fails it. (Not the epipolar line as well: the
+        # line is the believed calibration's, and a sample whose calibration is a few pixels off
+        # would lose good corrections to it.)
         back = np.array(I.match_in_band(img["right"], img["left"], np.round(new_r), w_t)[:2]) + (new_r - np.round(new_r))
     except ValueError:
         return None
     if new_r is None or max(np.linalg.norm(f - c) for f in (new_l, new_r)) > MAX_CORRECTION_PX:
         return None
-    if np.linalg.norm(back - new_l) > 1.0 or not epipolar_check(model, cmd)(new_l, new_r):
+    if np.linalg.norm(back - new_l) > 1.0:
         return None
     return new_l, new_r
 
