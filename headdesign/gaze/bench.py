@@ -13,6 +13,8 @@ initial position (:func:`headdesign.gaze.calibrate._in_view`), or the rings
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 
 from ..design import JOINTS
@@ -39,7 +41,7 @@ class VirtualBench:
         self.servos = dict(servos)
         self.directions = {j: int(directions.get(j, 1)) for j in JOINTS}
         self.truth = Rig(head, study.intrinsics, study.rig_errors)
-        self._rng = np.random.default_rng(seed)
+        self._seed = int(seed)
         board = C.Board(square_m=study.board_square_m, distance_m=study.board_distance_m)
         rings = C.ring_planes(self.truth, calibration_distance_m)
         self.scenes = {"board": {side: [board.plane(C._in_view(self.truth, side, board.distance_m))] for side in SIDES},
@@ -119,16 +121,18 @@ class VirtualBench:
 
     def render(self, side: str) -> np.ndarray:
         """The ``side`` camera's frame now, RGB ``uint8``: the bench seen from where the head
-        stands. While nothing changes (the head at rest, the same scene, the same pose modules)
-        the last frame is given again, its sensor noise and all — each image the calibration
-        and the gaze take is one frame, so one noise draw per view — and the emulator spends no
-        CPU on a bench at rest."""
+        stands. Its sensor noise is drawn from the view itself (the bench's seed, the scene, the
+        shafts' true angles, the side): the same view gives the same frame, however many frames
+        the streams took while the head moved (a count that changes with the host's load, and
+        with it every later draw of a shared generator). While nothing changes the last frame is
+        given again, and the emulator spends no CPU on a bench at rest."""
         q = self.true_q()
         key = (self.showing, q.tobytes())
         last = self._last.get(side)
         if last is not None and last[0] == key:
             return last[1]
-        kw = self.study.render_kw(self._rng)
+        view = zlib.crc32(repr((self.showing, side)).encode() + q.tobytes())
+        kw = self.study.render_kw(np.random.default_rng([self._seed, view]))
         img = S.render(self.scenes[self.showing][side], self.truth.intrinsics, *self.truth.world_to_camera(side, q), **kw)
         self._last[side] = (key, img)
         return img
