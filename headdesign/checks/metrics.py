@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from .._frozen import freeze_fields
 from ..dynamics import InertialBasis, Regressor, RobotModel, build_regressor
-from .reduce import build_joint_rows
+from .reduce import block_box, build_joint_rows, holding_power, reduce_joint, torque_floor
 
 BLOCK = 256
 """Designs reduced together: the box their bounds are taken over (:mod:`headdesign.checks.reduce`)."""
@@ -293,8 +293,6 @@ class Evaluator:
 
     def metrics(self, params: np.ndarray, total_mass: np.ndarray) -> MotionMetrics:
         """Metrics of the designs of ``params`` (N, 10·n_bodies), reduced together."""
-        from .reduce import block_box, holding_power, reduce_joint, torque_floor
-
         beta = self.regressor.base_parameters(params)  # (r, N)
         box = block_box(beta)
         ss = self.samples

@@ -42,39 +42,37 @@ _WIDEN = 1e-11
 _KEEP = 1e-9
 """Relative lowering of every keep threshold."""
 FLOOR = 1e-12
-"""Maxima below this fraction of a joint's torque scale (the largest ``|U_k|·|β| + |σ_k|`` of its
-rows: what round-off in its torques amounts to) are reported as their bound, not evaluated: a
+"""Maxima below this fraction of the block's torque scale (the largest ``|U_k|·|β| + |σ_k|`` of any
+row of any joint: round-off in the base parameters is relative to the whole regressor, see
+:func:`torque_floor`) are reported as their bound, not evaluated: a
 joint the motion does not load (a pan whose camera's CoM is on its axis, in a tilt-only run)
 has torques of pure round-off at every sample, and every sample would tie for the maximum."""
 
 
 @dataclass(frozen=True)
 class SquareForm:
-    """``Σ_k w_k (U_k β + σ_k)² = ‖R β + d‖² + c`` for one joint over one set of weighted rows,
-    one ``(d, c)`` per servo. ``R``: (r, r); ``d``: {servo: (r,)}; ``c``: {servo: float}."""
+    """``Σ_k w_k (U_k β + σ_k)² = ‖R β + d‖² + c`` for one servo on one joint over one set of
+    weighted rows. ``R``: (r, r); ``d``: (r,); ``c``: a float ≥ 0."""
 
     R: np.ndarray
-    d: dict
-    c: dict
+    d: np.ndarray
+    c: float
 
     def __post_init__(self):
         freeze_fields(self)
 
-    def value(self, servo: str, beta: np.ndarray) -> np.ndarray:
-        y = self.R @ beta + self.d[servo][:, None]
-        return np.einsum("ij,ij->j", y, y) + self.c[servo]
+    def value(self, beta: np.ndarray) -> np.ndarray:
+        y = self.R @ beta + self.d[:, None]
+        return np.einsum("ij,ij->j", y, y) + self.c
 
 
-def square_form(U: np.ndarray, w: np.ndarray, sigmas: dict) -> SquareForm:
-    """The form of ``Σ w (U β + σ)²`` for each ``σ`` of ``sigmas`` ({servo: (K,)})."""
+def square_form(U: np.ndarray, w: np.ndarray, sigma: np.ndarray) -> SquareForm:
+    """The form of ``Σ w (U β + σ)²``."""
     sw = np.sqrt(w)
     Q, R = np.linalg.qr(sw[:, None] * U)
-    d, c = {}, {}
-    for s, sig in sigmas.items():
-        ws = sw * sig
-        d[s] = Q.T @ ws
-        c[s] = max(0.0, float(ws @ ws - d[s] @ d[s]))
-    return SquareForm(R, d, c)
+    ws = sw * sigma
+    d = Q.T @ ws
+    return SquareForm(R, d, max(0.0, float(ws @ ws - d @ d)))
 
 
 @dataclass(frozen=True)
@@ -164,6 +162,9 @@ def build_joint_rows(U: np.ndarray, samples, joints: tuple, servo_sets: dict) ->
     grid = np.concatenate(ss.grid)
     weight = np.concatenate([_trapezoid_weights(t) for t in ss.grid_t])
     motion = np.concatenate([np.full(len(g), i) for i, g in enumerate(ss.grid)])
+    of_motion = [motion == m_i for m_i in range(len(ss.grid))]
+    qrows = np.concatenate([r for r, _ in ss.quadrature])
+    qw = np.concatenate([w for _, w in ss.quadrature])
     out = {}
     for k, j in enumerate(joints):
         Ug = np.ascontiguousarray(U3[grid, k])
@@ -184,14 +185,11 @@ def build_joint_rows(U: np.ndarray, samples, joints: tuple, servo_sets: dict) ->
             brk = np.minimum(sv.stall_torque_Nm * (1 + w_abs / sv.no_load_speed_rad_s), sv.max_torque_Nm)
             e = sv.emf_Vs_rad / sv.torque_per_amp_Nm_A
             e_sq, e_lin = [], []
-            for m_i, rows in enumerate(ss.grid):
-                sel = motion == m_i
+            for sel in of_motion:
                 w = weight[sel]
-                e_sq.append(square_form(Ug[sel], w, {"": sigma[sel]}))
+                e_sq.append(square_form(Ug[sel], w, sigma[sel]))
                 wv = e * w * vg[sel]
                 e_lin.append((Ug[sel].T @ wv, float(wv @ sigma[sel])))
-            qrows = np.concatenate([r for r, _ in ss.quadrature])
-            qw = np.concatenate([w for _, w in ss.quadrature])
             torque = np.column_stack([Ug, sigma])
             unbounded = mot <= 0
             inv_m = np.where(unbounded, 0.0, 1 / np.where(unbounded, 1.0, mot))
@@ -202,7 +200,7 @@ def build_joint_rows(U: np.ndarray, samples, joints: tuple, servo_sets: dict) ->
             sb = np.where(unbounded, 0.0, sb)
             servos[set_name] = ServoRows(sigma, mot, brk, unbounded, torque, sa[:, None] * torque, sb[:, None] * torque,
                                          sv.resistance_ohm / sv.torque_per_amp_Nm_A**2, e,
-                                         tuple(e_sq), tuple(e_lin), square_form(U3[qrows, k], qw, {"": own(qrows)}))
+                                         tuple(e_sq), tuple(e_lin), square_form(U3[qrows, k], qw, own(qrows)))
         ra, r0, r90 = ss.load_rows[j]
         out[j] = JointRows(Ug, np.abs(Ug), vg, weight, motion, np.ascontiguousarray(U3[list(ss.dwell), k]), Up, np.abs(Up),
                            np.ascontiguousarray(U3[[ra, r0, r90], k]), servos)
@@ -347,10 +345,10 @@ def reduce_joint(rows: JointRows, beta: np.ndarray, box: Box, n_motions: int, fl
         E = np.empty((n_motions, beta.shape[1]))
         for m_i in range(n_motions):
             g, g0 = sr.energy_linear[m_i]
-            E[m_i] = sr.copper * sr.energy_square[m_i].value("", beta) + g @ beta + g0
+            E[m_i] = sr.copper * sr.energy_square[m_i].value(beta) + g @ beta + g0
             E[m_i] -= neg[rows.motion[ineg] == m_i].sum(axis=0)
         energy[s] = E
-        rms_sq[s] = sr.rms_square.value("", beta)
+        rms_sq[s] = sr.rms_square.value(beta)
         end_sq[s] = np.sum(end**2, axis=0)  # at rest: the servo adds nothing (q̇ = q̈ = 0)
     return JointReduction(peak, use, energy, rms_sq, end_sq, rows.load @ beta)
 
@@ -363,15 +361,16 @@ def holding_power(joint_rows: dict, sets, beta: np.ndarray, box: Box) -> dict:
     bounds = {j: box.bounds(r.postures, r.postures_abs) for j, r in joint_rows.items()}
     keep = {}
     for s in sets:
+        driven = [j for j, r in joint_rows.items() if s in r.servos]
+        if not driven:
+            continue
         lo_sum = hi_sum = 0.0
-        for j, r in joint_rows.items():
-            if s in r.servos:
-                c, rho = bounds[j]
-                alo, ahi = _abs_bounds(c - rho, c + rho)
-                cu = r.servos[s].copper
-                lo_sum, hi_sum = lo_sum + cu * alo**2, hi_sum + cu * ahi**2
-        if not isinstance(lo_sum, float):
-            keep[s] = hi_sum >= lo_sum.max() * (1 - 1e-8)
+        for j in driven:
+            c, rho = bounds[j]
+            alo, ahi = _abs_bounds(c - rho, c + rho)
+            cu = joint_rows[j].servos[s].copper
+            lo_sum, hi_sum = lo_sum + cu * alo**2, hi_sum + cu * ahi**2
+        keep[s] = hi_sum >= lo_sum.max() * (1 - 1e-8)
     union = np.flatnonzero(np.logical_or.reduce(list(keep.values()))) if keep else np.zeros(0, int)
     F = {j: r.postures[union] @ beta for j, r in joint_rows.items() if any(s in r.servos for s in keep)}
     out = {}

@@ -111,8 +111,7 @@ class _Variant:
     evaluator: object = None
     motions: list = None
     clearance_m: float = math.nan
-    scale: np.ndarray = None
-    com_offset: np.ndarray = None
+    n_parts: int = 0
     axis_parts: list = None
     """Per inertial axis: (the parts it varies, their nominal value, CoM coordinate or None)."""
 
@@ -134,15 +133,13 @@ def _variant(sh: _Shared, v: int) -> _Variant:
     else:
         # Each inertial point is held to the varied design's parts (a smaller part holds less mass).
         built = _Variant(inertial_validity(d, sh.inertial, sh.in_grid))
-        if not built.reasons.all():
+        if (built.reasons == "").any():
             basis = build_inertial_basis(d)
             built.motions = build_motions(sh.study, basis.head)  # this variant's own (its cameras aim an optimal gaze shift)
             # Geometry is the kinematic variant's: its clearance holds for every inertial point of it.
             built.clearance_m = float(motion_set_clearance(d, built.motions).min_distance_m[0])
             built.evaluator = build_evaluator(basis, built.motions, sh.servo_sets, sh.study.dt_s, posture_steps=41)
-            P = len(basis.names)
-            built.scale = np.ones((1, P))
-            built.com_offset = np.zeros((1, P, 3))
+            built.n_parts = len(basis.names)
             built.axis_parts = [(basis.parts_of(a.component), d.get(a.path), a.com_index) for a in sh.inertial]
     while len(_VARIANTS) >= 2:
         _VARIANTS.pop(next(iter(_VARIANTS)))
@@ -205,8 +202,8 @@ def _sweep_chunk(sh: _Shared, task: _Task) -> _Chunk:
     if ok.any():
         ev = var.evaluator
         sel = pts[ok]
-        scale = np.repeat(var.scale, sel.size, axis=0)
-        co = np.repeat(var.com_offset, sel.size, axis=0)
+        scale = np.ones((sel.size, var.n_parts))
+        co = np.zeros((sel.size, var.n_parts, 3))
         for k, (idx, nominal, com) in enumerate(var.axis_parts):
             if com is None:
                 scale[:, idx] = (sh.in_grid[sel, k] / nominal)[:, None]

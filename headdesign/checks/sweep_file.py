@@ -26,7 +26,7 @@ from ..parallel import check_memory
 from ._servo_table import read_servo_models
 from .motions import read_motions
 from .requirements import read_requirements
-from .sweep_table import FORMATS
+from .sweep_table import FORMATS, bytes_per_row
 
 
 @dataclass(frozen=True)
@@ -177,11 +177,10 @@ def check_table_fits(study: "SweepStudy", out, fmt: str) -> None:
     uncompressed (:func:`headdesign.checks.sweep_table.bytes_per_row`), so it errs on the side of room."""
     import shutil
 
-    from .sweep_table import bytes_per_row
-
     rows = study.n_points * max(1, len(study.servos))
-    need = rows * bytes_per_row(tuple(a.path for a in study.axes), study.joints, fmt)
-    what = f"its table of {rows:,} rows needs about {_size(need)} (estimate, {bytes_per_row(tuple(a.path for a in study.axes), study.joints, fmt)} B a row uncompressed)"
+    per_row = bytes_per_row(tuple(a.path for a in study.axes), study.joints, fmt)
+    need = rows * per_row
+    what = f"its table of {rows:,} rows needs about {_size(need)} (estimate, {per_row} B a row uncompressed)"
     if out is None:
         check_memory(need, study.path, "axes", what + " in memory")
         return

@@ -18,7 +18,6 @@ FORMATS = {".parquet": "parquet", ".csv": "csv"}
 """Table formats by file suffix."""
 
 
-
 def table_format(name: str) -> str:
     """The format of a table file by its suffix."""
     return FORMATS[Path(name).suffix]
@@ -47,11 +46,6 @@ class Coded:
     def __init__(self, codes: np.ndarray, values: list[str]):
         self.codes = np.asarray(codes, np.int32)
         self.values = list(values)
-
-    @classmethod
-    def of(cls, strings) -> "Coded":
-        values, codes = np.unique(np.asarray(strings, dtype=object).astype(str), return_inverse=True)
-        return cls(codes.ravel(), [str(v) for v in values])
 
 
 def schema(axes: tuple[str, ...], joints: tuple[str, ...]):

@@ -37,7 +37,7 @@ def cmd_sweep(args) -> int:
 
     from .._io import Outputs, check_writable
     from ..checks import run_sweep
-    from ..checks.sweep_table import FORMATS
+    from ..checks.sweep_table import FORMATS, table_format
 
     study = study_of_kind(args.sweep, ("sweep",), "sweep")
     if args.output and Path(args.output).suffix not in FORMATS:
@@ -52,7 +52,7 @@ def cmd_sweep(args) -> int:
         # The table streams into a hidden file beside its target as the sweep runs; it takes
         # the target's name with the other outputs, or is removed.
         res = run_sweep(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
-                        out=outputs.stream(table), fmt=FORMATS[table.suffix])
+                        out=outputs.stream(table), fmt=table_format(table))
         fig = res.plot()
         outputs.add_figure(figure, fig)
         plt.close(fig)
