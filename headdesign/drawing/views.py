@@ -48,6 +48,8 @@ class Posture:
     clearance_m: float
     clearance_pair: tuple
     nearest_m: tuple
+    axes: dict
+    """{joint: (point, direction)} of each joint axis."""
     optical: dict = field(default_factory=dict)
     """{side: (origin, viewing direction)}"""
 
@@ -62,7 +64,9 @@ class Drawing:
         com_m: That CoM, base frame.
         tilt_axis: (point, direction) of the tilt axis at the initial position.
         pan_offset_m: Half the distance between the pan axes.
-        tilt_height_m: Height of the tilt axis above the base frame's origin.
+        tilt_height_m: Height of the tilt axis above the inner face of the transmission frame's
+            bottom bar (the design's ``layout.tilt_axis_height_m``), read off the geometry;
+            above the base frame's origin for a design without that link.
         postures: {"initial", "tilt at min", "tilt at max"}: :class:`Posture`.
     """
 
@@ -75,10 +79,8 @@ class Drawing:
     postures: dict
 
 
-def _posture(design, head, cm, q_rad: dict) -> Posture:
-    q = head.neutral()
-    for j, v in q_rad.items():
-        q[head.q_index(j)] = v
+def _posture(head, cm, q_rad: dict) -> Posture:
+    q = _q_of(head, q_rad)
     data = head.model.createData()
     pin.centerOfMass(head.model, data, q, True)  # every subtree's CoM, data.com[joint] in that joint's frame
     jid = head.joint_id("tilt") if "tilt" in head.joint_names else 0
@@ -90,6 +92,7 @@ def _posture(design, head, cm, q_rad: dict) -> Posture:
         if f < head.model.nframes:
             M = data.oMf[f]
             optical[s] = (M.translation.copy(), M.rotation[:, 2].copy())
+    axes = {j: head.joint_axis_world(j, q) for j in head.joint_names}
     cq = cm.neutral()
     for j, v in q_rad.items():
         if j in cm.joint_names:
@@ -99,17 +102,16 @@ def _posture(design, head, cm, q_rad: dict) -> Posture:
         k = int(np.argmin(d))
         r = cm.geom_data.distanceResults[k]
         near = (np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2()))
-        return Posture(q_rad, com, float(d[k]), cm.pairs[k], near, optical)
-    return Posture(q_rad, com, math.inf, ("", ""), (None, None), optical)
+        return Posture(q_rad, com, float(d[k]), cm.pairs[k], near, axes, optical)
+    return Posture(q_rad, com, math.inf, ("", ""), (None, None), axes, optical)
 
 
-def draw_design(design, dpi_scale: float = 1.0) -> Drawing:
+def draw_design(design) -> Drawing:
     """The drawing of ``design`` (a Design or a UrdfDesign with a tilt role)."""
     import matplotlib.pyplot as plt
 
     head = build_head_model(design)
     cm = collision_model_for_design(design)
-    axes_of = {j: head.joint_axis_world(j) for j in head.joint_names}
     tilt = "tilt" in head.joint_names
     lo = hi = 0.0
     if tilt:
@@ -119,7 +121,8 @@ def draw_design(design, dpi_scale: float = 1.0) -> Drawing:
     if tilt:
         states["tilt at min"] = {"tilt": lo}
         states["tilt at max"] = {"tilt": hi}
-    postures = {name: _posture(design, head, cm, q) for name, q in states.items()}
+    postures = {name: _posture(head, cm, q) for name, q in states.items()}
+    axes_of = postures["initial"].axes
     D = compute_load_properties(head, "tilt").D_m if tilt else math.nan
     pans = [axes_of[j][0] for j in ("left_pan", "right_pan") if j in axes_of]
     pan_offset = abs(pans[0][1] - pans[1][1]) / 2 if len(pans) == 2 else math.nan
@@ -132,14 +135,12 @@ def draw_design(design, dpi_scale: float = 1.0) -> Drawing:
         frame_bottom += design.catalogue.transmission_frame.bar_thickness_m
     tilt_height = float(axes_of["tilt"][0][2]) - frame_bottom if tilt else math.nan
 
-    fig, axs = plt.subplots(2, 3, figsize=(15 * dpi_scale, 10.5 * dpi_scale))
+    fig, axs = plt.subplots(2, 3, figsize=(15, 10.5))
     panels = [("front", "initial"), ("side", "initial"), ("top", "initial")]
     if tilt:
         panels += [("side", "tilt at min"), ("side", "tilt at max")]
     for ax, (view, state) in zip(axs.flat, panels):
-        _draw_panel(ax, view, scenes[state], postures[state], axes_of if state == "initial" else
-                    {j: head.joint_axis_world(j, _q_of(head, states[state])) for j in head.joint_names},
-                    D if state == "initial" else None, pan_offset if (view == "front" and state == "initial") else None,
+        _draw_panel(ax, view, scenes[state], postures[state], D if state == "initial" else None, pan_offset if (view == "front" and state == "initial") else None,
                     (frame_bottom, tilt_height) if (view == "side" and state == "initial") else None)
         q_txt = ", ".join(f"{j} {math.degrees(v):+.0f}°" for j, v in states[state].items()) or "every joint at 0°"
         ax.set_title(f"{view} ({state}: {q_txt})", fontsize=10)
@@ -186,7 +187,7 @@ def _q_of(head, q_rad: dict) -> np.ndarray:
     return q
 
 
-def _draw_panel(ax, view, scene, posture: Posture, joint_axes: dict, D, pan_offset, tilt_height) -> None:
+def _draw_panel(ax, view, scene, posture: Posture, D, pan_offset, tilt_height) -> None:
     from matplotlib.collections import PolyCollection
     from matplotlib.colors import to_rgb
 
@@ -219,6 +220,7 @@ def _draw_panel(ax, view, scene, posture: Posture, joint_axes: dict, D, pan_offs
         return np.array([p @ right, p @ up]) * MM
 
     span = (hi - lo).max()
+    joint_axes = posture.axes
     for j, (p, a) in joint_axes.items():
         if abs(a @ toward) > 0.99:
             c = proj(p)
