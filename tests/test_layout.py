@@ -29,6 +29,7 @@ STAGES = {
     "headdesign.gaze": 5,
     "headdesign.checks": 6,
     "headdesign.drawing": 7,
+    "headdesign.viewer": 7,
     "headdesign.report": 8,
     "headdesign.cli": 9,
 }

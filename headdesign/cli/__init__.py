@@ -25,6 +25,7 @@ from .report_commands import cmd_report, cmd_run
 from .calibrate_commands import cmd_calibrate
 from .servo_commands import cmd_export, cmd_servo_emulate, cmd_servo_identify, cmd_servo_logs, cmd_servo_record, cmd_servo_recover, cmd_tune
 from .torque_commands import cmd_torque
+from .view_commands import cmd_view
 
 
 _REQUIREMENTS_EPILOG = "Requirements: (listed when this help is shown)"
@@ -104,6 +105,20 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--figure-dir", help="folder for the figure (default: beside --json; none without --json or --figure)")
     common(t)
     t.set_defaults(func=cmd_torque)
+
+    vw = sub.add_parser("view", help="a design in the web viewer on 127.0.0.1: joint sliders, frusta, the tilt load's CoM, motions with their torques",
+                        description="Serve DESIGN.toml (a design or a URDF head) as an interactive 3-D view on 127.0.0.1 (viser): a slider per "
+                                    "joint (degrees), the cameras' frusta, the tilt load's centre of mass and D, and motions played back with "
+                                    "their joint torques (N·m, RNEA at the instant shown): the paper's Fig. 12 run, seed 002's Example 2 "
+                                    "gaze shift and each --study. Prints the URL; Ctrl-C stops it (exit 130). A port in use or a design "
+                                    "that does not validate: one line, exit 2.")
+    vw.add_argument("design", metavar="DESIGN.toml")
+    vw.add_argument("--port", type=int_in(0, 65535), default=8080, help="TCP port on 127.0.0.1 (default 8080; 0: any free port)")
+    vw.add_argument("--study", action="append", metavar="STUDY.toml", help="also play this torque study's motion (kind = \"torque\"); repeatable")
+    vw.add_argument("--camera", metavar="FILE.toml", help="a file whose [camera] gives the frusta's intrinsics (default: the paper's "
+                                                           "640 x 480 px, f = 532 px)")
+    common(vw)
+    vw.set_defaults(func=cmd_view)
 
     tu = sub.add_parser("tune", help="tune the PID gains of a design's servos (a kind = \"pid\" study)",
                         description="Tune Kp, Ki, Kd of each servo against its model and load: the paper's procedure and an optimizer, "

@@ -21,7 +21,7 @@ from ..errors import DesignError
 FORMATS = ("glb", "stl")
 
 
-def _loaded_urdf(design):
+def loaded_urdf(design):
     """yourdfpy's URDF of the design, meshes loaded; ``{role: URDF joint name}``."""
     import yourdfpy
 
@@ -54,7 +54,7 @@ def assembled_scene(design, q_rad: dict | None = None):
     others at 0) as a trimesh Scene: one node per link with visual geometry, named as the link."""
     import trimesh
 
-    u, names = _loaded_urdf(design)
+    u, names = loaded_urdf(design)
     q_rad = dict(q_rad or {})
     unknown = sorted(set(q_rad) - set(names))
     if unknown:

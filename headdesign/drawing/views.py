@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from ..collision import collision_model_for_design
 from ..design.scene3d import assembled_scene
-from ..dynamics import build_head_model, compute_load_properties
+from ..dynamics import build_head_model, compute_load_com, compute_load_properties
 
 VIEWS = {
     # name: (right, up, toward the viewer), unit vectors of the base frame
@@ -82,9 +82,7 @@ class Drawing:
 def _posture(head, cm, q_rad: dict) -> Posture:
     q = _q_of(head, q_rad)
     data = head.model.createData()
-    pin.centerOfMass(head.model, data, q, True)  # every subtree's CoM, data.com[joint] in that joint's frame
-    jid = head.joint_id("tilt") if "tilt" in head.joint_names else 0
-    com = np.array(data.oMi[jid].act(data.com[jid]))
+    com = compute_load_com(head, "tilt", q) if "tilt" in head.joint_names else np.array(pin.centerOfMass(head.model, data, q))
     pin.framesForwardKinematics(head.model, data, q)
     optical = {}
     for s in ("left", "right"):

@@ -13,7 +13,7 @@ Modules: :mod:`~.model`, :mod:`~.trajectory`, :mod:`~.profile` (study-file profi
 """
 
 from .inertial_basis import PARAMETERS, InertialBasis, build_inertial_basis, set_dynamic_parameters
-from .load_properties import LoadProperties, compute_axis_split, compute_load_properties, design_load_solids
+from .load_properties import LoadProperties, compute_axis_split, compute_load_com, compute_load_properties, design_load_solids
 from .model import RobotModel, build_head_model, build_model_from_xml, example_robot_urdf, load_urdf
 from .profile import PROFILE_KINDS, ProfileSpec, read_profile, read_profile_study
 from .regressor import Regressor, build_regressor
@@ -34,7 +34,7 @@ __all__ = [
     "InertialBasis", "LoadProperties", "ProfileSpec", "Regressor", "RobotModel", "TorqueResult", "TorqueStudy", "Trajectory",
     "UrdfSource",
     "build_head_model", "build_inertial_basis", "build_model_from_xml", "build_ramp_cruise", "build_regressor", "build_s_curve",
-    "build_saccade", "build_spline", "build_trapezoid", "check_within_limits", "compute_axis_split", "compute_load_properties",
+    "build_saccade", "build_spline", "build_trapezoid", "check_within_limits", "compute_axis_split", "compute_load_com", "compute_load_properties",
     "compute_readouts", "compute_torque_study", "compute_torques", "design_load_solids", "example_robot_urdf", "load_csv",
     "load_torque_study", "load_urdf", "read_profile", "read_profile_study", "run_torque_study", "set_dynamic_parameters",
 ]

@@ -50,6 +50,16 @@ class LoadProperties:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
+def compute_load_com(head: RobotModel, joint: str, q: np.ndarray | None = None) -> np.ndarray:
+    """The centre of mass of the load beyond ``joint`` (its subtree) at posture ``q`` (default:
+    neutral), in the root frame, m (Pinocchio's subtree centres of mass)."""
+    model, data = head.model, head.data
+    q = head.neutral() if q is None else np.asarray(q, dtype=float)
+    pin.centerOfMass(model, data, q, True)  # data.com[i]: joint i's subtree CoM, in joint i's frame
+    jid = head.joint_id(joint)
+    return np.array(data.oMi[jid].act(data.com[jid]))
+
+
 def compute_load_properties(head: RobotModel, joint: str, q: np.ndarray | None = None, solids=None) -> LoadProperties:
     """Mass, CoM distance D, J and J_c of the load beyond ``joint`` at posture ``q``.
 

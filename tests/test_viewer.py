@@ -1,0 +1,229 @@
+"""The web viewer (headdesign view), without a browser: what its sliders pose, what its motions
+read out, and how the command starts, refuses and stops.
+
+Truths: yourdfpy's forward kinematics of the same URDF (what the browser draws) against the
+frusta the viewer places from Pinocchio; a rotation about the tilt axis by scipy's Rotation; the
+single-joint equation of motion tau = M_tt(q) alpha + g_t(q) with M from CRBA and g from the
+subtree's centre of mass (not RNEA); the geometry of fixation (both optical axes through the
+paper's fixation points); the operating system's sockets for the port and the exit."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.spatial.transform import Rotation
+
+from headdesign.cli import main
+from headdesign.dynamics import build_head_model
+from headdesign.viewer import HeadViewer, default_motions
+from headdesign.viewer.motions import EXAMPLE_2_C, EXAMPLE_2_D, FIG12_ACCEL_TIME_S, FIG12_SPEED_RAD_S
+
+from conftest import DESIGNS, STUDIES
+from test_urdf_design import RENAMED, design_text, write_package
+
+
+@pytest.fixture(scope="module")
+def viewer(bbcpd):
+    head = build_head_model(bbcpd)
+    v = HeadViewer(bbcpd, default_motions(head)[0], port=0)
+    yield v
+    v.close()
+
+
+def _frustum_pose(viewer, side):
+    h = viewer._frusta[side][1]
+    # copies: viser updates a handle's arrays in place
+    return np.array(h.position, float), Rotation.from_quat(np.array(h.wxyz, float), scalar_first=True).as_matrix()
+
+
+def _optical_link_pose(viewer, frame):
+    """The optical frame's pose by yourdfpy, from the configuration the browser was sent."""
+    u = viewer._viser_urdf._urdf
+    T = u.get_transform(frame, u.base_link)
+    return T[:3, 3], T[:3, :3]
+
+
+@pytest.mark.parametrize("q_deg", [{"tilt": 30.0}, {"tilt": -75.0, "left_pan": 20.0, "right_pan": -45.0}])
+def test_the_frusta_follow_the_urdf_the_browser_draws(viewer, q_deg):
+    for j, s in viewer._sliders.items():
+        s.value = q_deg.get(j, 0.0)
+    for side in ("left", "right"):
+        p, R = _frustum_pose(viewer, side)
+        p_u, R_u = _optical_link_pose(viewer, f"{side}_camera_optical")
+        np.testing.assert_allclose(p, p_u, atol=1e-9)
+        np.testing.assert_allclose(R, R_u, atol=1e-9)
+
+
+def test_the_tilt_slider_turns_the_cameras_about_the_tilt_axis(viewer):
+    for s in viewer._sliders.values():
+        s.value = 0.0
+    before = {side: _frustum_pose(viewer, side) for side in ("left", "right")}
+    point, axis = viewer.head.joint_axis_world("tilt")
+    viewer._sliders["tilt"].value = 40.0
+    turn = Rotation.from_rotvec(math.radians(40.0) * axis).as_matrix()
+    for side, (p0, R0) in before.items():
+        p, R = _frustum_pose(viewer, side)
+        np.testing.assert_allclose(p, point + turn @ (p0 - point), atol=1e-9)
+        np.testing.assert_allclose(R, turn @ R0, atol=1e-9)
+    # the CoM sphere: the tilt load's centre of mass turns with it
+    viewer._sliders["tilt"].value = 0.0
+    c0 = np.array(viewer._com.position, float)
+    viewer._sliders["tilt"].value = 40.0
+    np.testing.assert_allclose(np.array(viewer._com.position, float), point + turn @ (c0 - point), atol=1e-9)
+
+
+def _gravity_lever_torque(head, q, joint):
+    """g_joint(q) from the subtree's mass and centre of mass: (c - p) x (m g) . axis."""
+    model, data = head.model, head.model.createData()
+    pin.centerOfMass(model, data, q, True)
+    jid = head.joint_id(joint)
+    c = data.oMi[jid].act(data.com[jid])
+    m = data.mass[jid]
+    p, u = head.joint_axis_world(joint, q)
+    return float(np.cross(c - p, m * model.gravity.linear) @ u) * -1.0  # the torque the joint must give
+
+
+@pytest.mark.parametrize("t_s", [0.2, 0.45, 1.2])
+def test_the_fig12_readout_is_the_equation_of_motion(viewer, t_s):
+    viewer._motion_dd.value = next(n for n in viewer.motions if n.startswith("Fig. 12"))
+    viewer._time.value = t_s
+    head = viewer.head
+    tilt = math.radians(viewer._sliders["tilt"].value)
+    # the pose: the ramp's closed form, 1/2 alpha t^2 then cruise
+    alpha = FIG12_SPEED_RAD_S / FIG12_ACCEL_TIME_S
+    theta = 0.5 * alpha * t_s**2 if t_s < FIG12_ACCEL_TIME_S else \
+        0.5 * alpha * FIG12_ACCEL_TIME_S**2 + FIG12_SPEED_RAD_S * (t_s - FIG12_ACCEL_TIME_S)
+    assert tilt == pytest.approx(theta, abs=math.radians(0.0501))  # the slider shows 0.1 deg steps
+    q = head.neutral()
+    q[head.q_index("tilt")] = theta
+    M = pin.crba(head.model, head.model.createData(), q)
+    i = head.v_index("tilt")
+    a = alpha if t_s < FIG12_ACCEL_TIME_S else 0.0
+    want = M[i, i] * a + _gravity_lever_torque(head, q, "tilt")
+    assert viewer._torque_fields["tilt"].value == pytest.approx(want, rel=1e-6, abs=1e-6)
+    assert viewer.torque_Nm["tilt"] == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def test_the_holding_torque_at_a_slider_pose(viewer):
+    viewer._sliders["left_pan"].value = 0.0
+    viewer._sliders["tilt"].value = 65.0
+    q = viewer.head.neutral()
+    q[viewer.head.q_index("tilt")] = math.radians(65.0)
+    assert viewer.torque_Nm["tilt"] == pytest.approx(_gravity_lever_torque(viewer.head, q, "tilt"), rel=1e-9, abs=1e-12)
+    assert "holding" in viewer._source_md.content
+
+
+def test_playback_runs_the_motion_to_its_end(viewer):
+    name = next(n for n in viewer.motions if n.startswith("Fig. 12"))
+    viewer.play(name)
+    assert viewer.playing
+    deadline = time.monotonic() + 60
+    while viewer.playing and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not viewer.playing
+    assert viewer._time.value == pytest.approx(round(viewer.motions[name].duration_s, 3))
+    assert viewer._sliders["tilt"].value >= 90.0  # it cruises past 90 deg
+    assert viewer._play_button.label == "Play"
+
+
+def test_the_example_2_shift_fixates_c_then_d(viewer):
+    """Both optical axes pass through C at the start and D at the end (the paper's points, in
+    this head's eye separations)."""
+    from headdesign.dynamics.gaze_shift import head_frame
+
+    m = next(m for n, m in viewer.motions.items() if "Example 2" in n)
+    L, b, Rp = head_frame(viewer.head)
+    for t, P in ((0.0, EXAMPLE_2_C), (m.duration_s, EXAMPLE_2_D)):
+        X = L + b * Rp.T @ np.asarray(P)
+        q_rad, _ = m.state(t)
+        q = viewer.head.neutral()
+        for j, v in q_rad.items():
+            q[viewer.head.q_index(j)] = v
+        data = viewer.head.model.createData()
+        pin.framesForwardKinematics(viewer.head.model, data, q)
+        for side in ("left", "right"):
+            M = data.oMf[viewer.head.model.getFrameId(f"{side}_camera_optical")]
+            r = X - M.translation
+            miss = np.linalg.norm(r - (r @ M.rotation[:, 2]) * M.rotation[:, 2])
+            assert miss < 1e-6 * np.linalg.norm(r), (t, side, miss)
+
+
+def test_a_urdf_head_under_other_names(tmp_path):
+    """A URDF head whose joints and frames carry a CAD exporter's names: the sliders are the
+    roles, the browser's configuration goes to the URDF's own joints."""
+    from headdesign.design import load_design
+
+    write_package(DESIGNS / "bbcpd.toml", tmp_path / "ws")
+    (tmp_path / "head.toml").write_text(design_text("ws/bbcpd_description/urdf/head.urdf"))
+    d = load_design(tmp_path / "head.toml")
+    v = HeadViewer(d, port=0)
+    try:
+        assert set(v._sliders) == {"tilt", "left_pan", "right_pan"}
+        v._sliders["tilt"].value = 25.0
+        v._sliders["right_pan"].value = -30.0
+        for side in ("left", "right"):
+            p, R = _frustum_pose(v, side)
+            p_u, R_u = _optical_link_pose(v, RENAMED[f"{side}_camera_optical"])
+            np.testing.assert_allclose(p, p_u, atol=1e-9)
+            np.testing.assert_allclose(R, R_u, atol=1e-9)
+    finally:
+        v.close()
+
+
+# -- the command ---------------------------------------------------------------------------------
+def test_a_port_in_use_is_refused(capsys):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["view", str(DESIGNS / "bbcpd.toml"), "--port", str(port)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--port" in err[0] and f"127.0.0.1:{port} is in use" in err[0], err
+
+
+def test_a_design_that_does_not_validate_is_refused(design_dir, capsys):
+    bad = design_dir / "bbcpd.toml"
+    bad.write_text(bad.read_text().replace("schema_version = 1", "schema_version = 1\nmistake = 3", 1))
+    assert main(["view", str(bad), "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and "mistake" in err[0], err
+
+
+def test_a_study_of_another_head_is_refused(capsys):
+    study = STUDIES / "tiago_pro_head.toml"
+    assert main(["view", str(DESIGNS / "bbcpd.toml"), "--port", "0", "--study", str(study)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tiago_pro_head.toml" in err[0], err
+
+
+def test_the_command_prints_its_url_and_stops_on_ctrl_c(tmp_path):
+    """From a folder outside the checkout: the URL printed serves the page; SIGINT ends it with
+    one line, exit 130, and the port is free again."""
+    p = subprocess.Popen([sys.executable, "-m", "headdesign", "view", str(DESIGNS / "bbcpd.toml"), "--port", "0"],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        line = p.stdout.readline()
+        assert line.startswith("headdesign view: bbcpd at http://127.0.0.1:"), (line, p.stderr.read() if p.poll() is not None else "")
+        url = line.split(" at ")[1].split()[0]
+        with urllib.request.urlopen(url, timeout=30) as r:
+            assert r.status == 200 and b"<html" in r.read(2000).lower()
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130
+    assert out == "" and len(err.strip().splitlines()) == 1 and "interrupted" in err, (out, err)
+    port = int(url.rsplit(":", 1)[1])
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))  # free
