@@ -151,14 +151,9 @@ def test_part_of_object_names():
         part_of_object("wheel_0", parts)
 
 
-def test_envelope_holds_the_clearance_and_reports_the_usable_range(tmp_path):
-    """An envelope file on the BBCPD with its rings at 190 mm: the tilt saccade to 75 deg runs the
-    frame into them (contact at 69.40 deg by hand, above), so no_self_collision fails; its usable
-    tilt range ends there; min_clearance holds the same distance to 1 mm."""
+def _clear_envelope(tmp_path) -> Path:
+    """The BBCPD with its rings at 190 mm, a tilt saccade to 75 deg into them, 8 placements."""
     import shutil
-
-    from headdesign.checks.envelope import run_envelope
-    from headdesign.checks.envelope_file import load_envelope
 
     shutil.copytree(ROOT / "studies", tmp_path / "studies")
     d = tmp_path / "studies" / "designs" / "bbcpd.toml"
@@ -189,6 +184,17 @@ samples = 8
 [requirements.total_mass]
 max_kg = 6.0
 ''', encoding="utf-8")
+    return env
+
+
+def test_envelope_holds_the_clearance_and_reports_the_usable_range(tmp_path):
+    """An envelope file on the BBCPD with its rings at 190 mm: the tilt saccade to 75 deg runs the
+    frame into them (contact at 69.40 deg by hand, above), so no_self_collision fails; its usable
+    tilt range ends there; min_clearance holds the same distance to 1 mm."""
+    from headdesign.checks.envelope import run_envelope
+    from headdesign.checks.envelope_file import load_envelope
+
+    env = _clear_envelope(tmp_path)
     res = run_envelope(load_envelope(env), workers=1, progress=False)
     by = {r.requirement: r for r in res.results}
     assert by["no_self_collision"].status == "fail" and by["no_self_collision"].nominal < 0
@@ -205,7 +211,7 @@ max_kg = 6.0
     assert cl["pairs_excluded"] == {"same body": 45, "adjacent, in contact when assembled": 3}
     assert cl["pairs_checked"] == 153 - 48
     u = cl["usable_ranges"]["tilt"]
-    lim = load_design(d).joints["tilt"]
+    lim = load_design(tmp_path / "studies" / "designs" / "bbcpd.toml").joints["tilt"]
     assert (u["start_rad"], u["lower_limit_rad"], u["upper_limit_rad"]) == (0.0, lim.lower_rad, lim.upper_rad)
     # Looking down, the frame's top bar (its second box) swings forward into the rings too.
     assert u["lower"]["kind"] == "contact" and lim.lower_rad < u["lower"]["angle_rad"] < 0 and "transmission_frame_1" in u["lower"]["pair"]
@@ -216,3 +222,63 @@ max_kg = 6.0
     assert cl["nominal_motion"] == "up" and cl["monte_carlo_samples"] == 8
     assert cl["worst_m"] == by["min_clearance"].worst
     assert res.to_dict()["designs"]["bbcpd"]["requirements"][0]["sense"] in ("at_least", "at_most")
+
+
+def test_the_worst_placement_exported_as_glb_is_the_interference_found(tmp_path, capsys):
+    """``envelope --glb``: the GLB holds every collision object as a node (named as the part) and
+    the worst pair's nearest points; coal, given the two parts as the GLB stores them (shapes
+    rebuilt from its meshes, at its node transforms), finds the same penetration; the sample is
+    the one the requirement names as its worst."""
+    import json
+
+    import coal
+    import trimesh
+
+    from headdesign.cli import main
+
+    env = _clear_envelope(tmp_path)
+    out = tmp_path / "models"
+    assert main(["envelope", str(env), "--glb", str(out), "--json", str(tmp_path / "e.json"), "--workers", "1"]) == 1
+    printed = capsys.readouterr().out
+    glb = out / "bbcpd_worst_clearance.glb"
+    line = next(ln for ln in printed.splitlines() if ln.startswith(f"wrote {glb}"))
+    req = next(r for r in json.loads((tmp_path / "e.json").read_text())["designs"]["bbcpd"]["requirements"] if r["requirement"] == "min_clearance")
+    which = "nominal design" if req["worst_sample"] == 0 else f"Monte Carlo sample {req['worst_sample']}"
+    assert which in line, (line, req["worst_sample"])
+
+    scene = trimesh.load(glb)
+    cm = collision_model_for_design(load_design(tmp_path / "studies" / "designs" / "bbcpd.toml"))
+    names = {o.name for o in cm.geom_model.geometryObjects}
+    assert set(scene.graph.nodes_geometry) == names | {"nearest_points"}
+    pair = line.split("), ")[1].split(", motion")[0].split(" – ")
+    shapes = []
+    for name in pair:
+        T, g = scene.graph[name]
+        m = scene.geometry[g]
+        assert len(m.vertices) == 8, name  # the BBCPD's parts are boxes: coal's signed distance inside them
+        ext = m.vertices.max(axis=0) - m.vertices.min(axis=0)
+        centre = T[:3, :3] @ m.vertices.mean(axis=0) + T[:3, 3]
+        shapes.append((coal.Box(*ext), coal.Transform3s(T[:3, :3], centre)))
+    req_d, res_d = coal.DistanceRequest(), coal.DistanceResult()
+    req_d.enable_signed_distance = True
+    d = coal.distance(shapes[0][0], shapes[0][1], shapes[1][0], shapes[1][1], req_d, res_d)
+    T, g = scene.graph["nearest_points"]
+    seg = np.asarray(scene.geometry[g].vertices)
+    reported = float(line.split("smallest clearance ")[1].split(" mm")[0]) * 1e-3
+    assert d < 0 and reported < 0  # the frame runs into the rings
+    assert d == pytest.approx(reported, abs=1e-5)
+    assert np.linalg.norm(seg[1] - seg[0]) == pytest.approx(abs(reported), abs=1e-5)
+    assert reported == pytest.approx(req["worst"], abs=1e-3)  # the instant nearest the refined minimum
+
+
+def test_glb_without_a_clearance_requirement_is_refused(tmp_path, capsys):
+    from headdesign.cli import main
+
+    env = _clear_envelope(tmp_path)
+    text = env.read_text()
+    env.write_text(text[:text.index("[requirements.no_self_collision]")] + "[requirements.total_mass]\nmax_kg = 6.0\n")
+    out = tmp_path / "models"
+    assert main(["envelope", str(env), "--glb", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--glb" in err[0] and "no clearance requirement" in err[0], err
+    assert not out.exists()

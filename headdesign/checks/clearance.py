@@ -19,7 +19,7 @@ import numpy as np
 
 from .._frozen import freeze_fields
 from ..design import UrdfDesign
-from ..collision import clearance_of_variants, collision_model_for_design, path_configurations, usable_range
+from ..collision import clearance_of_variants, collision_model_for_design, collision_scene, path_configurations, usable_range
 
 
 @dataclass(frozen=True)
@@ -136,3 +136,37 @@ def clearance_summary(design, motions, basis=None, assembly_offset_m=None, sampl
     if not math.isfinite(summary["nominal_min_m"]):
         summary["nominal_min_m"] = None
     return summary, msc
+
+
+def worst_clearance_model(design, motions, clearance: MotionSetClearance, basis=None, assembly_offset_m=None, cm=None):
+    """(trimesh Scene, caption) of the variant whose clearance is the smallest over the motions:
+    its parts at its placements (row ``s`` of ``assembly_offset_m``, the variant's), at the
+    instant of the motion where it is smallest, its pair's nearest points drawn
+    (:func:`headdesign.collision.collision_scene`)."""
+    import pinocchio as pin
+
+    cm = cm or collision_model_for_design(design)
+    s = int(np.argmin(clearance.min_distance_m))
+    motion = next(m for m in motions if m.name == clearance.motion[s])
+    t = float(clearance.time_s[s])
+    q = cm.neutral()
+    for k, j in enumerate(motion.trajectory.joint_names):
+        q[cm.q_index(j)] = motion.trajectory.q(t)[0, k]
+    offsets = np.zeros((len(cm.geom_model.geometryObjects), 3))
+    if s and assembly_offset_m is not None:
+        offsets = object_offsets(cm, basis, np.asarray(assembly_offset_m)[s:s + 1], by_link=isinstance(design, UrdfDesign))[0]
+    k = cm.pairs.index(tuple(clearance.pair[s]))
+    a, b = (cm.geom_model.collisionPairs[k].first, cm.geom_model.collisionPairs[k].second)
+    gd = cm.geom_data
+    pin.updateGeometryPlacements(cm.model, cm.data, cm.geom_model, gd, q)
+    for g in (a, b):
+        M = gd.oMg[g]
+        jR = np.asarray(cm.geom_model.geometryObjects[g].placement.rotation)
+        gd.oMg[g] = pin.SE3(M.rotation, M.translation + M.rotation @ jR.T @ offsets[g])
+    r = pin.computeDistance(cm.geom_model, gd, k)
+    nearest = (np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2()))
+    scene = collision_scene(cm, q, offsets, nearest)
+    what = "nominal design" if s == 0 else f"Monte Carlo sample {s}"
+    caption = (f"{design.name}: smallest clearance {r.min_distance * 1e3:.2f} mm ({what}), {clearance.pair[s][0]} – "
+               f"{clearance.pair[s][1]}, motion {motion.name} at t = {t:.3f} s")
+    return scene, caption, float(r.min_distance)

@@ -38,7 +38,7 @@ from .envelope_file import DesignEntry, EnvelopeStudy
 from .envelope_result import EnvelopeResult, RequirementResult
 from .metrics import MotionMetrics, ServoTerms, build_evaluator, concat_metrics, finish_metrics
 from .motions import build_motions, motion_table
-from .clearance import clearance_summary
+from .clearance import clearance_summary, worst_clearance_model
 from .requirements import NEEDS_COLLISION, NEEDS_GAZE, NOT_EVALUATED, Requirement, passes, requirement_values, worst_index
 from .tolerances import ToleranceSamples, sample_tolerances, split_samples
 
@@ -82,8 +82,9 @@ def _seconds_in_process(ev, basis, tol, n: int) -> float:
 
 
 def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: str | None = None, progress: bool = True,
-                 samples: int | None = None) -> EnvelopeResult:
-    """Evaluate every design of ``study``; ``samples`` overrides the file's Monte Carlo count.
+                 samples: int | None = None, models: bool = False) -> EnvelopeResult:
+    """Evaluate every design of ``study``; ``samples`` overrides the file's Monte Carlo count;
+    ``models``: also the 3-D model of each design's smallest clearance (``res.worst_models``).
 
     A run whose memory estimate (:func:`memory_estimate_bytes`) exceeds what the machine has
     available is refused before its samples are drawn."""
@@ -124,6 +125,8 @@ def run_envelope(study: EnvelopeStudy, workers: int | None = None, scheduler: st
                  f" ({max(r.gaze['samples'] for r in collision_reqs)} Monte Carlo placements)", progress)
             summary, clearance = clearance_summary(design, motions, basis, mc.assembly_offset_m, max(r.gaze["samples"] for r in collision_reqs))
             res.clearances[dname] = summary
+            if models:
+                res.worst_models[dname] = worst_clearance_model(design, motions, clearance, basis, mc.assembly_offset_m)
         for req in study.requirements:
             if req.designs is not None and dname not in req.designs:
                 continue
@@ -165,7 +168,7 @@ def _gaze_requirement(req: Requirement, dname, entry, study, design, res, worker
     samples = run_budget(job, g["samples"], tol.seed + 1, workers, scheduler)
     values = np.array([r["gaze_error_rad"] for r in nominal + samples])
     abl = ablation(job, g["ablation_samples"], tol.seed + 2, workers, scheduler) if g["ablation_samples"] else {}
-    res.gaze_budgets[dname] = {"calibrated": g["calibrated"], "gaze_error_rad": values.tolist(),
+    res.gaze_budgets[dname] = {"calibrated": g["calibrated"], "gaze_error_rad": values.tolist(), "limit_rad": req.absolute_limit,
                                "E_g_px": [r["E_g_px"] for r in nominal + samples],
                                "tolerances": {"camera_rotation_deg": math.degrees(tol.camera_rotation_rad), "camera_offset_mm": tol.camera_offset_m * 1e3,
                                               "servo_zero_deg": math.degrees(tol.servo_zero_rad)},

@@ -79,6 +79,9 @@ class EnvelopeResult:
     clearances: dict = field(default_factory=dict)
     """Per design: the nominal clearance of each motion (its pair and time) and each joint's
     usable range before first contact (:mod:`headdesign.checks.clearance`)."""
+    worst_models: dict = field(default_factory=dict, repr=False)
+    """Per design, when asked for (``run_envelope(models=True)``): (trimesh Scene, caption,
+    distance m) of its smallest clearance (:func:`~headdesign.checks.clearance.worst_clearance_model`)."""
     gains_from: dict = field(default_factory=dict)
     """Per design: the file its gains come from (a tuning or firmware JSON shipped, or a PID
     study tuned in the run), relative to the envelope file."""

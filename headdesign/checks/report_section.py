@@ -326,14 +326,31 @@ def _gaze_budget_lines(d, gb) -> list:
 
 
 def _gaze_budget_figure(d, gb):
+    """The budget as the distribution it is: the requirement's quantity over the builds (its
+    empirical CDF against the limit) and E_g over every gaze (log axis: a tail stays legible)."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.5, 3.2))
-    px = [e for row in gb["E_g_px"] for e in row]
-    ax.hist(px, bins=20, color="C0")
-    ax.set_xlabel("E_g (px), every gaze of every sample")
-    ax.set_ylabel("gazes")
-    ax.set_title(f"{d}: gaze error, {'calibrated' if gb['calibrated'] else 'not calibrated'}")
+    v = np.sort(np.degrees(gb["gaze_error_rad"]))
+    px = np.array([e for row in gb["E_g_px"] for e in row], dtype=float)
+    state = "calibrated (Sec. 4)" if gb["calibrated"] else "as assembled"
+    fig, ax = plt.subplots(1, 2, figsize=(11, 3.6))
+    ax[0].step(v, np.arange(1, len(v) + 1) / len(v), where="post", color="C0", label=f"{len(v)} builds (nominal + {len(v) - 1} samples)")
+    if gb.get("limit_rad") is not None:
+        ax[0].axvline(np.degrees(gb["limit_rad"]), color="C3", ls="--", label=f"limit {np.degrees(gb['limit_rad']):.3g}°")
+    ax[0].set_xlabel("worse camera's angle to the point after the gaze (deg)")
+    ax[0].set_ylabel("fraction of builds ≤ angle")
+    ax[0].set_ylim(0, 1.02)
+    ax[0].set_title(f"{d}: gaze_error over {len(v)} builds, {state}", fontsize=10)
+    ax[0].legend(fontsize=8, loc="lower right")
+    pos = px[px > 0]
+    lo, hi = (pos.min() / 1.5, pos.max() * 1.5) if len(pos) else (0.01, 10.0)
+    ax[1].hist(np.clip(px, lo, None), bins=np.geomspace(lo, max(hi, 3.5), 25), color="C0")
+    ax[1].axvline(3.0, color="k", ls=":", label="paper: E_g < 3 px")
+    ax[1].set_xscale("log")
+    ax[1].set_xlabel("E_g (px, log scale), both cameras' sum")
+    ax[1].set_ylabel("gazes")
+    ax[1].set_title(f"{d}: E_g of the {len(px)} gazes", fontsize=10)
+    ax[1].legend(fontsize=8)
     fig.tight_layout()
     return fig
 

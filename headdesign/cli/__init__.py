@@ -319,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("envelope", metavar="ENVELOPE.toml")
     ev.add_argument("--junit", metavar="OUT.xml", help="write JUnit XML: a test case per requirement")
     ev.add_argument("--json", metavar="OUT.json", help="write the results as JSON (SI)")
+    ev.add_argument("--glb", metavar="DIR", help="also write DIR/<design>_worst_clearance.glb: the placement sample with the smallest "
+                                                 "clearance along the motions, at that instant, a node per part (metres), its "
+                                                 "nearest points as a segment; for a look at what fails")
     ev.add_argument("--samples", type=non_negative_int, help="Monte Carlo samples besides the nominal design (default: the file's tolerances.samples)")
     scale_out(ev)
     common(ev)

@@ -15,8 +15,15 @@ def cmd_envelope(args) -> int:
     study = study_of_kind(args.envelope, ("envelope",), "envelope")
     check_writable(args.json, args.junit)
     from ..checks import run_envelope
+    from ..checks.requirements import NEEDS_COLLISION
 
-    res = run_envelope(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet, samples=args.samples)
+    if args.glb:
+        if not any(r.name in NEEDS_COLLISION for r in study.requirements):
+            raise InputError(None, "--glb", f"{study.path} has no clearance requirement ({', '.join(sorted(NEEDS_COLLISION))}): "
+                                            "there is no worst placement to export")
+        check_writable(*(Path(args.glb) / f"{d}_worst_clearance.glb" for d in study.designs))
+    res = run_envelope(study, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet, samples=args.samples,
+                       models=bool(args.glb))
     if not args.quiet:
         print(res.table())
     outputs = Outputs()
@@ -24,10 +31,15 @@ def cmd_envelope(args) -> int:
         outputs.add_json(args.json, res.to_dict())
     if args.junit:
         outputs.add_text(args.junit, res.junit())
+    captions = {}
+    for d, (scene, caption, _) in res.worst_models.items():
+        path = Path(args.glb) / f"{d}_worst_clearance.glb"
+        outputs.add_bytes(path, scene.export(file_type="glb"))
+        captions[str(path)] = caption
     for p in outputs.commit():
-        say(f"wrote {p}", args.quiet)
+        say(f"wrote {p}" + (f" ({captions[str(p)]})" if str(p) in captions else ""), args.quiet)
     for r in res.failures():
-        print(f"{study.path}: design {r.design}: requirement {r.id} not met: worst {r.worst * r.scale:.4g} {r.unit} > limit "
+        print(f"{study.path}: design {r.design}: requirement {r.id} not met: worst {r.worst * r.scale:.4g} {r.unit} {'<' if r.at_least else '>'} limit "
               f"{r.limit * r.scale:.4g} {r.unit} ({r.pass_fraction:.1%} of {r.samples} samples pass)", file=sys.stderr)
     return EXIT_OK if res.passed else EXIT_FAILED
 

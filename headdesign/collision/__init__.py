@@ -10,16 +10,18 @@ before two parts touch. Imports :mod:`headdesign.design` and :mod:`headdesign.dy
 stages.
 
 Modules: :mod:`~.model` (building the model; the pair rule), :mod:`~.clearance` (clearance
-along configurations, usable joint ranges).
+along configurations, usable joint ranges), :mod:`~.scene` (the objects as a trimesh scene, for
+a 3-D model of what fails).
 """
 
 from .clearance import (Clearance, RangeEnd, UsableRange, VariantClearance, clearance_along, clearance_of_variants,
                         path_configurations, usable_range)
 from .model import CONTACT_M, CollisionModel, collision_model_for_design, collision_model_from_urdf
+from .scene import collision_scene
 
 __all__ = [
     "CONTACT_M",
     "Clearance", "CollisionModel", "RangeEnd", "UsableRange", "VariantClearance",
-    "clearance_along", "clearance_of_variants", "collision_model_for_design", "collision_model_from_urdf", "path_configurations",
+    "clearance_along", "clearance_of_variants", "collision_model_for_design", "collision_scene", "collision_model_from_urdf", "path_configurations",
     "usable_range",
 ]

@@ -469,27 +469,37 @@ def plot_errors(res: GazeStudyResult):
     ax[0].set_xticks(x, groups)
     ax[0].set_xlabel("rotation (horizontal/vertical axis)")
     ax[0].set_ylabel("E_t (deg)")
-    ax[0].set_title("E_t, Eq. 17 (ray-angle form)")
+    ax[0].set_title("camera poses: E_t per rotation group (Eq. 17, ray angles)", fontsize=10)
     ax[0].legend(fontsize=8)
     g = np.arange(len(cal["zeroing_groups_deg"]))
     ax[1].bar(g - 0.2, cal["E_l_px"], 0.4, label="E_l")
     ax[1].bar(g + 0.2, cal["E_r_px"], 0.4, label="E_r")
     ax[1].set_xticks(g, [f"{a}°" for a in cal["zeroing_groups_deg"]])
     ax[1].set_xlabel("rotating-zeroing group")
-    ax[1].set_ylabel("px")
-    ax[1].set_title("servo zeros: E_l, E_r (Table 2)")
+    ax[1].set_ylabel("E_l, E_r (px)")
+    ax[1].set_title("servo zeros: E_l, E_r per group (Table 2)", fontsize=10)
     ax[1].legend(fontsize=8)
-    e = res.scenes["E_g_px"]
-    ax[2].hist(e, bins=25, color="C2", alpha=0.8, label=f"{len(e)} random scenes (closed loop)")
+    # E_g on a log axis: Eq. 16's trials miss by tens of pixels, the exact ones and the scenes by
+    # tenths; on a linear axis the outlier sets the scale and squeezes the scenes' histogram.
+    e = np.asarray(res.scenes["E_g_px"], dtype=float)
+    trials = {name: np.asarray(gz[name]["E_g_px"], dtype=float) for name in ("eq16", "exact")}
+    every = np.concatenate([e, *trials.values()])
+    pos = every[np.isfinite(every) & (every > 0)]
+    lo, hi = (pos.min() / 1.5, max(pos.max() * 1.5, 4.0)) if len(pos) else (0.01, 10.0)
+    ax[2].hist(np.clip(e, lo, None), bins=np.geomspace(lo, hi, 30), color="C2", alpha=0.8,
+               label=f"{len(e)} random scenes (closed loop)")
     for name, col in (("eq16", "C3"), ("exact", "C0")):
-        for v in gz[name]["E_g_px"]:
-            ax[2].axvline(v, color=col, lw=1, alpha=0.7)
+        for v in trials[name]:
+            ax[2].axvline(max(v, lo), color=col, lw=1, alpha=0.7)
     n = gz["trials"]
     ax[2].plot([], [], color="C3", label=f"{n} trials, Eq. 16")
     ax[2].plot([], [], color="C0", label=f"{n} trials, exact")
     ax[2].axvline(3.0, color="k", ls=":", label="paper: 3 px")
-    ax[2].set_xlabel("E_g (px)")
-    ax[2].set_title("gaze error, Eq. 19")
+    ax[2].set_xscale("log")
+    ax[2].set_xlim(lo, hi)
+    ax[2].set_xlabel("E_g (px, log scale)")
+    ax[2].set_ylabel("scenes")
+    ax[2].set_title("gaze error E_g (Eq. 19): trials and random scenes", fontsize=10)
     ax[2].legend(fontsize=8)
     fig.tight_layout()
     return fig

@@ -326,8 +326,10 @@ def plot_shifts(res: OptimalGazeResult):
                 y = rep.sol(t)
                 row[0].plot(t, np.degrees(y[k]), "--", color=f"C{k}")
                 row[1].plot(t, np.degrees(y[3 + k]), "--", color=f"C{k}")
-        row[0].set_title(f"{name}: angles (deg)", fontsize=9)
-        row[1].set_title("angular rates (deg per unit time)", fontsize=9)
+        row[0].set_title(f"{name}: joint angles (deg) against time", fontsize=9)
+        row[1].set_title(f"{name}: angular rates (deg per unit time)", fontsize=9)
+        row[0].set_ylabel("angle (deg)")
+        row[1].set_ylabel("rate (deg per unit time)")
         path = np.array([chart.point(xi) for xi in x.T])
         row[2].plot(path[:, 1], path[:, 0], "b-", label="optimal (BVP)")
         if rep is not None:
@@ -335,19 +337,21 @@ def plot_shifts(res: OptimalGazeResult):
             row[2].plot(rp[:, 1], rp[:, 0], "r:", lw=2, label="lookup, Eq. 38")
         row[2].plot(*np.asarray(s.C)[[1, 0]], "ko")
         row[2].plot(*np.asarray(s.D)[[1, 0]], "k*", ms=10)
-        row[2].set_xlabel("y")
-        row[2].set_ylabel("x (up)")
-        row[2].set_title("fixation point (seen from the front)", fontsize=9)
+        row[2].set_xlabel("y, left to right (eye separations)")
+        row[2].set_ylabel("x, up (eye separations)")
+        row[2].set_title(f"{name}: fixation point C (●) → D (★), seen from the front", fontsize=9)
         T = s.torque(t)
         for k in range(6):
             row[3].plot(t, T[k], color=f"C{k}", label=["TxL", "TyL", "TzL", "TxR", "TyR", "TzR"][k])
             if T_int is not None:
                 row[3].plot(t, T_int[k] * (1 - 2 * t), "--", color=f"C{k}")
-        row[3].set_title("torques T (BVP solid, table dashed)", fontsize=9)
+        row[3].set_title(f"{name}: control torques T (BVP solid, lookup table dashed)", fontsize=9)
+        row[3].set_ylabel("T (nondimensional, Eq. 21)")
         for ax in (row[0], row[1], row[3]):
-            ax.set_xlabel("t")
+            ax.set_xlabel("t (unit time: the shift lasts 1)")
             ax.legend(fontsize=7, ncol=2)
         row[2].legend(fontsize=7)
+    fig.suptitle("Optimal gaze shifts on LBIN (seed 002): Pontryagin's BVP (solid) and the lookup table's replay (dashed)")
     fig.tight_layout()
     return fig
 
@@ -368,9 +372,9 @@ def plot_error_map(res: OptimalGazeResult):
         im = ax[k].imshow(e0[k].T, origin="lower", extent=(y0, y1, z0, z1), vmin=0, vmax=vmax, cmap="viridis",
                           aspect="auto")
         ax[k].set_title(f"tile {res.study.edge:g}: gaze error at x = {xs[k]:.2f}", fontsize=9)
-        ax[k].set_xlabel("y")
-        ax[k].set_ylabel("z (forward)")
-    fig.colorbar(im, ax=ax[n - 1], label="deg")
+        ax[k].set_xlabel("y, left to right (eye separations)")
+        ax[k].set_ylabel("z, forward (eye separations)")
+    fig.colorbar(im, ax=ax[n - 1], label="gaze error at the end (deg)")
     conv = res.lut["convergence"]
     edges = np.array([c["edge"] for c in conv])
     ax[n].loglog(edges, [c["max_gaze_error_deg"] for c in conv], "o-", label="max")
@@ -384,6 +388,7 @@ def plot_error_map(res: OptimalGazeResult):
     ax[n + 1].loglog(edges, rel, "o-", label="max |T_int(0) − T(0)| / |T(0)|")
     ax[n + 1].loglog(edges, rel[0] * (edges / edges[0]) ** 2, "k:", label="∝ tile²")
     ax[n + 1].set_xlabel("tile size (eye separations)")
+    ax[n + 1].set_ylabel("relative error of T(0)")
     ax[n + 1].set_title("interpolated initial torque (Eq. 37)", fontsize=9)
     ax[n + 1].legend(fontsize=7)
     fig.tight_layout()

@@ -134,6 +134,7 @@ class IdentifyStudyResult:
         axes[1].legend(fontsize=7)
         for a in axes:
             a.grid(True, alpha=0.3)
+        fig.suptitle(f"Servo identification: {len(self.logs)} step logs against the identified model", fontsize=10)
         fig.tight_layout()
         return fig
 
