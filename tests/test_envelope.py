@@ -258,3 +258,28 @@ def test_saccade_moves_joints_together_within_limits():
     assert np.max(np.abs(v[:, 1])) == pytest.approx(3.0, rel=1e-6)      # the leader reaches the speed limit
     np.testing.assert_allclose(v[:, 0], -0.5 * v[:, 1], atol=1e-12)     # the tilt follows at half its span
     np.testing.assert_allclose(v[[0, -1]], 0.0, atol=1e-9)
+
+
+def test_the_gaze_budget_figure_is_the_distribution_of_the_builds():
+    """The figure's left panel is the builds' empirical CDF (every build, sorted, up to 1) against
+    the limit; the right panel's log axis spans every gaze, the largest included."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from headdesign.checks.report_section import _gaze_budget_figure
+
+    rng = np.random.default_rng(7)
+    deg = rng.uniform(0.01, 0.3, 30)
+    px = rng.lognormal(-1.0, 1.2, 30)
+    px[3] = 40.0  # an outlier the axis must still hold
+    fig = _gaze_budget_figure("d", {"gaze_error_rad": list(np.radians(deg)), "E_g_px": [[x] for x in px], "calibrated": True,
+                                    "limit_rad": np.radians(0.2)})
+    cdf, hist = fig.axes
+    x, y = cdf.lines[0].get_data()
+    np.testing.assert_allclose(x, np.sort(deg), rtol=1e-12)
+    np.testing.assert_allclose(y, np.arange(1, 31) / 30, rtol=1e-12)
+    assert cdf.lines[1].get_xdata()[0] == pytest.approx(0.2)
+    assert hist.get_xscale() == "log" and hist.get_xlim()[0] < px.min() and hist.get_xlim()[1] > px.max()
+    assert sum(p.get_height() for p in hist.patches) == 30
+    for ax in fig.axes:
+        assert ax.get_title() and "(" in ax.get_xlabel()  # what it shows, and its unit

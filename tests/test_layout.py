@@ -19,7 +19,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "headdesign"
 STAGES = {
     # foundation: used by every stage, imports none
     "headdesign": 0, "headdesign.errors": 0, "headdesign._io": 0, "headdesign._toml": 0, "headdesign._csv": 0, "headdesign.parallel": 0,
-    "headdesign._signals": 0, "headdesign._markdown": 0, "headdesign._shared": 0,
+    "headdesign._signals": 0, "headdesign._markdown": 0, "headdesign._plots": 0, "headdesign._shared": 0,
     "headdesign._console": 10, "headdesign.__main__": 11,
     "headdesign.design": 1,
     "headdesign.optimal_gaze": 1,

@@ -112,7 +112,9 @@ def test_track_shift_streams_both_paths_and_reads_the_shafts(tmp_path, capsys):
     d = json.loads((tmp_path / "t.json").read_text())
     opt, line = d["paths"]
     for p in (opt, line):
-        assert p["commands"] >= 5 and p["readings"] == p["commands"]  # about 35 at ~70 Hz on an idle machine
+        # streamed, not one set point: about 35 commands at ~70 Hz on an idle machine, 4 seen on a
+        # loaded CI host (the count follows the host's load: a late command is skipped, not queued)
+        assert p["commands"] >= 2 and p["readings"] == p["commands"]
         assert 0.0 < p["max_error_px"] < 200 and p["final_error_px"] < 5
         assert max(abs(v) for v in p["final_error_deg"].values()) < 0.3
     # the last path ends at the shift's end: the emulator's shafts are where the bus said

@@ -330,6 +330,8 @@ def _gaze_budget_figure(d, gb):
     empirical CDF against the limit) and E_g over every gaze (log axis: a tail stays legible)."""
     import matplotlib.pyplot as plt
 
+    from .._plots import plain_log_x
+
     v = np.sort(np.degrees(gb["gaze_error_rad"]))
     px = np.array([e for row in gb["E_g_px"] for e in row], dtype=float)
     state = "calibrated (Sec. 4)" if gb["calibrated"] else "as assembled"
@@ -346,9 +348,10 @@ def _gaze_budget_figure(d, gb):
     lo, hi = (pos.min() / 1.5, pos.max() * 1.5) if len(pos) else (0.01, 10.0)
     ax[1].hist(np.clip(px, lo, None), bins=np.geomspace(lo, max(hi, 3.5), 25), color="C0")
     ax[1].axvline(3.0, color="k", ls=":", label="paper: E_g < 3 px")
-    ax[1].set_xscale("log")
+    plain_log_x(ax[1], lo, max(hi, 3.5))
     ax[1].set_xlabel("E_g (px, log scale), both cameras' sum")
     ax[1].set_ylabel("gazes")
+    ax[1].yaxis.get_major_locator().set_params(integer=True)
     ax[1].set_title(f"{d}: E_g of the {len(px)} gazes", fontsize=10)
     ax[1].legend(fontsize=8)
     fig.tight_layout()

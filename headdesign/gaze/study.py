@@ -459,6 +459,8 @@ def plot_errors(res: GazeStudyResult):
     """E_t per rotation group (Eq. 17), E_l/E_r (Table 2), E_g of the trials and the scenes."""
     import matplotlib.pyplot as plt
 
+    from .._plots import plain_log_x
+
     cal, gz = res.calibration, res.gaze
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
     groups = [f"{a}°/{b}°" for a, b in cal["E_t_groups_deg"]]
@@ -495,8 +497,7 @@ def plot_errors(res: GazeStudyResult):
     ax[2].plot([], [], color="C3", label=f"{n} trials, Eq. 16")
     ax[2].plot([], [], color="C0", label=f"{n} trials, exact")
     ax[2].axvline(3.0, color="k", ls=":", label="paper: 3 px")
-    ax[2].set_xscale("log")
-    ax[2].set_xlim(lo, hi)
+    plain_log_x(ax[2], lo, hi)
     ax[2].set_xlabel("E_g (px, log scale)")
     ax[2].set_ylabel("scenes")
     ax[2].set_title("gaze error E_g (Eq. 19): trials and random scenes", fontsize=10)
