@@ -21,9 +21,9 @@ depth (``depth=False``), the point is taken at 10 m along the left ray (what a m
 controller assumes).
 
 **Closed loop.** After a move the images are taken again at the joints reached, the interest
-point is found again by matching its first template (the left image's) in both new images, and
-the correction is solved from there; until the correction is below ``tol_rad`` or
-``max_iterations``.
+point is found again by matching its first template (the left image's) in both new images,
+held to each camera's own track of its first template, and the correction is solved from there;
+until the correction is below ``tol_rad`` or ``max_iterations``.
 
 **E_g (Eq. 19).** ``‖p_gl − c_l‖ + ‖p_gr − c_r‖``, here with p_g the *true* projections of the
 3D point the interest point was (known in simulation), not the re-detected ones: the error of
@@ -160,7 +160,7 @@ def gaze_loop(model: Rig, cmd, state, images, move, method: str = "exact", depth
     res = GazeResult(locate(p_l, state) if locate else None, p_l, p_r)
     if keep_images:
         res.images["before"] = img
-    template, t_at, start_cmd = img["left"], p_l, cmd.copy()
+    template, t_at, start_cmd = img, {"left": p_l, "right": p_r}, cmd.copy()
     seen_l, seen_r = p_l, p_r
     c = model.intrinsics.principal_point
     signs = model.joint_signs  # the drive directions, from the model (a flipped drive turns the other way)
@@ -207,21 +207,31 @@ def gaze_loop(model: Rig, cmd, state, images, move, method: str = "exact", depth
     return res
 
 
-def redetect(model: Rig, template, t_at, start_cmd, cmd, img, w_t: int):
+def redetect(model: Rig, template: dict, t_at: dict, start_cmd, cmd, img, w_t: int):
     """The interest point again after a move, ``(p_l, p_r)``, or None when it is not to be
-    trusted. Its first template (``template`` at ``t_at``, taken at ``start_cmd``), seen as the
-    camera now sees it (warped by the rotation since, K·R·K⁻¹: a patch far off the axis is
-    foreshortened there and not here), searched near the principal points, where the move
-    should have brought it; None when the warped and the plain template disagree by more than
-    :data:`AGREE_PX`. The right image's point by Algorithm 1 from the left one now (two views
-    of one moment). None too when either is lost or farther than :data:`MAX_CORRECTION_PX` from
-    the principal point."""
+    trusted. Its first template (``template[side]``, the first images, at ``t_at[side]``, taken
+    at ``start_cmd``), seen as the camera now sees it (warped by the rotation since, K·R·K⁻¹: a
+    patch far off the axis is foreshortened there and not here), searched near the principal
+    points, where the move should have brought it; None when the left camera's warped and plain
+    template disagree by more than :data:`AGREE_PX`. The right image's point by Algorithm 1 from
+    the left one now (two views of one moment), held to the right camera's own track of its
+    first template: a match the other camera's view of a slanted patch pulls aside (both ways
+    alike, so the match back does not see it) is off that track by more than :data:`AGREE_PX`,
+    and a correction would chase it. None too when either is lost or farther than
+    :data:`MAX_CORRECTION_PX` from the principal point."""
     c = model.intrinsics.principal_point
-    Kc = model.intrinsics.K
-    R0, R1 = model.camera_pose("left", start_cmd)[0], model.camera_pose("left", cmd)[0]
-    new_l = track(template, t_at, img["left"], c, w_t, Kc @ R1.T @ R0 @ np.linalg.inv(Kc))
-    plain = track(template, t_at, img["left"], c, w_t)
+    Kc, Ki = model.intrinsics.K, np.linalg.inv(model.intrinsics.K)
+
+    def warp(side):
+        R0, R1 = model.camera_pose(side, start_cmd)[0], model.camera_pose(side, cmd)[0]
+        return Kc @ R1.T @ R0 @ Ki
+
+    new_l = track(template["left"], t_at["left"], img["left"], c, w_t, warp("left"))
+    plain = track(template["left"], t_at["left"], img["left"], c, w_t)
     if new_l is None or plain is None or np.linalg.norm(plain - new_l) > AGREE_PX:
+        return None
+    own_r = track(template["right"], t_at["right"], img["right"], c, w_t, warp("right"))
+    if own_r is None:
         return None
     try:
         new_r = refine_match(img["left"], img["right"], new_l,
@@ -235,7 +245,7 @@ def redetect(model: Rig, template, t_at, start_cmd, cmd, img, w_t: int):
         return None
     if new_r is None or max(np.linalg.norm(f - c) for f in (new_l, new_r)) > MAX_CORRECTION_PX:
         return None
-    if np.linalg.norm(back - new_l) > 1.0:
+    if np.linalg.norm(back - new_l) > 1.0 or np.linalg.norm(own_r - new_r) > AGREE_PX:
         return None
     return new_l, new_r
 
