@@ -189,33 +189,3 @@ def test_a_settled_frame_was_taken_after_the_call_even_from_a_reader_that_fell_b
         finally:
             src.close()
 
-
-def test_settled_frames_wait_until_the_images_stop_moving():
-    """A head that reports it stopped but still creeps: frames shifted by 3, 2, 1 px, then at
-    rest (injected with np.roll, exact). The frames returned are the first pair at rest, and the
-    shift measured between frames is the one injected."""
-    from headdesign.gaze.live import image_shift_px, settled_frames
-
-    rng = np.random.default_rng(4)
-    from scipy.ndimage import gaussian_filter
-
-    base = (gaussian_filter(rng.uniform(0, 255, (120, 160)), 2.0)[..., None] * np.ones(3)).astype(np.uint8)
-    offsets = [0, 3, 5, 6, 6, 6, 6]
-    frames = [np.roll(base, k, axis=1) for k in offsets]
-    assert image_shift_px(frames[1], frames[2]) == pytest.approx(2.0, abs=0.05)
-
-    class Creeping:
-        _live = None
-
-        def __init__(self):
-            self.k = 0
-
-        def grab(self, settled=False):
-            f = frames[min(self.k, len(frames) - 1)]
-            self.k += 1
-            return f
-
-    cams = {"left": Creeping(), "right": Creeping()}
-    got = settled_frames(cams)
-    assert all(c.k == 5 for c in cams.values())  # frames 0..4: the pair (3, 4) is the first at rest
-    np.testing.assert_array_equal(got["left"], frames[4])

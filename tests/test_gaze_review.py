@@ -443,3 +443,42 @@ def test_optimal_gaze_json_matches_its_schema(tmp_path):
     d = json.loads(out.read_text())
     jsonschema.validate(d, load_schema("optimal_gaze"))
     assert "pinocchio_max_difference" not in d["gimbals"]
+
+
+def test_a_stereo_match_pulled_aside_is_no_correction(bbcpd_head, monkeypatch):
+    """The bench's failure, injected: after the first move the right image's match of the point
+    (Algorithm 1's band search, and its match back) is pulled 2.5 px aside both ways alike, as
+    the other camera's view of a slanted patch can pull it, so the match back agrees. The right
+    camera's own track of its first template does not move: the re-detection is not trusted,
+    no correction chases it, and the gaze stays where the first move put it (well under a pixel
+    on a calibrated rig). The same loop without the injection converges there too."""
+    from headdesign.gaze import cooperative as G
+    from headdesign.gaze.rig import Rig
+    from headdesign.gaze.study import eye_point, random_scene
+
+    truth, model = Rig(bbcpd_head), Rig(bbcpd_head)
+    planes = random_scene(np.random.default_rng(21), eye_point(model), (1.0, 1.5), 3)
+    clean = G.gaze(truth, model, ExactDrive(truth), planes, method="exact", closed_loop=True, max_iterations=3, tol_px=0.05)
+    assert clean.E_g_px[-1] < 0.5 and clean.measured_E_g_px  # re-detections trusted
+
+    real, first = G.I.match_in_band, G.interest_point
+    state = {"on": False, "calls": 0}
+
+    def interest_point(*a, **k):
+        out = first(*a, **k)
+        state["on"] = True  # the first detection is honest; every re-detection after it is pulled
+        return out
+
+    def pulled(a, b, p, w_t, **k):
+        x, y, score = real(a, b, p, w_t, **k)
+        if not state["on"] or "band" in k:  # the trackers' searches (band=None) are not the stereo match
+            return x, y, score
+        state["calls"] += 1
+        return (x + 2.5, y, score) if state["calls"] % 2 else (x - 2.5, y, score)  # left->right, then back
+
+    monkeypatch.setattr(G, "interest_point", interest_point)
+    monkeypatch.setattr(G.I, "match_in_band", pulled)
+    res = G.gaze(truth, model, ExactDrive(truth), planes, method="exact", closed_loop=True, max_iterations=3, tol_px=0.05)
+    assert state["calls"] >= 2  # the pulled match was made, and matched back
+    assert res.iterations == 1 and not res.measured_E_g_px  # not trusted: no correction
+    assert res.E_g_px[-1] == pytest.approx(clean.E_g_px[0], abs=1e-9) and res.E_g_px[-1] < 0.5

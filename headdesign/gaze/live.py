@@ -20,19 +20,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
 from .cooperative import GazeResult, gaze_loop
 from .rig import SIDES
 from .sources import grab_all
-
-SETTLED_PX = 0.05
-"""The frames are of a head at rest when each camera's two consecutive frames are shifted by less
-than this (phase correlation, to 1/20 px): a servo that reports it stopped can still creep for a
-few frames as its loop settles, and a point re-detected on a moving image is off by the motion."""
-SETTLE_FRAMES = 10
-"""At most this many frames per camera waited for the rest (a third of a second at 30 frames/s);
-then the last pair is taken as it is."""
 
 
 @dataclass
@@ -75,7 +65,7 @@ def live_gaze(head, cameras: dict, model, w_t: int = 30, max_iterations: int = 5
     moving = [0.0]
 
     def images(_state):
-        return settled_frames({s: cameras[s] for s in SIDES})
+        return grab_all({s: cameras[s] for s in SIDES}, settled=True)
 
     def move(command):
         t = time.monotonic()
@@ -88,26 +78,3 @@ def live_gaze(head, cameras: dict, model, w_t: int = 30, max_iterations: int = 5
     res = gaze_loop(model, start, start, images, move, method="exact", closed_loop=True, w_t=w_t, max_iterations=max_iterations,
                     tol_px=tol_px, locate=locate, score=score, measure_last=True, on_step=on_step)
     return LiveGaze(res, time.monotonic() - t0, moving[0])
-
-
-def image_shift_px(a, b) -> float:
-    """How far frame ``b`` is shifted from frame ``a``, px (scikit-image's phase correlation on
-    their grey levels, to 1/20 px)."""
-    from skimage.registration import phase_cross_correlation
-
-    ga, gb = (np.asarray(x, dtype=float).mean(axis=2) if np.ndim(x) == 3 else np.asarray(x, dtype=float) for x in (a, b))
-    shift, _, _ = phase_cross_correlation(ga, gb, upsample_factor=20, normalization=None)
-    return float(np.hypot(*shift))
-
-
-def settled_frames(cameras: dict) -> dict:
-    """``{side: frame}`` whose capture began after the call, once the images have stopped moving:
-    each camera's next frame shifted from its previous one by less than :data:`SETTLED_PX`
-    (at most :data:`SETTLE_FRAMES` frames)."""
-    prev = grab_all(cameras, settled=True)
-    for _ in range(SETTLE_FRAMES):
-        cur = grab_all(cameras)
-        if all(image_shift_px(prev[s], cur[s]) < SETTLED_PX for s in cur):
-            return cur
-        prev = cur
-    return prev
