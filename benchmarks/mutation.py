@@ -55,6 +55,9 @@ GROUPS = {
                  ["tests/test_mesh.py", "tests/test_collision.py", "tests/test_clearance_checks.py", "tests/test_cad_design.py"]),
     "bench": (["headdesign/gaze/shift_tracking.py", "headdesign/gaze/sources.py"],
               ["tests/test_shift_tracking.py", "tests/test_camera_sources.py"]),
+    "view": (["headdesign/viewer/motions.py", "headdesign/viewer/app.py", "headdesign/collision/scene.py",
+              "headdesign/drawing/views.py", "headdesign/design/scene3d.py"],
+             ["tests/test_viewer.py", "tests/test_drawing.py", "tests/test_clearance_checks.py", "tests/test_scene3d.py"]),
 }
 """The review's physics and servo modules (model, torque, batch, inertia, assembly, servo model,
 tune, identify) in the package's layout by stage, each group with the tests of its stage that

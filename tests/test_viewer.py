@@ -123,6 +123,40 @@ def test_the_holding_torque_at_a_slider_pose(viewer):
     assert "holding" in viewer._source_md.content
 
 
+def test_the_clearance_readout_is_the_pose_modules_corner_at_the_side_bar(viewer, bbcpd):
+    """At 55 deg of left pan the left pose module (a square of half side h on the pan axis, the
+    pan offset p from the centre) reaches y = p + h (cos a + sin a); the frame's inner side bar
+    stands at half its inner width: the smallest clearance shown is the difference, and its
+    segment joins the two parts (its length the clearance)."""
+    cat, lay = bbcpd.catalogue, bbcpd.layout
+    h, a = cat.pose_module.size_m[0] / 2, math.radians(55.0)
+    want = cat.transmission_frame.inner_width_m / 2 - (lay.pan_offset_m + h * (math.cos(a) + math.sin(a)))
+    for s in viewer._sliders.values():
+        s.value = 0.0
+    viewer._sliders["left_pan"].value = 55.0
+    assert viewer.clearance_m == pytest.approx(want, abs=1e-9)
+    assert viewer.clearance_pair == ("transmission_frame_2", "left_pose_module")
+    seg = np.array(viewer._clearance.points, float)[0]
+    assert np.linalg.norm(seg[1] - seg[0]) == pytest.approx(want, abs=1e-9)
+    assert f"{want * 1e3:.2f} mm" in viewer._clearance_md.content and "INTERFERENCE" not in viewer._clearance_md.content
+    viewer._sliders["left_pan"].value = 0.0
+
+
+def test_the_low_cog_frame_interferes_at_full_tilt(low_cog):
+    """The low-CoG device at its tilt's upper limit: its drawing found the interference; the
+    viewer names it the same (coal's signed distance, negative)."""
+    from headdesign.drawing import draw_design
+
+    v = HeadViewer(low_cog, port=0)
+    try:
+        v._sliders["tilt"].value = v._sliders["tilt"].max
+        want = draw_design(low_cog).postures["tilt at max"]
+        assert v.clearance_m < 0 and v.clearance_m == pytest.approx(want.clearance_m, abs=1e-9)  # the slider holds 0.001 deg
+        assert v.clearance_pair == want.clearance_pair and "INTERFERENCE" in v._clearance_md.content
+    finally:
+        v.close()
+
+
 def test_playback_runs_the_motion_to_its_end(viewer):
     name = next(n for n in viewer.motions if n.startswith("Fig. 12"))
     viewer.play(name)

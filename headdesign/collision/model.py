@@ -146,11 +146,17 @@ class CollisionModel:
     def clearance(self, q) -> tuple[float, tuple[str, str]]:
         """The smallest signed distance at ``q``, in m, and its pair (``inf`` and ``("", "")``
         when no pair is checked)."""
+        return self.closest(q)[:2]
+
+    def closest(self, q) -> tuple[float, tuple[str, str], tuple]:
+        """:meth:`clearance` and the pair's nearest points (base frame, m; coal's witness
+        points, the ends of the penetration on an interference; ``(None, None)`` without pairs)."""
         if not self.pairs:
-            return float("inf"), ("", "")
+            return float("inf"), ("", ""), (None, None)
         d = self.distances(q)
         k = int(np.argmin(d))
-        return float(d[k]), self.pairs[k]
+        r = self.geom_data.distanceResults[k]
+        return float(d[k]), self.pairs[k], (np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2()))
 
 
 def collision_model_for_design(design, joints: list[str] | None = None) -> CollisionModel:

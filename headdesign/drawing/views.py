@@ -95,13 +95,8 @@ def _posture(head, cm, q_rad: dict) -> Posture:
     for j, v in q_rad.items():
         if j in cm.joint_names:
             cq[cm.q_index(j)] = v
-    d = cm.distances(cq)
-    if len(d):
-        k = int(np.argmin(d))
-        r = cm.geom_data.distanceResults[k]
-        near = (np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2()))
-        return Posture(q_rad, com, float(d[k]), cm.pairs[k], near, axes, optical)
-    return Posture(q_rad, com, math.inf, ("", ""), (None, None), axes, optical)
+    d, pair, near = cm.closest(cq)
+    return Posture(q_rad, com, d, pair, near, axes, optical)
 
 
 def draw_design(design) -> Drawing:

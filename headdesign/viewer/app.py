@@ -4,7 +4,8 @@ The head is its URDF's own visual geometry, drawn by viser's ``ViserUrdf`` from 
 of it (the meshes a CAD export ships included) and posed by yourdfpy's forward kinematics. Beside
 it, from the Pinocchio model of the same URDF: each camera's frustum at its optical frame
 (``<side>_camera_optical``: z forward, x right, y down, as viser draws frusta; vertical field of
-view and aspect from the intrinsics), the tilt load's centre of mass and the tilt axis. The GUI
+view and aspect from the intrinsics), the tilt load's centre of mass and the tilt axis; from the
+collision model (coal), the smallest clearance at the pose, its nearest points joined. The GUI
 has a slider per joint (degrees), and a motion list: the motion selected is played back (or
 scrubbed with its time slider) with its joint torques read out, in N·m; between motions the
 torques shown are the holding torques (gravity) at the sliders' pose.
@@ -19,6 +20,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
+from ..collision import collision_model_for_design
 from ..design.scene3d import assembled_scene, loaded_urdf
 from ..dynamics import build_head_model, compute_load_com, compute_load_properties
 from ..errors import InputError
@@ -29,6 +31,7 @@ HOST = "127.0.0.1"
 FRUSTUM_RGB = (20, 170, 60)
 COM_RGB = (220, 30, 30)
 AXIS_RGB = (230, 140, 0)
+CLEARANCE_RGB = (200, 0, 200)
 FRAME_S = 1 / 30
 """Playback: one pose every 1/30 s of wall time, the motion in real time."""
 
@@ -61,6 +64,7 @@ class HeadViewer:
         self._centre, self._size = self._bounds.mean(axis=0), float(np.max(self._bounds[1] - self._bounds[0]))
         self._lock = threading.RLock()
         self._data = self.head.model.createData()
+        self._cm = collision_model_for_design(design)
         self._play_thread: threading.Thread | None = None
         self._playing = threading.Event()
         self._driver = None  # the thread setting the sliders from a motion (their callbacks then ignored)
@@ -116,6 +120,7 @@ class HeadViewer:
                 h.value = round(torque_Nm[j], 6)
             self._source_md.content = f"*{source}*"
             self._update_load(q)
+            self._update_clearance(q_rad)
 
     def play(self, name: str) -> None:
         """Play the motion ``name`` from its start, in real time, in the background."""
@@ -166,6 +171,7 @@ class HeadViewer:
             self._com = sc.add_icosphere("/tilt_load_com", radius=0.025 * s, color=COM_RGB)
             self._axis = sc.add_line_segments("/tilt_axis", np.zeros((1, 2, 3)), AXIS_RGB, thickness=0.006 * s)
             self._com_label = sc.add_label("/tilt_load_com/label", "tilt load's CoM", position=(0.0, 0.0, 0.04 * s))
+        self._clearance = sc.add_line_segments("/clearance", np.zeros((1, 2, 3)), CLEARANCE_RGB, thickness=0.006 * s)
         # The initial view: from the front-left, above, at the head's centre.
         ahead = self._ahead()
         side = np.cross(np.array([0.0, 0.0, 1.0]), ahead)
@@ -197,11 +203,29 @@ class HeadViewer:
         self._load_md.content = (f"**tilt load** {lp.mass_kg:.3f} kg, its CoM **D = {lp.D_m * 1e3:.2f} mm** from the tilt axis "
                                  f"({'above' if lp.com_height_m > 0 else 'below'} it by {abs(lp.com_height_m) * 1e3:.2f} mm)")
 
+    def _update_clearance(self, q_rad: dict) -> None:
+        """The smallest clearance at the pose (coal, over the collision model's checked pairs)."""
+        cm = self._cm
+        cq = cm.neutral()
+        for j in cm.joint_names:
+            cq[cm.q_index(j)] = float(self.q[self.head.q_index(j)]) if j in self.head.joint_names else 0.0
+        d, pair, near = cm.closest(cq)
+        self.clearance_m, self.clearance_pair = d, pair
+        if near[0] is None:
+            self._clearance.visible = False
+            self._clearance_md.content = "no collision geometry: no clearance"
+            return
+        self._clearance.points = np.array([[near[0], near[1]]])
+        self._clearance.visible = True
+        what = "smallest clearance" if d > 0 else "**INTERFERENCE**"
+        self._clearance_md.content = f"{what} **{abs(d) * 1e3:.2f} mm**: {pair[0]} – {pair[1]}"
+
     # ------------------------------------------------------------------ GUI
     def _build_gui(self, notes) -> None:
         gui = self.server.gui
         gui.add_markdown(f"**{self.design.name}** · lengths in mm, angles in degrees, torques in N·m")
         self._load_md = gui.add_markdown("")
+        self._clearance_md = gui.add_markdown("")
         self._sliders = {}
         with gui.add_folder("Joints (deg)"):
             for j in self.head.joint_names:
