@@ -261,3 +261,32 @@ def test_the_command_prints_its_url_and_stops_on_ctrl_c(tmp_path):
     port = int(url.rsplit(":", 1)[1])
     with socket.socket() as s:
         s.bind(("127.0.0.1", port))  # free
+
+
+def test_a_foreign_neck_without_cameras(tmp_path):
+    """TIAGo Pro's neck from example-robot-data as a URDF head (a pan-tilt unit, no cameras):
+    no frusta, the gaze shift not offered (and said why), the Fig. 12 run cut at the tilt's
+    upper limit, and the holding torque the subtree's centre of mass gives."""
+    from headdesign.design import load_design
+    from headdesign.dynamics import example_robot_urdf
+
+    jm = {"tilt": "head_2_joint", "left_pan": "head_1_joint"}
+    text = design_text(example_robot_urdf("tiago_pro_description/robots/tiago_pro.urdf").as_posix(), name="tiago_neck", joints=jm,
+                       cameras=False).replace("drive_direction = { tilt = -1 }\n", "")
+    (tmp_path / "tiago.toml").write_text(text)
+    d = load_design(tmp_path / "tiago.toml")
+    head = build_head_model(d)
+    motions, skipped = default_motions(head)
+    upper = math.degrees(head.model.upperPositionLimit[head.q_index("tilt")])
+    assert [m.name for m in motions] == [f"Fig. 12 run: tilt 0 → {upper:.0f}°, ramped to 60°/s in 0.5 s"]
+    assert len(skipped) == 1 and "Example 2" in skipped[0] and "left_camera_optical" in skipped[0]
+    assert motions[0].state(motions[0].duration_s)[0]["tilt"] == pytest.approx(math.radians(upper), abs=1e-9)
+    v = HeadViewer(d, motions, port=0, notes=skipped)
+    try:
+        assert v._frusta == {} and set(v._sliders) == {"tilt", "left_pan"}
+        v._sliders["tilt"].value = 10.0
+        q = head.neutral()
+        q[head.q_index("tilt")] = math.radians(10.0)
+        assert v.torque_Nm["tilt"] == pytest.approx(_gravity_lever_torque(head, q, "tilt"), rel=1e-9, abs=1e-12)
+    finally:
+        v.close()
