@@ -112,3 +112,45 @@ def test_the_page_draws_the_head_and_the_slider_moves_it(viewer):
             assert _head_mask(px1).mean() > 0.01
         finally:
             browser.close()
+
+
+def test_play_from_the_page_runs_the_motion_and_the_page_reads_its_torque(viewer):
+    """The Play button clicked in the page: the server plays the selected motion (the Fig. 12
+    run) to its end, and the page's torque field for the tilt shows the torque the server read
+    out at that instant (RNEA at the motion's end, N·m, to the field's digits)."""
+    from playwright.sync_api import sync_playwright
+
+    name = next(n for n in viewer.motions if n.startswith("Fig. 12"))
+    viewer._motion_dd.value = name
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM,
+                                     args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
+        try:
+            page = browser.new_page(viewport=VIEWPORT)
+            page.goto(viewer.url)
+            page.get_by_role("button", name="Play").click(timeout=120_000)
+            deadline = time.monotonic() + 60
+            while not viewer.playing and time.monotonic() < deadline:
+                time.sleep(0.02)
+            while viewer.playing and time.monotonic() < deadline:
+                time.sleep(0.05)
+            end = round(viewer.motions[name].duration_s, 3)
+            assert viewer._time.value == pytest.approx(end), "the page's Play did not run the motion to its end"
+            want = viewer._torque_fields["tilt"].value
+            _, tau = viewer.motions[name].state(end)
+            assert want == pytest.approx(tau["tilt"], abs=1e-6)
+            field = page.locator("input[disabled]").first  # the Torque folder's first field: tilt
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and not _same_number(field.input_value(), want):
+                page.wait_for_timeout(200)
+            assert _same_number(field.input_value(), want), (field.input_value(), want)
+            (ARTIFACTS / "viewer_played.png").write_bytes(page.screenshot())
+        finally:
+            browser.close()
+
+
+def _same_number(text: str, value: float) -> bool:
+    try:
+        return abs(float(text) - value) <= 1e-6
+    except ValueError:
+        return False
