@@ -282,3 +282,34 @@ def test_glb_without_a_clearance_requirement_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--glb" in err[0] and "no clearance requirement" in err[0], err
     assert not out.exists()
+
+
+def test_the_collision_scene_holds_the_cad_parts_meshes_whole():
+    """collision_scene on the CAD BBCPD: each part that is a mesh (coal's BVH, from the URDF's
+    STL) is a node whose closed mesh has the volume trimesh computes from the part's own STL file
+    (mm, so x 1e-9 m^3), and its bounding box sits where Pinocchio places the object."""
+    import trimesh
+
+    from headdesign.collision import collision_scene
+
+    d = load_design(DESIGNS / "bbcpd_cad.toml")
+    cm = collision_model_for_design(d)
+    scene = collision_scene(cm, cm.neutral())
+    stl = {"transmission_frame": "transmission_frame.stl", "camera": "camera.stl", "servo": "servo.stl"}
+    checked = 0
+    for g, obj in enumerate(cm.geom_model.geometryObjects):
+        if not hasattr(obj.geometry, "tri_indices"):
+            continue
+        part = next(k for k in stl if k in obj.name)
+        want = trimesh.load(DESIGNS / "parts" / stl[part]).volume * 1e-9
+        T, geom = scene.graph[obj.name]
+        m = scene.geometry[geom]
+        assert m.volume == pytest.approx(want, rel=1e-6), obj.name  # STL vertices are float32 (assimp scales them so)
+        placed = m.copy()
+        placed.apply_transform(T)
+        M = cm.geom_data.oMg[g]
+        local = np.asarray(obj.geometry.vertices())
+        np.testing.assert_allclose(placed.bounds, np.array([(local @ M.rotation.T + M.translation).min(0), (local @ M.rotation.T + M.translation).max(0)]),
+                                   atol=1e-12)
+        checked += 1
+    assert checked >= 3

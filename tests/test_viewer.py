@@ -290,3 +290,56 @@ def test_a_foreign_neck_without_cameras(tmp_path):
         assert v.torque_Nm["tilt"] == pytest.approx(_gravity_lever_torque(head, q, "tilt"), rel=1e-9, abs=1e-12)
     finally:
         v.close()
+
+
+def test_stop_ends_a_playback_before_its_end(viewer):
+    name = next(n for n in viewer.motions if n.startswith("Fig. 12"))  # 1.75 s
+    viewer.play(name)
+    time.sleep(0.2)
+    viewer.stop_playback()
+    t = viewer._time.value
+    assert not viewer.playing and 0.0 < t < viewer.motions[name].duration_s
+    time.sleep(0.3)
+    assert viewer._time.value == t  # nothing moves after the stop
+    assert viewer._play_button.label == "Play"
+
+
+def test_a_torque_studys_profile_plays_on_the_design(tmp_path, bbcpd):
+    """``--study``: the study's trapezoid (tilt 0 -> 40 deg at 90 deg/s, 360 deg/s^2) is a motion of
+    the viewer, named by the study's title and file; it ends at 40 deg, and its torque at the
+    cruise is the holding torque (no acceleration there). A profile past the tilt's range is
+    refused naming the study file."""
+    from headdesign.checks import load_study
+    from headdesign.viewer import study_motion
+
+    def write(end_deg):
+        p = tmp_path / f"up_{end_deg:g}.toml"
+        p.write_text(f'''schema_version = 1
+kind = "torque"
+title = "tilt up"
+figure = "up.png"
+[model]
+design = "{(DESIGNS / 'bbcpd.toml').as_posix()}"
+[profile]
+kind = "trapezoid"
+joint = "tilt"
+start_deg = 0.0
+end_deg = {end_deg}
+speed_deg_s = 90.0
+accel_deg_s2 = 360.0
+''')
+        return p
+
+    head = build_head_model(bbcpd)
+    m = study_motion(load_study(write(40.0)), head)
+    assert m.name == "tilt up (up_40.toml)"
+    assert m.state(m.duration_s)[0]["tilt"] == pytest.approx(math.radians(40.0), abs=1e-12)
+    t_cruise = 0.25 + 0.5 * (math.radians(40.0) - math.radians(90.0) * 0.25) / math.radians(90.0)  # mid-cruise
+    q_rad, tau = m.state(t_cruise)
+    q = head.neutral()
+    q[head.q_index("tilt")] = q_rad["tilt"]
+    assert tau["tilt"] == pytest.approx(_gravity_lever_torque(head, q, "tilt"), rel=1e-9, abs=1e-12)
+    from headdesign.errors import StudyError
+
+    with pytest.raises(StudyError, match=r"up_150.toml.*profile"):
+        study_motion(load_study(write(150.0)), head)
