@@ -86,6 +86,7 @@ def test_the_page_draws_the_head_and_the_slider_moves_it(viewer):
         try:
             page = browser.new_page(viewport=VIEWPORT)
             page.goto(viewer.url)
+            _dismiss_toasts(page)
             before = _wait_for(page, lambda px: _frustum_mask(px).sum() > 500 and _head_mask(px).mean() > 0.01)
             (ARTIFACTS / "viewer_before.png").write_bytes(before)
             px0 = _pixels(before)
@@ -147,6 +148,20 @@ def test_play_from_the_page_runs_the_motion_and_the_page_reads_its_torque(viewer
             (ARTIFACTS / "viewer_played.png").write_bytes(page.screenshot())
         finally:
             browser.close()
+
+
+def _dismiss_toasts(page) -> None:
+    """Close the toast the page shows when WebGL runs in software (it covers a corner of the
+    view; the pixel checks leave that corner out either way)."""
+    from playwright.sync_api import TimeoutError as NoToast
+
+    close = page.locator(".mantine-Notification-closeButton")
+    try:
+        close.first.wait_for(timeout=15_000)
+    except NoToast:  # none to close (WebGL on a GPU)
+        return
+    for k in range(close.count()):
+        close.nth(k).click()
 
 
 def _same_number(text: str, value: float) -> bool:
