@@ -14,6 +14,7 @@ package when it can)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import time
@@ -76,9 +77,65 @@ def viewer(bbcpd):
 
 
 def test_the_page_draws_the_head_and_the_slider_moves_it(viewer):
+    assert joint_signs(viewer.head)["tilt"] > 0  # a positive tilt raises the gaze (else the check below flips)
+    with _page(viewer) as page:
+        before = _wait_for(page, lambda px: _frustum_mask(px).sum() > 500 and _head_mask(px).mean() > 0.01)
+        (ARTIFACTS / "viewer_before.png").write_bytes(before)
+        px0 = _pixels(before)
+        assert _head_mask(px0).mean() > 0.01, "the head is not drawn (see tests/artifacts/viewer_before.png)"
+        assert _frustum_mask(px0).sum() > 500, "the frusta are not drawn"
+
+        slider = page.get_by_role("slider").first  # the Joints folder's first: tilt
+        slider.focus()
+        page.keyboard.press("End")
+        top = viewer._sliders["tilt"].max
+        deadline = time.monotonic() + 60
+        while viewer._sliders["tilt"].value != top and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert viewer._sliders["tilt"].value == top, "the page's slider did not reach the server"
+
+        y0 = np.nonzero(_frustum_mask(px0))[0].mean()
+        after = _wait_for(page, lambda px: _frustum_mask(px).sum() > 500 and np.nonzero(_frustum_mask(px))[0].mean() < y0 - 40)
+        (ARTIFACTS / "viewer_after.png").write_bytes(after)
+        px1 = _pixels(after)
+        y1 = np.nonzero(_frustum_mask(px1))[0].mean()
+        assert y1 < y0 - 40, f"the frusta did not rise: mean row {y0:.0f} -> {y1:.0f} px (tests/artifacts/viewer_*.png)"
+        changed = (np.abs(px1 - px0).sum(axis=2) > 60).mean()
+        assert changed > 0.01, f"{changed:.1%} of the view changed"
+        assert _head_mask(px1).mean() > 0.01
+
+
+def test_play_from_the_page_runs_the_motion_and_the_page_reads_its_torque(viewer):
+    """The Play button clicked in the page: the server plays the selected motion (the Fig. 12
+    run) to its end, and the page's torque field for the tilt shows the torque the server read
+    out at that instant (RNEA at the motion's end, N·m, to the field's digits)."""
+    name = next(n for n in viewer.motions if n.startswith("Fig. 12"))
+    viewer._motion_dd.value = name
+    with _page(viewer) as page:
+        page.get_by_role("button", name="Play").click(timeout=120_000)
+        deadline = time.monotonic() + 60
+        while not viewer.playing and time.monotonic() < deadline:
+            time.sleep(0.02)
+        while viewer.playing and time.monotonic() < deadline:
+            time.sleep(0.05)
+        end = round(viewer.motions[name].duration_s, 3)
+        assert viewer._time.value == pytest.approx(end), "the page's Play did not run the motion to its end"
+        want = viewer._torque_fields["tilt"].value
+        _, tau = viewer.motions[name].state(end)
+        assert want == pytest.approx(tau["tilt"], abs=1e-6)
+        field = page.locator("input[disabled]").first  # the Torque folder's first field: tilt
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not _same_number(field.input_value(), want):
+            page.wait_for_timeout(200)
+        assert _same_number(field.input_value(), want), (field.input_value(), want)
+        (ARTIFACTS / "viewer_played.png").write_bytes(page.screenshot())
+
+
+@contextlib.contextmanager
+def _page(viewer):
+    """A page of headless Chromium on the viewer, its toasts closed (the artefacts' folder made)."""
     from playwright.sync_api import sync_playwright
 
-    assert joint_signs(viewer.head)["tilt"] > 0  # a positive tilt raises the gaze (else the check below flips)
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM,
@@ -87,65 +144,7 @@ def test_the_page_draws_the_head_and_the_slider_moves_it(viewer):
             page = browser.new_page(viewport=VIEWPORT)
             page.goto(viewer.url)
             _dismiss_toasts(page)
-            before = _wait_for(page, lambda px: _frustum_mask(px).sum() > 500 and _head_mask(px).mean() > 0.01)
-            (ARTIFACTS / "viewer_before.png").write_bytes(before)
-            px0 = _pixels(before)
-            assert _head_mask(px0).mean() > 0.01, "the head is not drawn (see tests/artifacts/viewer_before.png)"
-            assert _frustum_mask(px0).sum() > 500, "the frusta are not drawn"
-
-            slider = page.get_by_role("slider").first  # the Joints folder's first: tilt
-            slider.focus()
-            page.keyboard.press("End")
-            top = viewer._sliders["tilt"].max
-            deadline = time.monotonic() + 60
-            while viewer._sliders["tilt"].value != top and time.monotonic() < deadline:
-                time.sleep(0.1)
-            assert viewer._sliders["tilt"].value == top, "the page's slider did not reach the server"
-
-            y0 = np.nonzero(_frustum_mask(px0))[0].mean()
-            after = _wait_for(page, lambda px: _frustum_mask(px).sum() > 500 and np.nonzero(_frustum_mask(px))[0].mean() < y0 - 40)
-            (ARTIFACTS / "viewer_after.png").write_bytes(after)
-            px1 = _pixels(after)
-            y1 = np.nonzero(_frustum_mask(px1))[0].mean()
-            assert y1 < y0 - 40, f"the frusta did not rise: mean row {y0:.0f} -> {y1:.0f} px (tests/artifacts/viewer_*.png)"
-            changed = (np.abs(px1 - px0).sum(axis=2) > 60).mean()
-            assert changed > 0.01, f"{changed:.1%} of the view changed"
-            assert _head_mask(px1).mean() > 0.01
-        finally:
-            browser.close()
-
-
-def test_play_from_the_page_runs_the_motion_and_the_page_reads_its_torque(viewer):
-    """The Play button clicked in the page: the server plays the selected motion (the Fig. 12
-    run) to its end, and the page's torque field for the tilt shows the torque the server read
-    out at that instant (RNEA at the motion's end, N·m, to the field's digits)."""
-    from playwright.sync_api import sync_playwright
-
-    name = next(n for n in viewer.motions if n.startswith("Fig. 12"))
-    viewer._motion_dd.value = name
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM,
-                                     args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
-        try:
-            page = browser.new_page(viewport=VIEWPORT)
-            page.goto(viewer.url)
-            page.get_by_role("button", name="Play").click(timeout=120_000)
-            deadline = time.monotonic() + 60
-            while not viewer.playing and time.monotonic() < deadline:
-                time.sleep(0.02)
-            while viewer.playing and time.monotonic() < deadline:
-                time.sleep(0.05)
-            end = round(viewer.motions[name].duration_s, 3)
-            assert viewer._time.value == pytest.approx(end), "the page's Play did not run the motion to its end"
-            want = viewer._torque_fields["tilt"].value
-            _, tau = viewer.motions[name].state(end)
-            assert want == pytest.approx(tau["tilt"], abs=1e-6)
-            field = page.locator("input[disabled]").first  # the Torque folder's first field: tilt
-            deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and not _same_number(field.input_value(), want):
-                page.wait_for_timeout(200)
-            assert _same_number(field.input_value(), want), (field.input_value(), want)
-            (ARTIFACTS / "viewer_played.png").write_bytes(page.screenshot())
+            yield page
         finally:
             browser.close()
 
