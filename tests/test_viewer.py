@@ -343,3 +343,24 @@ accel_deg_s2 = 360.0
 
     with pytest.raises(StudyError, match=r"up_150.toml.*profile"):
         study_motion(load_study(write(150.0)), head)
+
+
+def test_the_frusta_take_the_cameras_intrinsics(tmp_path, bbcpd, monkeypatch):
+    """``--camera``: a [camera] of 1280 x 720 px, f = 800 px gives frusta of vertical field of
+    view 2 atan(360 / 800) and aspect 16:9 (viser's frustum: vertical fov, width over height)."""
+    import headdesign.viewer.app as A
+
+    made = []
+    real = A.HeadViewer.__init__
+
+    def spy(self, *a, **k):
+        real(self, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(A.HeadViewer, "__init__", spy)
+    cam = tmp_path / "cam.toml"
+    cam.write_text("[camera]\nwidth_px = 1280\nheight_px = 720\nfocal_px = 800.0\nprincipal_px = [639.5, 359.5]\n")
+    monkeypatch.setattr("time.sleep", lambda s: (_ for _ in ()).throw(KeyboardInterrupt))  # serve, then Ctrl-C
+    assert main(["view", str(DESIGNS / "bbcpd.toml"), "--port", "0", "--camera", str(cam), "-q"]) == 130
+    f = made[0]._frusta["left"][1]
+    assert f.fov == pytest.approx(2 * math.atan(360 / 800), rel=1e-12) and f.aspect == pytest.approx(16 / 9, rel=1e-12)
