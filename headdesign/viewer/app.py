@@ -120,7 +120,7 @@ class HeadViewer:
                 h.value = round(torque_Nm[j], 6)
             self._source_md.content = f"*{source}*"
             self._update_load(q)
-            self._update_clearance(q_rad)
+            self._update_clearance()
 
     def play(self, name: str) -> None:
         """Play the motion ``name`` from its start, in real time, in the background."""
@@ -203,7 +203,7 @@ class HeadViewer:
         self._load_md.content = (f"**tilt load** {lp.mass_kg:.3f} kg, its CoM **D = {lp.D_m * 1e3:.2f} mm** from the tilt axis "
                                  f"({'above' if lp.com_height_m > 0 else 'below'} it by {abs(lp.com_height_m) * 1e3:.2f} mm)")
 
-    def _update_clearance(self, q_rad: dict) -> None:
+    def _update_clearance(self) -> None:
         """The smallest clearance at the pose (coal, over the collision model's checked pairs)."""
         cm = self._cm
         cq = cm.neutral()
