@@ -156,14 +156,8 @@ def worst_clearance_model(design, motions, clearance: MotionSetClearance, basis=
     if s and assembly_offset_m is not None:
         offsets = object_offsets(cm, basis, np.asarray(assembly_offset_m)[s:s + 1], by_link=isinstance(design, UrdfDesign))[0]
     k = cm.pairs.index(tuple(clearance.pair[s]))
-    a, b = (cm.geom_model.collisionPairs[k].first, cm.geom_model.collisionPairs[k].second)
-    gd = cm.geom_data
-    pin.updateGeometryPlacements(cm.model, cm.data, cm.geom_model, gd, q)
-    for g in (a, b):
-        M = gd.oMg[g]
-        jR = np.asarray(cm.geom_model.geometryObjects[g].placement.rotation)
-        gd.oMg[g] = pin.SE3(M.rotation, M.translation + M.rotation @ jR.T @ offsets[g])
-    r = pin.computeDistance(cm.geom_model, gd, k)
+    cm.place(q, offsets)
+    r = pin.computeDistance(cm.geom_model, cm.geom_data, k)
     nearest = (np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2()))
     scene = collision_scene(cm, q, offsets, nearest)
     what = "nominal design" if s == 0 else f"Monte Carlo sample {s}"

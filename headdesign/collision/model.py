@@ -90,6 +90,18 @@ class CollisionModel:
             raise StudyError(None, "q", f"expected a configuration of {self.model.nq} values ({', '.join(self.joint_names)}), got shape {q.shape}")
         return q
 
+    def place(self, q, offsets_m: np.ndarray | None = None) -> None:
+        """Every object's placement at ``q`` (rad) in ``geom_data.oMg``, object ``g`` moved by
+        ``offsets_m[g]`` (m, in its parent joint's frame: a part's placement tolerance on its
+        link, as :func:`~headdesign.collision.clearance.clearance_of_variants` moves it)."""
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, self._q(q))
+        if offsets_m is None:
+            return
+        for g, obj in enumerate(self.geom_model.geometryObjects):
+            M = self.geom_data.oMg[g]
+            shift = M.rotation @ np.asarray(obj.placement.rotation).T @ np.asarray(offsets_m[g], dtype=float)
+            self.geom_data.oMg[g] = pin.SE3(M.rotation, M.translation + shift)
+
     def distances(self, q) -> np.ndarray:
         """Signed minimum distance of every checked pair at ``q`` (rad), in m, in :attr:`pairs`
         order; negative: penetration depth, as coal gives it."""

@@ -10,7 +10,6 @@ Metres, the model's base frame.
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from .model import CollisionModel
 
@@ -34,16 +33,10 @@ def collision_scene(cm: CollisionModel, q, offsets_m: np.ndarray | None = None, 
     object named as it; ``nearest`` (two points, m, base frame) drawn as a segment."""
     import trimesh
 
-    gd = cm.geom_data
-    pin.updateGeometryPlacements(cm.model, cm.data, cm.geom_model, gd, cm._q(q))
+    cm.place(q, offsets_m)
     out = trimesh.Scene()
     for g, obj in enumerate(cm.geom_model.geometryObjects):
-        M = gd.oMg[g]
-        T = np.eye(4)
-        T[:3, :3] = M.rotation
-        T[:3, 3] = M.translation
-        if offsets_m is not None:
-            T[:3, 3] += M.rotation @ np.asarray(obj.placement.rotation).T @ np.asarray(offsets_m[g], dtype=float)
+        T = np.asarray(cm.geom_data.oMg[g].homogeneous)
         out.add_geometry(_mesh_of(obj.geometry), node_name=obj.name, geom_name=obj.name, transform=T)
     if nearest is not None and all(p is not None for p in nearest):
         out.add_geometry(trimesh.load_path(np.array([nearest[0], nearest[1]], dtype=float)), node_name="nearest_points",

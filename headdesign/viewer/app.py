@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..collision import collision_model_for_design
-from ..design.scene3d import assembled_scene, loaded_urdf
+from ..design.scene3d import loaded_urdf
 from ..dynamics import build_head_model, compute_load_com, compute_load_properties
 from ..errors import InputError
 from ..gaze.camera import Intrinsics
@@ -58,9 +58,12 @@ class HeadViewer:
         self.design = design
         self.head = build_head_model(design)
         self.motions: dict[str, Motion] = {m.name: m for m in motions}
-        urdf, self._urdf_name = loaded_urdf(design)
-        self._cfg_names = list(urdf.actuated_joint_names)
-        self._bounds = assembled_scene(design).bounds
+        urdf, urdf_name = loaded_urdf(design)
+        role_of = {u: r for r, u in urdf_name.items()}
+        # the browser's configuration, in yourdfpy's order: each joint's role's index in q, or
+        # None for a joint the design does not map (held at 0, as the model locks it)
+        self._cfg_index = [self.head.q_index(role_of[n]) if n in role_of else None for n in urdf.actuated_joint_names]
+        self._bounds = urdf.scene.bounds  # every joint at 0
         self._centre, self._size = self._bounds.mean(axis=0), float(np.max(self._bounds[1] - self._bounds[0]))
         self._lock = threading.RLock()
         self._data = self.head.model.createData()
@@ -102,8 +105,7 @@ class HeadViewer:
             for j, v in q_rad.items():
                 q[self.head.q_index(j)] = v
             self.q = q
-            role_of = {u: r for r, u in self._urdf_name.items()}
-            cfg = [q[self.head.q_index(role_of[n])] if n in role_of else 0.0 for n in self._cfg_names]
+            cfg = [0.0 if i is None else q[i] for i in self._cfg_index]
             self._viser_urdf.update_cfg(np.array(cfg))
             model, data = self.head.model, self._data
             pin.framesForwardKinematics(model, data, q)
